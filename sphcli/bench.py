@@ -1,0 +1,107 @@
+"""`sphcli bench`: wall time per phase of the SPH step for several thread counts, laid out
+like Table 3 of the article (rows: threads; columns: phases), and particle-steps/s."""
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from sphcli.case import Case
+from sphcli.grid import count_neighbours
+from sphcli.io import WRITERS
+from sphcli.model import derive
+from sphcli.solver import PHASES, Solver
+from sphcli.state import initial_particles
+
+WARMUP_STEPS = 3
+
+
+def _output_ms(case: Case, solver: Solver) -> float:
+    """Wall time of writing one frame in the case's formats (to a scratch folder)."""
+    n = solver.n
+    points = solver.by_id(solver.pos).T
+    fields = {"velocity": solver.by_id(solver.vel).T, "density": solver.by_id(solver.rho),
+              "pressure": solver.by_id(solver.p), "id": np.arange(n, dtype=np.int64)}
+    with tempfile.TemporaryDirectory(prefix="sphcli-bench-") as tmp:
+        writers = [WRITERS[f](Path(tmp), solver.model.dim, {}, compression=case.output.compression)
+                   for f in case.output.formats]
+        t0 = time.perf_counter()
+        for k in range(3):
+            for w in writers:
+                w.write(float(k), k, points, fields)
+        ms = (time.perf_counter() - t0) / 3 * 1e3
+        for w in writers:
+            w.close()
+    return ms
+
+
+def run_bench(case: Case, thread_counts: list[int], steps: int) -> dict:
+    model = derive(case)
+    pos0, vel0 = initial_particles(case)
+    n = pos0.shape[1]
+    maxt = numba.config.NUMBA_NUM_THREADS
+    results = []
+    nb_per_particle = None
+    for threads in thread_counts:
+        if threads > maxt:
+            raise ValueError(f"--threads {threads}: more than the {maxt} this machine offers")
+        s = Solver(model, pos0.copy(), vel0.copy(), threads=threads,
+                   integrator=case.time.integrator, cfl=case.time.cfl, force=case.time.force,
+                   viscous=case.time.viscous, dt_fixed=case.time.dt)
+        for _ in range(WARMUP_STEPS):  # compile / load from cache, settle the caches
+            s.step()
+        s.timers = dict.fromkeys(PHASES, 0.0)
+        t0 = time.perf_counter()
+        dts = []
+        for _ in range(steps):
+            dts.append(s.step())
+        wall = time.perf_counter() - t0
+        if nb_per_particle is None:
+            s.compute()
+            nb_per_particle = count_neighbours(s.pos, s.grid.cell_start, model.grid.dims,
+                                               model.H) / n
+        ms = {p: 1e3 * s.timers[p] / steps for p in PHASES}
+        out_frame_ms = _output_ms(case, s)
+        # Frames per step at the case's output interval and the measured mean dt.
+        steps_per_frame = max(case.output.every / float(np.mean(dts)), 1.0)
+        ms["output"] = out_frame_ms / steps_per_frame
+        ms["total"] = 1e3 * wall / steps + ms["output"]
+        psps = n * steps / wall
+        results.append({
+            "threads": threads,
+            "particle_steps_per_s": psps,
+            "pair_interactions_per_s": psps * nb_per_particle,
+            "ms_per_step": ms,
+            "output_ms_per_frame": out_frame_ms,
+            "steps_per_frame": steps_per_frame,
+        })
+    return {
+        "case": case.meta.name, "particles": n, "dimension": model.dim,
+        "h_over_dx": case.particles.h_over_dx, "kernel": case.particles.kernel,
+        "search": case.particles.search, "precision": "float64",
+        "neighbours_per_particle": nb_per_particle, "steps": steps, "results": results,
+    }
+
+
+def format_bench(res: dict) -> str:
+    cols = list(PHASES) + ["output", "total"]
+    lines = [
+        f"sphcli bench: {res['case']}: {res['particles']} particles ({res['dimension']}D), "
+        f"{res['kernel']}, H = {res['h_over_dx']:g} dx, {res['neighbours_per_particle']:.1f} "
+        f"neighbours/particle, {res['search']} stencil, {res['precision']}, "
+        f"{res['steps']} steps",
+        "wall time per step (ms)",
+        f"{'threads':>8} " + " ".join(f"{c:>11}" for c in cols) + f" {'M part-steps/s':>15}"
+        f" {'M pairs/s':>10}",
+    ]
+    for r in res["results"]:
+        ms = r["ms_per_step"]
+        lines.append(f"{r['threads']:>8} " + " ".join(f"{ms[c]:>11.3f}" for c in cols)
+                     + f" {r['particle_steps_per_s'] / 1e6:>15.2f}"
+                     f" {r['pair_interactions_per_s'] / 1e6:>10.1f}")
+    lines.append("(output: one frame's write time spread over the steps between frames at "
+                 "output.every; part-steps/s excludes it)")
+    return "\n".join(lines)

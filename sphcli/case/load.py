@@ -1,0 +1,551 @@
+"""Load, validate and write case files (TOML) against the schema in ``schema.py``.
+
+Every problem is reported as one ``CaseError`` of the form
+``FILE:LINE: key.path: what is wrong (allowed: ...)``.
+
+Overrides (``--set KEY=VALUE``) use a dotted key path; VALUE is a TOML value, or a bare
+string when it does not parse as TOML. Arrays are indexed with a number:
+``blocks.0.lower=[0,0]`` sets the first ``[[blocks]]`` table's ``lower``, and the index
+one past the end appends a new table (``blocks.1.lower=... blocks.1.upper=...``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import tomllib
+import types
+import typing
+from collections.abc import Sequence
+from pathlib import Path
+
+import tomli_w
+
+from sphcli.case.schema import Case
+
+
+class CaseError(Exception):
+    """A problem in a case file or an override, located by file, line and key path."""
+
+    def __init__(self, file: str, line: int | None, key: str, message: str,
+                 allowed: str | None = None):
+        self.file = file
+        self.line = line
+        self.key = key
+        self.message = message
+        self.allowed = allowed
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        where = self.file if self.line is None else f"{self.file}:{self.line}"
+        text = f"{where}: {self.key}: {self.message}" if self.key else f"{where}: {self.message}"
+        if self.allowed:
+            text += f" (allowed: {self.allowed})"
+        return text
+
+
+OVERRIDE_FILE = "--set"
+
+
+# --- public API -------------------------------------------------------------------------
+
+def load_case(path, overrides: Sequence[str] = ()) -> Case:
+    """Read and validate a case file; ``overrides`` are ``KEY=VALUE`` strings."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise CaseError(str(path), None, "", f"cannot read case file: {exc.strerror}") from exc
+    return load_case_text(text, file=str(path), overrides=overrides)
+
+
+def load_case_text(text: str, file: str = "<string>", overrides: Sequence[str] = ()) -> Case:
+    """Like ``load_case`` for TOML text; ``file`` names it in errors and gives meta.name."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise _syntax_error(exc, text, file) from None
+    overridden: list[str] = []
+    for item in overrides:
+        overridden.extend(_apply_override(data, item))
+    ctx = _Context(file, _locate_keys(text), overridden)
+    case = _convert_table(Case, data, "", ctx)
+    _check_geometry(case, ctx)
+    if not case.meta.name and not file.startswith("<"):
+        case = dataclasses.replace(case, meta=dataclasses.replace(case.meta, name=Path(file).stem))
+    return case
+
+
+def case_to_dict(case: Case) -> dict:
+    """Plain dict (lists for tuples) of a case, None values omitted."""
+    return _to_plain(case)
+
+
+def case_to_toml(case: Case) -> str:
+    """The resolved case as TOML; ``load_case_text`` gives back an equal Case."""
+    return tomli_w.dumps(case_to_dict(case))
+
+
+def _to_plain(obj):
+    if dataclasses.is_dataclass(obj):
+        out = {}
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if value is not None:
+                out[f.name] = _to_plain(value)
+        return out
+    if isinstance(obj, tuple):
+        return [_to_plain(v) for v in obj]
+    return obj
+
+
+# --- errors and context -----------------------------------------------------------------
+
+def _syntax_error(exc: tomllib.TOMLDecodeError, text: str, file: str) -> CaseError:
+    # Python 3.11's TOMLDecodeError carries the position only in its message.
+    message = str(exc)
+    m = re.search(r"\s*\(at line (\d+), column (\d+)\)$", message)
+    if m:
+        line = int(m.group(1))
+        message = f"{message[:m.start()]} (column {m.group(2)})"
+    else:
+        m = re.search(r"\s*\(at end of document\)$", message)
+        line = max(1, len(text.splitlines()))
+        if m:
+            message = f"{message[:m.start()]} (at end of document)"
+    return CaseError(file, line, "", f"TOML syntax error: {message}")
+
+
+def _join(path: str, name: str) -> str:
+    return f"{path}.{name}" if path else name
+
+
+def _parent(path: str) -> str:
+    """``a.b[2]`` -> ``a.b``, ``a.b`` -> ``a``, ``a`` -> ``""``."""
+    cut = max(path.rfind("."), path.rfind("["))
+    return path[:cut] if cut > 0 else ""
+
+
+def _overlaps(a: str, b: str) -> bool:
+    """True when one path equals or lies inside the other."""
+    def inside(x, y):
+        return x == y or x.startswith(y + ".") or x.startswith(y + "[")
+    return inside(a, b) or inside(b, a)
+
+
+class _Context:
+    def __init__(self, file: str, lines: dict[str, int], overridden: list[str]):
+        self.file = file
+        self.lines = lines
+        self.overridden = overridden
+        self.dim: int | None = None
+
+    def line_of(self, key: str) -> int | None:
+        while key:
+            if key in self.lines:
+                return self.lines[key]
+            key = _parent(key)
+        return None
+
+    def error(self, key: str, message: str, allowed: str | None = None,
+              related: Sequence[str] = ()) -> CaseError:
+        for k in (key, *related):
+            if any(_overlaps(k, o) for o in self.overridden):
+                return CaseError(OVERRIDE_FILE, None, key, message, allowed)
+        return CaseError(self.file, self.line_of(key), key, message, allowed)
+
+
+# --- overrides --------------------------------------------------------------------------
+
+def _parse_value(raw: str):
+    try:
+        parsed = tomllib.loads(f"v = {raw}")
+    except tomllib.TOMLDecodeError:
+        return raw
+    return parsed["v"] if list(parsed) == ["v"] else raw
+
+
+def _apply_override(data: dict, item: str) -> list[str]:
+    """Apply one KEY=VALUE to the parsed dict; return the paths it set or created."""
+    if "=" not in item:
+        raise CaseError(OVERRIDE_FILE, None, item.strip(), "expected KEY=VALUE")
+    raw_key, raw_value = item.split("=", 1)
+    parts = [p.strip() for p in raw_key.strip().split(".")]
+    if not all(parts):
+        raise CaseError(OVERRIDE_FILE, None, raw_key.strip(), "empty key component")
+    value = _parse_value(raw_value.strip())
+    touched = []
+    node, path = data, ""
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit():
+                raise CaseError(OVERRIDE_FILE, None, path,
+                                f"is an array; index it with a number, e.g. {path}.0")
+            index = int(part)
+            if index > len(node):
+                raise CaseError(OVERRIDE_FILE, None, f"{path}[{index}]", "index out of range",
+                                f"0 <= index <= {len(node)}")
+            path = f"{path}[{index}]"
+            if index == len(node):
+                node.append(value if last else {})
+                touched.append(path)
+            elif last:
+                node[index] = value
+        elif isinstance(node, dict):
+            path = _join(path, part)
+            if last:
+                node[part] = value
+            elif part not in node:
+                node[part] = [] if parts[i + 1].isdigit() else {}
+                touched.append(path)
+        else:
+            raise CaseError(OVERRIDE_FILE, None, path, "is a value, not a table")
+        if not last:
+            node = node[index] if isinstance(node, list) else node[part]
+    touched.append(path)
+    return touched
+
+
+# --- conversion and validation ----------------------------------------------------------
+
+_TOML_TYPES = [(bool, "boolean"), (int, "integer"), (float, "float"), (str, "string"),
+               (list, "array"), (dict, "table")]
+
+
+def _toml_type(value) -> str:
+    for py, name in _TOML_TYPES:
+        if isinstance(value, py):
+            return name
+    return "date/time"
+
+
+def _show(value) -> str:
+    """A value as it would be written in TOML."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    return str(value)
+
+
+def _bound(x) -> str:
+    return f"{x:g}" if isinstance(x, float) else str(x)
+
+
+def range_text(meta) -> str | None:
+    """The allowed range of a numeric field, e.g. ``> 0`` or ``1 <= value <= 4``."""
+    lo, lo_op = meta.get("gt"), "<"
+    if lo is None:
+        lo, lo_op = meta.get("min"), "<="
+    hi = meta.get("max")
+    if lo is None and hi is None:
+        return None
+    if hi is None:
+        return (">" if lo_op == "<" else ">=") + f" {_bound(lo)}"
+    if lo is None:
+        return f"<= {_bound(hi)}"
+    return f"{_bound(lo)} {lo_op} value <= {_bound(hi)}"
+
+
+def choices_of(meta) -> list | None:
+    """The allowed values of a field, or None when it has none or its registry is missing."""
+    choices = meta.get("choices")
+    if choices is None:
+        return None
+    try:
+        return list(choices())
+    except ImportError:
+        # Registry module not available (yet): accept any value rather than fail to load.
+        return None
+
+
+def _unwrap_optional(tp):
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) == 1:
+            return args[0]
+    return tp
+
+
+def _convert_table(cls, data, path: str, ctx: _Context):
+    if not isinstance(data, dict):
+        raise ctx.error(path, f"expected a table, got {_toml_type(data)}")
+    fields = dataclasses.fields(cls)
+    names = [f.name for f in fields]
+    for key in data:
+        if key not in names:
+            raise ctx.error(_join(path, key), "unknown key", ", ".join(names))
+    hints = typing.get_type_hints(cls)
+    values = {}
+    for f in fields:
+        key = _join(path, f.name)
+        tp = _unwrap_optional(hints[f.name])
+        if f.name not in data:
+            if f.metadata.get("required"):
+                kind = "table" if dataclasses.is_dataclass(tp) else "key"
+                if _is_table_array(tp):
+                    kind = f"array of tables [[{f.name}]]"
+                raise ctx.error(key, f"missing required {kind}")
+            continue
+        values[f.name] = _convert(tp, f.metadata, data[f.name], key, ctx)
+        if path == "domain" and f.name == "dimension":
+            ctx.dim = values[f.name]  # vector lengths below depend on it
+    return cls(**values)
+
+
+def _is_table_array(tp) -> bool:
+    return (typing.get_origin(tp) is tuple
+            and dataclasses.is_dataclass(typing.get_args(tp)[0]))
+
+
+def _convert(tp, meta, value, key: str, ctx: _Context):
+    if dataclasses.is_dataclass(tp):
+        return _convert_table(tp, value, key, ctx)
+    if typing.get_origin(tp) is tuple:
+        item = typing.get_args(tp)[0]
+        if dataclasses.is_dataclass(item):
+            return _convert_table_array(item, meta, value, key, ctx)
+        if item is float:
+            return _convert_vector(meta, value, key, ctx)
+        if item is str:
+            return _convert_strings(meta, value, key, ctx)
+        raise TypeError(f"unsupported schema type {tp} at {key}")
+    return _convert_scalar(tp, meta, value, key, ctx)
+
+
+def _convert_table_array(item, meta, value, key, ctx):
+    if not isinstance(value, list):
+        raise ctx.error(key, f"expected an array of tables, got {_toml_type(value)}")
+    if not value and meta.get("required"):
+        raise ctx.error(key, "must have at least one entry")
+    return tuple(_convert_table(item, v, f"{key}[{i}]", ctx) for i, v in enumerate(value))
+
+
+def _convert_vector(meta, value, key, ctx):
+    if not isinstance(value, list):
+        raise ctx.error(key, f"expected an array of numbers, got {_toml_type(value)}")
+    if meta.get("length") == "dim" and ctx.dim is not None and len(value) != ctx.dim:
+        raise ctx.error(key, f"expected {ctx.dim} components (domain.dimension = {ctx.dim}), "
+                        f"got {len(value)}", related=["domain.dimension"])
+    out = []
+    for i, v in enumerate(value):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ctx.error(key, f"component {i} must be a number, got {_toml_type(v)}")
+        if not math.isfinite(v):
+            raise ctx.error(key, f"component {i} must be finite, got {v}")
+        out.append(float(v))
+    return tuple(out)
+
+
+def _convert_strings(meta, value, key, ctx):
+    if isinstance(value, str):
+        value = [value]  # friendly for --set output.formats=vtu
+    if not isinstance(value, list):
+        raise ctx.error(key, f"expected an array of strings, got {_toml_type(value)}")
+    allowed = choices_of(meta)
+    for v in value:
+        if not isinstance(v, str):
+            raise ctx.error(key, f"expected an array of strings, found {_toml_type(v)}")
+        if allowed is not None and v not in allowed:
+            raise ctx.error(key, f"invalid value {_show(v)}", ", ".join(map(str, allowed)))
+    return tuple(value)
+
+
+def _convert_scalar(tp, meta, value, key, ctx):
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ctx.error(key, f"expected true or false, got {_toml_type(value)}")
+    elif tp is str:
+        if not isinstance(value, str):
+            raise ctx.error(key, f"expected a string, got {_toml_type(value)}")
+    elif tp is int:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ctx.error(key, f"expected an integer, got {_toml_type(value)} {_show(value)}")
+    elif tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ctx.error(key, f"expected a number, got {_toml_type(value)}")
+        if not math.isfinite(value):
+            raise ctx.error(key, f"must be finite, got {value}")
+        value = float(value)
+    else:
+        raise TypeError(f"unsupported schema type {tp} at {key}")
+
+    if tp in (int, float):
+        allowed = range_text(meta)
+        lo, hi, gt = meta.get("min"), meta.get("max"), meta.get("gt")
+        if ((gt is not None and not value > gt) or (lo is not None and value < lo)
+                or (hi is not None and value > hi)):
+            bounded = [b for b in (gt, lo, hi) if b is not None]
+            message = f"must be {allowed}" if len(bounded) == 1 else f"{_show(value)} is out of range"
+            raise ctx.error(key, message, allowed)
+    allowed = choices_of(meta)
+    if allowed is not None and value not in allowed:
+        raise ctx.error(key, f"invalid value {_show(value)}", ", ".join(map(str, allowed)))
+    return value
+
+
+def _check_geometry(case: Case, ctx: _Context) -> None:
+    lo, hi = case.domain.lower, case.domain.upper
+    if not all(a < b for a, b in zip(lo, hi)):
+        raise ctx.error("domain.upper", f"must exceed domain.lower in every component "
+                        f"(lower = {_show(lo)}, upper = {_show(hi)})", related=["domain.lower"])
+    for i, block in enumerate(case.blocks):
+        key = f"blocks[{i}]"
+        if not all(a < b for a, b in zip(block.lower, block.upper)):
+            raise ctx.error(f"{key}.upper", f"must exceed {key}.lower in every component "
+                            f"(lower = {_show(block.lower)}, upper = {_show(block.upper)})",
+                            related=[f"{key}.lower"])
+        domain_keys = ["domain.lower", "domain.upper"]
+        if not all(a >= b for a, b in zip(block.lower, lo)):
+            raise ctx.error(f"{key}.lower", f"block lies outside the domain "
+                            f"(domain.lower = {_show(lo)})", related=domain_keys)
+        if not all(a <= b for a, b in zip(block.upper, hi)):
+            raise ctx.error(f"{key}.upper", f"block lies outside the domain "
+                            f"(domain.upper = {_show(hi)})", related=domain_keys)
+    c_lo = case.container.lower if case.container.lower is not None else lo
+    c_hi = case.container.upper if case.container.upper is not None else hi
+    if not all(a < b for a, b in zip(c_lo, c_hi)):
+        key = "container.upper" if case.container.upper is not None else "container.lower"
+        raise ctx.error(key, f"container.upper must exceed container.lower in every component "
+                        f"(lower = {_show(c_lo)}, upper = {_show(c_hi)})",
+                        related=["container.lower", "container.upper"])
+
+
+# --- line locator -----------------------------------------------------------------------
+# tomllib reports no positions for keys, so scan the text: table headers (with the index of
+# repeated [[array]] headers), key = value lines (dotted keys too), and keys inside inline
+# tables and arrays (which may span lines), mapping each dotted path to its line.
+
+_PART = r'(?:[A-Za-z0-9_-]+|"(?:[^"\\]|\\.)*"|\'[^\']*\')'
+_DOTTED = rf"{_PART}(?:\s*\.\s*{_PART})*"
+_ARRAY_HEADER = re.compile(rf"\s*\[\[\s*({_DOTTED})\s*\]\]")
+_HEADER = re.compile(rf"\s*\[\s*({_DOTTED})\s*\]")
+_KEYVAL = re.compile(rf"\s*({_DOTTED})\s*=")
+
+
+def _split_dotted(text: str) -> list[str]:
+    parts = re.findall(_PART, text)
+    return [p[1:-1] if p[0] in "\"'" else p for p in parts]
+
+
+class _Locator:
+    def __init__(self):
+        self.lines: dict[str, int] = {}
+        self.arrays: dict[str, int] = {}  # [[array]] path -> number of tables so far
+        self.table = ""
+        self.stack: list[list] = []  # open inline containers: [kind, path, index]
+        self.value_path = ""  # path of the value being scanned
+        self.expect_key = False
+        self.in_string: str | None = None  # open multi-line string delimiter
+
+    def record(self, path: str, lineno: int, exact: bool = True) -> None:
+        if exact:
+            self.lines[path] = lineno
+        else:
+            self.lines.setdefault(path, lineno)
+
+    def record_dotted(self, base: str, parts: list[str], lineno: int) -> str:
+        path = base
+        for i, part in enumerate(parts):
+            path = _join(path, part)
+            self.record(path, lineno, exact=i == len(parts) - 1)
+        return path
+
+    def resolve(self, parts: list[str], lineno: int) -> str:
+        """Header path, each [[array]] along it resolved to its latest table."""
+        path = ""
+        for part in parts:
+            path = _join(path, part)
+            if path in self.arrays:
+                path = f"{path}[{self.arrays[path] - 1}]"
+            self.record(path, lineno, exact=False)
+        return path
+
+    def feed(self, line: str, lineno: int) -> None:
+        if self.in_string is None and not self.stack:
+            if m := _ARRAY_HEADER.match(line):
+                parts = _split_dotted(m.group(1))
+                name = _join(self.resolve(parts[:-1], lineno), parts[-1])
+                self.arrays[name] = self.arrays.get(name, 0) + 1
+                self.record(name, lineno, exact=False)
+                self.table = f"{name}[{self.arrays[name] - 1}]"
+                self.record(self.table, lineno)
+                return
+            if m := _HEADER.match(line):
+                self.table = self.resolve(_split_dotted(m.group(1)), lineno)
+                self.record(self.table, lineno)
+                return
+            if m := _KEYVAL.match(line):
+                self.value_path = self.record_dotted(self.table, _split_dotted(m.group(1)), lineno)
+                self.scan(line, m.end(), lineno)
+            return
+        self.scan(line, 0, lineno)
+
+    def scan(self, line: str, i: int, lineno: int) -> None:
+        """Walk a value, tracking inline tables/arrays and skipping strings and comments."""
+        while i < len(line):
+            if self.in_string is not None:
+                end = line.find(self.in_string, i)
+                if end < 0:
+                    return
+                i, self.in_string = end + 3, None
+                continue
+            c = line[i]
+            if self.expect_key and (m := _KEYVAL.match(line, i)):
+                self.expect_key = False
+                self.value_path = self.record_dotted(self.stack[-1][1], _split_dotted(m.group(1)),
+                                                     lineno)
+                i = m.end()
+                continue
+            if line.startswith(('"""', "'''"), i):
+                self.in_string = line[i:i + 3]
+                i += 3
+                continue
+            if c in "\"'":
+                i = self._skip_string(line, i)
+                continue
+            if c == "#":
+                return
+            if c in "{[":
+                path = self.value_path
+                if self.stack and self.stack[-1][0] == "[":
+                    top = self.stack[-1]
+                    path = f"{top[1]}[{top[2]}]"
+                    self.record(path, lineno, exact=False)
+                self.stack.append([c, path, 0])
+                self.expect_key = c == "{"
+            elif c == ",":
+                if self.stack and self.stack[-1][0] == "[":
+                    self.stack[-1][2] += 1
+                elif self.stack:
+                    self.expect_key = True
+            elif c in "}]" and self.stack:
+                self.stack.pop()
+                self.expect_key = False
+                if not self.stack:
+                    return
+            i += 1
+
+    @staticmethod
+    def _skip_string(line: str, i: int) -> int:
+        quote, j = line[i], i + 1
+        while j < len(line):
+            if quote == '"' and line[j] == "\\":
+                j += 2
+                continue
+            if line[j] == quote:
+                return j + 1
+            j += 1
+        return j
+
+
+def _locate_keys(text: str) -> dict[str, int]:
+    locator = _Locator()
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        locator.feed(line, lineno)
+    return locator.lines

@@ -1,0 +1,81 @@
+"""Generate the Markdown case-file reference from the schema's field metadata."""
+from __future__ import annotations
+
+import dataclasses
+import typing
+
+from sphcli.case.load import _is_table_array, _show, _unwrap_optional, range_text
+from sphcli.case.schema import Case
+
+
+def reference_markdown() -> str:
+    """One section per TOML table: key | type | default | unit | allowed | meaning."""
+    out = [
+        "# Case-file reference",
+        "",
+        "A case is a TOML file. Keys not listed here are rejected. Any key can be overridden "
+        "on the command line with `--set KEY=VALUE` (VALUE is TOML, or a bare string), e.g. "
+        "`--set time.end=0.5`, `--set particles.kernel=cubic_spline`, "
+        "`--set blocks.0.lower=[0,0]` (arrays of tables are indexed from 0).",
+        "",
+    ]
+    for f in dataclasses.fields(Case):
+        tp = _unwrap_optional(typing.get_type_hints(Case)[f.name])
+        if _is_table_array(tp):
+            _section(typing.get_args(tp)[0], f"[[{f.name}]]", f, out)
+        else:
+            _section(tp, f"[{f.name}]", f, out)
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _section(cls, header: str, owner: dataclasses.Field, out: list[str]) -> None:
+    name = header.strip("[]")
+    out += [f"## `{header}`", "", _cell(owner.metadata["doc"])
+            + (" Required." if owner.metadata.get("required") else ""), ""]
+    hints = typing.get_type_hints(cls)
+    rows, subtables = [], []
+    for f in dataclasses.fields(cls):
+        tp = _unwrap_optional(hints[f.name])
+        if dataclasses.is_dataclass(tp):
+            subtables.append((tp, f))
+            continue
+        rows.append(f"| `{f.name}` | {_type_name(tp, f)} | {_default(f)} | {f.metadata['unit']} "
+                    f"| {_allowed(f)} | {_cell(f.metadata['doc'])} |")
+    if rows:
+        out += ["| key | type | default | unit | allowed | meaning |",
+                "|---|---|---|---|---|---|", *rows, ""]
+    for tp, f in subtables:
+        _section(tp, f"[{name}.{f.name}]", f, out)
+
+
+def _type_name(tp, f) -> str:
+    names = {float: "float", int: "integer", bool: "boolean", str: "string"}
+    if typing.get_origin(tp) is tuple:
+        item = names[typing.get_args(tp)[0]]
+        size = " (`dimension` items)" if f.metadata.get("length") == "dim" else ""
+        return f"array of {item}{size}"
+    return names[tp]
+
+
+def _default(f) -> str:
+    if f.metadata.get("required"):
+        return "**required**"
+    if f.default is None:
+        return "*unset*"
+    return f"`{_show(f.default)}`"
+
+
+def _allowed(f) -> str:
+    parts = []
+    if (rng := range_text(f.metadata)) is not None:
+        parts.append(rng)
+    if (choices := f.metadata.get("choices")) is not None:
+        try:
+            parts.append(", ".join(f"`{c}`" for c in choices()))
+        except ImportError:
+            parts.append("see registry")
+    return _cell("; ".join(parts))
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")

@@ -1,0 +1,166 @@
+"""The case-file schema: frozen, typed configuration, every default documented once.
+
+Each field carries metadata that the loader uses for validation and that the README's
+case-file reference is generated from:
+
+- ``doc``: one line for users;  ``unit``: SI unit or "-";
+- ``min`` / ``max`` (inclusive) or ``gt`` (exclusive lower bound) for numbers;
+- ``choices``: a callable returning the allowed names (a registry), checked at parse time;
+- ``length``: "dim" for vectors that must have ``domain.dimension`` components.
+
+Vectors are tuples of floats. Arrays of tables are tuples of dataclasses. A field typed
+``float | None`` may be omitted (None means "derive it", as the doc says).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+def _f(default, doc, unit="-", **kw):
+    """A documented field with a default (immutable defaults only)."""
+    return field(default=default, metadata={"doc": doc, "unit": unit, **kw})
+
+
+def _req(doc, unit="-", **kw):
+    """A documented required field."""
+    return field(metadata={"doc": doc, "unit": unit, "required": True, **kw})
+
+
+def _kernel_names():
+    from sphcli.kernels import KERNELS
+
+    return sorted(KERNELS)
+
+
+def _eos_names():
+    from sphcli.physics.eos import EOS_MODELS
+
+    return sorted(EOS_MODELS)
+
+
+def _search_names():
+    from sphcli.grid import SEARCH_MODES
+
+    return sorted(SEARCH_MODES)
+
+
+def _integrator_names():
+    from sphcli.integrate import INTEGRATORS
+
+    return sorted(INTEGRATORS)
+
+
+def _format_names():
+    from sphcli.io import WRITERS
+
+    return sorted(WRITERS)
+
+
+@dataclass(frozen=True)
+class Meta:
+    name: str = _f("", "Case name recorded in outputs (default: the file's stem).")
+    description: str = _f("", "Free text recorded in outputs.")
+
+
+@dataclass(frozen=True)
+class Domain:
+    dimension: int = _req("Spatial dimension.", choices=lambda: [2, 3])
+    lower: tuple[float, ...] = _req("Lower corner of the simulation box.", "m", length="dim")
+    upper: tuple[float, ...] = _req("Upper corner of the simulation box.", "m", length="dim")
+
+
+@dataclass(frozen=True)
+class Fluid:
+    rho0: float = _f(1000.0, "Reference (rest) density.", "kg/m^3", gt=0.0)
+    c0: float | None = _f(
+        None, "Speed of sound. Omitted: c0 = v_ref / mach.", "m/s", gt=0.0)
+    mach: float = _f(0.1, "Target Mach number, used when c0 is omitted.", "-", gt=0.0, max=0.5)
+    v_ref: float | None = _f(
+        None, "Reference speed for mach. Omitted: sqrt(2 |g| h_fluid), h_fluid the height "
+        "of the fluid blocks along gravity.", "m/s", gt=0.0)
+    eos: str = _f("tait", "Equation of state.", choices=_eos_names)
+    gamma: float = _f(7.0, "Tait exponent.", "-", min=1.0, max=10.0)
+    clamp_negative_pressure: bool = _f(False, "Clamp negative pressure to zero.")
+
+
+@dataclass(frozen=True)
+class Block:
+    lower: tuple[float, ...] = _req("Lower corner of the block of fluid.", "m", length="dim")
+    upper: tuple[float, ...] = _req("Upper corner of the block of fluid.", "m", length="dim")
+    velocity: tuple[float, ...] | None = _f(
+        None, "Initial velocity (default: at rest).", "m/s", length="dim")
+
+
+@dataclass(frozen=True)
+class Particles:
+    dx: float = _req("Initial particle spacing (lattice step).", "m", gt=0.0)
+    kernel: str = _f("wendland_c2", "Smoothing kernel (density and gradient).",
+                     choices=_kernel_names)
+    h_over_dx: float = _f(2.0, "Kernel support radius H in units of dx (kappa).", "-",
+                          min=1.0, max=4.0)
+    search: str = _f("half", "Neighbour visitation: the article's half stencil with even/odd "
+                     "phases, or a full-stencil gather.", choices=_search_names)
+
+
+@dataclass(frozen=True)
+class Monaghan:
+    alpha: float = _f(0.02, "Artificial-viscosity coefficient alpha.", "-", min=0.0, max=2.0)
+
+
+@dataclass(frozen=True)
+class Viscosity:
+    monaghan: Monaghan = _f(
+        Monaghan(), "Monaghan (1992) artificial viscosity; alpha = 0 switches it off.")
+
+
+@dataclass(frozen=True)
+class Forces:
+    gravity: tuple[float, ...] | None = _f(
+        None, "Gravitational acceleration (default: -9.81 along the last axis).", "m/s^2",
+        length="dim")
+
+
+@dataclass(frozen=True)
+class Container:
+    lower: tuple[float, ...] | None = _f(
+        None, "Lower corner of the box container (default: domain.lower).", "m", length="dim")
+    upper: tuple[float, ...] | None = _f(
+        None, "Upper corner of the box container (default: domain.upper).", "m", length="dim")
+    elasticity: float = _f(0.01, "Collision elasticity e: normal speed -v_n becomes e v_n.",
+                           "-", min=0.0, max=1.0)
+
+
+@dataclass(frozen=True)
+class Time:
+    end: float = _req("Simulated end time.", "s", gt=0.0)
+    dt: float | None = _f(None, "Fixed time step. Omitted: adaptive.", "s", gt=0.0)
+    cfl: float = _f(0.25, "CFL coefficient C_cfl in dt <= C_cfl h / (c0 + |v|max).", "-",
+                    gt=0.0, max=1.0)
+    force: float = _f(0.25, "Force coefficient C_f in dt <= C_f sqrt(h / |a|max).", "-",
+                      gt=0.0, max=1.0)
+    viscous: float = _f(0.125, "Viscous coefficient C_v in dt <= C_v h^2 / nu.", "-",
+                        gt=0.0, max=1.0)
+    integrator: str = _f("symplectic_euler", "Time integrator.", choices=_integrator_names)
+    max_steps: int = _f(0, "Stop after this many steps (0: no limit).", "-", min=0)
+
+
+@dataclass(frozen=True)
+class Output:
+    every: float = _f(0.05, "Simulated time between frames (hit exactly).", "s", gt=0.0)
+    formats: tuple[str, ...] = _f(("vtkhdf",), "Particle snapshot formats.",
+                                  choices=_format_names)
+    compression: int = _f(1, "gzip level of the HDF5 datasets (0: none).", "-", min=0, max=9)
+
+
+@dataclass(frozen=True)
+class Case:
+    domain: Domain = _req("Simulation box and dimension.")
+    particles: Particles = _req("Resolution, kernel and neighbour search.")
+    time: Time = _req("End time and time stepping.")
+    blocks: tuple[Block, ...] = _req("Fluid blocks ([[blocks]] tables), filled at spacing dx.")
+    meta: Meta = _f(Meta(), "Name and description.")
+    fluid: Fluid = _f(Fluid(), "Fluid properties and equation of state.")
+    viscosity: Viscosity = _f(Viscosity(), "Viscous terms.")
+    forces: Forces = _f(Forces(), "Body forces.")
+    container: Container = _f(Container(), "The box the fluid is in.")
+    output: Output = _f(Output(), "What is written and how often.")

@@ -1,0 +1,146 @@
+"""The command line: thin wrappers that parse arguments, call one library function and map
+typed errors to exit codes (documented in README):
+
+  0 success; 1 the simulation failed (non-finite state); 2 bad input (case file, option,
+  existing output); 130 interrupted (Ctrl-C / SIGTERM; the frames written so far are intact).
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from sphcli import __version__
+
+EXIT_FAILED = 1
+EXIT_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+def _fail(message: str, code: int = EXIT_INPUT):
+    click.echo(f"sphcli: error: {message}", err=True)
+    sys.exit(code)
+
+
+def _load(case_file: str, overrides: tuple[str, ...]):
+    from sphcli.case import CaseError, load_case
+
+    try:
+        return load_case(case_file, overrides)
+    except CaseError as e:
+        _fail(str(e))
+
+
+def _default_threads() -> int:
+    import numba
+
+    return numba.config.NUMBA_NUM_THREADS
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="sphcli")
+def cli():
+    """sphcli: weakly compressible SPH simulations of liquids from TOML case files."""
+
+
+@cli.command()
+@click.argument("case_file", type=click.Path(dir_okay=False))
+@click.option("-o", "--out", "out", type=click.Path(file_okay=False),
+              help="Run directory (default: runs/<case file stem>/).")
+@click.option("--end-time", type=float, help="Override time.end (s).")
+@click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override one dotted case key, VALUE as TOML (repeatable), "
+                   "e.g. --set time.end=0.5.")
+@click.option("--overwrite", is_flag=True, help="Replace the results in an existing run directory.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no log lines.")
+def run(case_file, out, end_time, threads, overrides, overwrite, quiet):
+    """Run CASE_FILE and write its frames, diagnostics and provenance to a run directory."""
+    from sphcli.simulation import Interrupted, OutputExists, run_case
+    from sphcli.solver import BlowUp
+
+    overrides = tuple(overrides) + ((f"time.end={end_time!r}",) if end_time is not None else ())
+    case = _load(case_file, overrides)
+    threads = threads or _default_threads()
+    run_dir = Path(out) if out else Path("runs") / Path(case_file).stem
+    log = (lambda s: None) if quiet else (lambda s: click.echo(s, err=True))
+    try:
+        run_case(case, run_dir, threads=threads, overwrite=overwrite,
+                 progress=not quiet and sys.stderr.isatty(), log=log,
+                 source=str(Path(case_file).resolve()))
+    except OutputExists as e:
+        _fail(str(e))
+    except ValueError as e:
+        _fail(f"{case_file}: {e}")
+    except Interrupted as e:
+        click.echo(f"sphcli: interrupted; the frames written so far are in {e}", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    except BlowUp as e:
+        _fail(f"simulation failed: {e}", EXIT_FAILED)
+
+
+@cli.command()
+@click.argument("case_file", type=click.Path(dir_okay=False))
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override one dotted case key (as for run).")
+@click.option("--json", "as_json", is_flag=True, help="Print the numbers as one JSON object.")
+def check(case_file, overrides, as_json):
+    """Validate CASE_FILE and print the numbers to know before a long run."""
+    from sphcli.report import check_report, format_check
+
+    case = _load(case_file, tuple(overrides))
+    try:
+        rep = check_report(case)
+    except ValueError as e:
+        _fail(f"{case_file}: {e}")
+    click.echo(json.dumps(rep, indent=2) if as_json else format_check(rep))
+
+
+@cli.command()
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print the description as JSON.")
+def info(run_dir, as_json):
+    """Describe a run directory: frames, times, fields, particles, provenance."""
+    from sphcli.report import format_info, run_info
+
+    try:
+        rep = run_info(Path(run_dir))
+    except FileNotFoundError as e:
+        _fail(str(e))
+    click.echo(json.dumps(rep, indent=2, default=str) if as_json else format_info(rep))
+
+
+@cli.command()
+@click.argument("case_file", required=False, type=click.Path(dir_okay=False))
+@click.option("--threads", default="1,2", show_default=True,
+              help="Comma-separated thread counts to measure.")
+@click.option("--steps", default=50, show_default=True, type=click.IntRange(min=1),
+              help="Timed steps per thread count (after warm-up).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override one dotted case key (e.g. particles.dx=0.01).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
+def bench(case_file, threads, steps, overrides, as_json):
+    """Time the SPH step per phase (default case: cases/dam_break_3d.toml)."""
+    from sphcli.bench import format_bench, run_bench
+
+    case_file = case_file or str(Path(__file__).resolve().parent.parent / "cases" /
+                                 "dam_break_3d.toml")
+    try:
+        counts = [int(t) for t in threads.split(",") if t.strip()]
+    except ValueError:
+        _fail(f"--threads: {threads!r}: expected comma-separated integers (allowed: e.g. 1,2)")
+    if not counts or min(counts) < 1:
+        _fail(f"--threads: {threads!r}: thread counts must be >= 1")
+    case = _load(case_file, tuple(overrides))
+    res = run_bench(case, counts, steps)
+    click.echo(json.dumps(res) if as_json else format_bench(res))
+
+
+def main():
+    cli(prog_name="sphcli")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+"""Per-frame global quantities (spec section 9): energies, momentum, extremes."""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True, parallel=True)
+def _sums(pos, vel, rho, gravity, rho0):
+    dim = pos.shape[0]
+    n = pos.shape[1]
+    ke = 0.0
+    pe = 0.0
+    px = 0.0
+    py = 0.0
+    pz = 0.0
+    v2max = 0.0
+    drho = 0.0
+    for i in nb.prange(n):
+        v2 = 0.0
+        gx = 0.0
+        for k in range(dim):
+            v2 += vel[k, i] * vel[k, i]
+            gx += gravity[k] * pos[k, i]
+        ke += 0.5 * v2
+        pe -= gx
+        px += vel[0, i]
+        py += vel[1, i]
+        pz += vel[dim - 1, i] if dim == 3 else 0.0
+        v2max = max(v2max, v2)
+        drho = max(drho, abs(rho[i] / rho0 - 1.0))
+    return ke, pe, px, py, pz, v2max, drho
+
+
+def frame_diagnostics(pos, vel, rho, mass: float, gravity: np.ndarray, rho0: float) -> dict:
+    """Kinetic and potential energy (relative to the origin), total momentum, max speed
+    and max |rho/rho0 - 1|. Masses are equal, so sums are scaled once."""
+    ke, pe, px, py, pz, v2max, drho = _sums(pos, vel, rho, gravity, rho0)
+    dim = pos.shape[0]
+    out = {"kinetic_energy": mass * ke, "potential_energy": mass * pe,
+           "momentum_x": mass * px, "momentum_y": mass * py}
+    if dim == 3:
+        out["momentum_z"] = mass * pz
+    out["max_speed"] = math.sqrt(v2max)
+    out["max_density_error"] = drho
+    return out

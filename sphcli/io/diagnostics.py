@@ -1,0 +1,72 @@
+"""Per-step diagnostics (energies, time step, ...) as a CSV file, flushed row by row so a
+crashed or running simulation leaves a readable file."""
+
+from __future__ import annotations
+
+import csv
+import pathlib
+
+import numpy as np
+
+
+class DiagnosticsCSV:
+    def __init__(self, path, columns: list[str]):
+        if not columns or len(set(columns)) != len(columns):
+            raise ValueError(f"columns must be non-empty and unique: {columns}")
+        self.path = pathlib.Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.columns = list(columns)
+        self._file = open(self.path, "w", newline="", buffering=1)  # line-buffered
+        self._csv = csv.writer(self._file, lineterminator="\n")
+        self._csv.writerow(self.columns)
+
+    def write(self, row: dict) -> None:
+        """Append one row; missing columns are left empty, unknown keys are an error."""
+        if self._file is None:
+            raise ValueError("DiagnosticsCSV is closed")
+        unknown = row.keys() - set(self.columns)
+        if unknown:
+            raise KeyError(f"unknown diagnostics columns: {sorted(unknown)}")
+        self._csv.writerow([_fmt(row.get(c, "")) for c in self.columns])
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))  # shortest string that round-trips
+    if isinstance(v, (np.integer, np.bool_)):
+        return str(v.item())
+    return str(v)
+
+
+def read_diagnostics(path) -> dict[str, np.ndarray]:
+    """Column name -> array (int64 if every value is an integer, else float64, else str).
+    Empty cells read as NaN in numeric columns."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise ValueError(f"{path}: empty diagnostics file (no header)")
+    header, body = rows[0], [r for r in rows[1:] if r]
+    return {name: _column([r[i] if i < len(r) else "" for r in body])
+            for i, name in enumerate(header)}
+
+
+def _column(values: list[str]) -> np.ndarray:
+    try:
+        return np.array([int(v) for v in values], dtype=np.int64)
+    except ValueError:
+        pass
+    try:
+        return np.array([float(v) if v != "" else np.nan for v in values], dtype=np.float64)
+    except ValueError:
+        return np.array(values, dtype=str)

@@ -1,0 +1,89 @@
+"""Readers for sphcli's particle output (used by `sphcli info` and postprocess scripts)."""
+
+from __future__ import annotations
+
+import pathlib
+import time as _time
+import xml.etree.ElementTree as ET
+
+import h5py
+import numpy as np
+
+
+def _open(path: pathlib.Path, retries: int = 20, wait: float = 0.1) -> h5py.File:
+    """Open read-only, retrying while a running simulation holds the file for one frame."""
+    for attempt in range(retries):
+        try:
+            return h5py.File(path, "r")
+        except (OSError, BlockingIOError) as exc:
+            if "lock" not in str(exc).lower() or attempt == retries - 1:
+                raise
+            _time.sleep(wait)
+    raise AssertionError("unreachable")
+
+
+def _text(v) -> str:
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, np.ndarray) and v.size == 1:
+        v = v.item()
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+class VTKHDFRun:
+    """Index of a temporal VTKHDF PolyData file. Only the per-step metadata is read here;
+    frame(k) reads one frame's slices. The file is not kept open (VTK and the writer need it)."""
+
+    def __init__(self, path: pathlib.Path):
+        self.path = pathlib.Path(path)
+        with _open(self.path) as f:
+            root = f["VTKHDF"]
+            self.attrs: dict[str, str] = {k: _text(v) for k, v in f.attrs.items()}
+            self.dimension = int(f.attrs.get("dimension", 3))
+            if "Steps" in root:
+                steps = root["Steps"]
+                n = int(steps.attrs["NSteps"])
+                self.times = np.asarray(steps["Values"][:n], dtype=np.float64)
+                self.steps = (np.asarray(steps["Step"][:n], dtype=np.int64) if "Step" in steps
+                              else np.arange(n, dtype=np.int64))
+                self.point_offsets = np.asarray(steps["PointOffsets"][:n], dtype=np.int64)
+            else:  # a static file: one frame
+                n = 1
+                self.times = np.zeros(1)
+                self.steps = np.zeros(1, dtype=np.int64)
+                self.point_offsets = np.zeros(1, dtype=np.int64)
+            self.n_points = np.asarray(root["NumberOfPoints"][:n], dtype=np.int64)
+            self.field_names: list[str] = list(root["PointData"].keys()) if "PointData" in root else []
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.times)
+
+    def frame(self, k: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Points (N, 3) and point fields of frame k (vectors have 3 components)."""
+        if not -self.n_frames <= k < self.n_frames:
+            raise IndexError(f"frame {k} out of range (file has {self.n_frames} frames)")
+        start = int(self.point_offsets[k])
+        stop = start + int(self.n_points[k])
+        with _open(self.path) as f:
+            root = f["VTKHDF"]
+            points = root["Points"][start:stop]
+            fields = {name: root["PointData"][name][start:stop] for name in self.field_names}
+        return points, fields
+
+    def __repr__(self) -> str:
+        return f"VTKHDFRun({str(self.path)!r}, n_frames={self.n_frames}, fields={self.field_names})"
+
+
+def read_vtkhdf(path) -> VTKHDFRun:
+    return VTKHDFRun(pathlib.Path(path))
+
+
+def read_pvd(path) -> list[tuple[float, pathlib.Path]]:
+    """(time, absolute VTU path) of each DataSet listed in a ParaView .pvd file, in file order."""
+    path = pathlib.Path(path)
+    root = ET.parse(path).getroot()
+    return [
+        (float(ds.get("timestep", "0")), (path.parent / ds.get("file")).resolve())
+        for ds in root.iter("DataSet")
+    ]

@@ -1,0 +1,210 @@
+"""Particle output as one temporal VTKHDF PolyData file (ParaView 5.12+, VTK 9.3+).
+
+Layout and pitfalls: /work/shared/notes/measured-facts.md, section VTKHDF. Each frame opens the
+file, appends, and closes it, so finished frames survive a crash and ParaView can reload the file
+while the run goes on (VTK cannot open a file another process holds open for writing).
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import h5py
+import numpy as np
+
+FILENAME = "particles.vtkhdf"
+TOPOLOGIES = ("Vertices", "Lines", "Polygons", "Strips")
+CHUNK_BYTES = 1 << 19  # ~512 KiB chunks: measured as fast as 256 KiB-1 MiB; cheap frame slicing
+SMALL_CHUNK = 1024  # rows of the per-step datasets (one row per frame)
+CACHE_BYTES = 32 << 20  # chunk cache so the partly filled last chunk is not re-read per dataset
+
+
+def pad3(a: np.ndarray) -> np.ndarray:
+    """Pad an (N, 1|2) array with zero columns to (N, 3): VTK expects 3-component vectors."""
+    if a.shape[1] >= 3:
+        return a
+    out = np.zeros((a.shape[0], 3), dtype=a.dtype)
+    out[:, : a.shape[1]] = a
+    return out
+
+
+def prepare_frame(
+    dimension: int, points: np.ndarray, fields: dict[str, np.ndarray]
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Validate one frame; return contiguous little-endian (N, 3) points and padded fields.
+
+    Fields of shape (N,) stay scalars, (N, dimension) become (N, 3); other (N, k) are kept.
+    bool becomes uint8 (HDF5 stores numpy bool as an enum that VTK does not read).
+    """
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] != dimension:
+        raise ValueError(f"points must have shape (N, {dimension}), got {points.shape}")
+    if points.dtype.kind != "f":
+        points = points.astype(np.float64)
+    n = points.shape[0]
+    out = {}
+    for name, a in fields.items():
+        if not isinstance(name, str) or not name or "/" in name or name != name.strip():
+            raise ValueError(f"invalid field name {name!r}")
+        a = np.asarray(a)
+        if a.ndim not in (1, 2) or a.shape[0] != n:
+            raise ValueError(f"field {name!r} must have shape ({n},) or ({n}, k), got {a.shape}")
+        if a.dtype == np.bool_:
+            a = a.astype(np.uint8)
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"field {name!r}: unsupported dtype {a.dtype}")
+        if a.ndim == 2 and a.shape[1] == dimension:
+            a = pad3(a)
+        out[name] = _little(a)
+    return _little(pad3(points)), out
+
+
+def _little(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=a.dtype.newbyteorder("<"))
+
+
+class VTKHDFWriter:
+    """Append particle frames to run_dir/particles.vtkhdf (temporal PolyData, one vertex per
+    particle). The particle count may change between frames; the set of fields and their
+    dtypes and widths are fixed by the first frame."""
+
+    def __init__(
+        self,
+        run_dir: pathlib.Path,
+        dimension: int,
+        attrs: dict[str, str],
+        compression: int = 1,
+    ):
+        if dimension not in (2, 3):
+            raise ValueError(f"dimension must be 2 or 3, got {dimension}")
+        if not 0 <= compression <= 9:
+            raise ValueError(f"gzip compression level must be 0..9, got {compression}")
+        self.dimension = dimension
+        self.compression = compression
+        run_dir = pathlib.Path(run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        self.path = run_dir / FILENAME
+        self._layout: dict[str, tuple[np.dtype, tuple[int, ...]]] | None = None
+        # Totals over finished frames; updated only after a frame is fully written, so a
+        # failed write leaves the next one to overwrite (and trim) its partial data.
+        self._n_steps = 0
+        self._n_points = 0
+        with h5py.File(self.path, "w") as f:
+            for key, value in attrs.items():
+                f.attrs[key] = str(value)
+            f.attrs["dimension"] = np.int64(dimension)
+            root = f.create_group("VTKHDF")
+            root.attrs["Version"] = np.array([2, 2], dtype=np.int64)
+            # Fixed-length ASCII: VTK 9.3/9.4 reject h5py's default variable-length string.
+            root.attrs.create("Type", np.bytes_("PolyData"))
+            self._small(root, "NumberOfPoints", np.int64)
+            for topo in TOPOLOGIES:
+                g = root.create_group(topo)
+                self._small(g, "NumberOfCells", np.int64)
+                self._small(g, "NumberOfConnectivityIds", np.int64)
+                if topo == "Vertices":
+                    self._big(g, "Connectivity", np.dtype(np.int64), ())
+                    self._big(g, "Offsets", np.dtype(np.int64), ())
+                else:
+                    self._small(g, "Connectivity", np.int64)
+                    self._small(g, "Offsets", np.int64)
+            root.create_group("PointData")
+            steps = root.create_group("Steps")
+            steps.attrs["NSteps"] = np.int64(0)
+            self._small(steps, "Values", np.float64)
+            self._small(steps, "Step", np.int64)  # sphcli's own: solver step of each frame
+            self._small(steps, "PartOffsets", np.int64)
+            self._small(steps, "NumberOfParts", np.int64)
+            self._small(steps, "PointOffsets", np.int64)
+            self._small(steps, "CellOffsets", np.int64, (4,))
+            self._small(steps, "ConnectivityIdOffsets", np.int64, (4,))
+
+    @property
+    def n_frames(self) -> int:
+        return self._n_steps
+
+    def _small(self, group, name, dtype, tail=()):
+        group.create_dataset(
+            name, shape=(0, *tail), maxshape=(None, *tail), dtype=dtype,
+            chunks=(SMALL_CHUNK, *tail),
+        )
+
+    def _big(self, group, name, dtype: np.dtype, tail: tuple[int, ...]):
+        row_bytes = dtype.itemsize * int(np.prod(tail, dtype=np.int64))
+        rows = max(1024, 1 << int(np.log2(CHUNK_BYTES / row_bytes)))
+        kw = {}
+        if self.compression > 0:
+            kw = dict(compression="gzip", compression_opts=self.compression, shuffle=True)
+        group.create_dataset(
+            name, shape=(0, *tail), maxshape=(None, *tail), dtype=dtype,
+            chunks=(rows, *tail), **kw,
+        )
+
+    def write(self, time: float, step: int, points: np.ndarray, fields: dict[str, np.ndarray]) -> None:
+        points, fields = prepare_frame(self.dimension, points, fields)
+        layout = {name: (a.dtype, a.shape[1:]) for name, a in fields.items()}
+        if self._layout is not None and layout.keys() != self._layout.keys():
+            raise ValueError(
+                f"fields changed between frames: {sorted(layout)} vs {sorted(self._layout)}"
+            )
+        if self._layout is not None:
+            for name, (dtype, tail) in self._layout.items():
+                if fields[name].shape[1:] != tail:
+                    raise ValueError(f"field {name!r} changed shape to {fields[name].shape}")
+                fields[name] = fields[name].astype(dtype, copy=False)
+        n = points.shape[0]
+        s, p = self._n_steps, self._n_points
+        ids = np.arange(n + 1, dtype=np.int64)
+        with h5py.File(self.path, "a", rdcc_nbytes=CACHE_BYTES) as f:
+            root = f["VTKHDF"]
+            if self._layout is None:
+                self._big(root, "Points", points.dtype, (3,))
+                for name, (dtype, tail) in layout.items():
+                    self._big(root["PointData"], name, dtype, tail)
+                self._layout = layout
+            _put(root["NumberOfPoints"], s, n)
+            _put(root["Points"], p, points)
+            for name, a in fields.items():
+                _put(root["PointData"][name], p, a)
+            verts = root["Vertices"]
+            _put(verts["NumberOfCells"], s, n)
+            _put(verts["NumberOfConnectivityIds"], s, n)
+            _put(verts["Connectivity"], p, ids[:n])
+            _put(verts["Offsets"], p + s, ids)  # N+1 offsets per step
+            for topo in TOPOLOGIES[1:]:
+                g = root[topo]
+                _put(g["NumberOfCells"], s, 0)
+                _put(g["NumberOfConnectivityIds"], s, 0)
+                _put(g["Offsets"], s, 0)  # one 0 offset per step
+            steps = root["Steps"]
+            _put(steps["Values"], s, float(time))
+            _put(steps["Step"], s, int(step))
+            _put(steps["PartOffsets"], s, s)
+            _put(steps["NumberOfParts"], s, 1)
+            _put(steps["PointOffsets"], s, p)
+            _put(steps["CellOffsets"], s, np.array([[p, 0, 0, 0]]))
+            _put(steps["ConnectivityIdOffsets"], s, np.array([[p, 0, 0, 0]]))
+            f.flush()
+            # Last, so a reader never sees a step whose data is not written yet.
+            steps.attrs.modify("NSteps", np.int64(s + 1))
+        self._n_steps += 1
+        self._n_points += n
+
+    def close(self) -> None:
+        """Nothing to do: the file is closed after every frame."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _put(ds: h5py.Dataset, start: int, value) -> None:
+    """Write value at rows start.. and make start+len the dataset's exact length."""
+    value = np.asarray(value, dtype=ds.dtype)
+    if value.ndim == len(ds.shape) - 1:
+        value = value[None]
+    ds.resize(start + value.shape[0], axis=0)
+    if value.shape[0]:
+        ds[start:] = value

@@ -1,0 +1,1 @@
+"""Physical terms of the SPH model, one module per concern (spec sections 2-5)."""

@@ -1,0 +1,79 @@
+"""Equations of state (spec section 4), registered by name.
+
+Each model is a numba function ``p = f(rho, params)`` with params a float64 array
+[rho0, stiffness, gamma, clamp]: stiffness is B = rho0 c0^2 / gamma for Tait and
+k = c0^2 for the linear pseudo-pressure; clamp = 1 zeroes negative pressure (tensile
+instability at free surfaces).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numba as nb
+import numpy as np
+
+_inline = nb.njit(cache=True, inline="always", fastmath=True)
+
+
+@_inline
+def tait(rho, params):
+    """Tait: p = B ((rho / rho0)^gamma - 1)."""
+    p = params[1] * ((rho / params[0]) ** params[2] - 1.0)
+    if params[3] != 0.0 and p < 0.0:
+        p = 0.0
+    return p
+
+
+@_inline
+def tait7(rho, params):
+    """Tait with gamma = 7 by repeated squaring (pow is slow in the hot path)."""
+    x = rho / params[0]
+    x2 = x * x
+    x3 = x2 * x
+    p = params[1] * (x3 * x3 * x - 1.0)
+    if params[3] != 0.0 and p < 0.0:
+        p = 0.0
+    return p
+
+
+@_inline
+def linear(rho, params):
+    """Linear pseudo-pressure (the article's): p = k (rho - rho0)."""
+    p = params[1] * (rho - params[0])
+    if params[3] != 0.0 and p < 0.0:
+        p = 0.0
+    return p
+
+
+@dataclass(frozen=True)
+class EOSModel:
+    name: str
+    doc: str
+    func: Callable
+    # stiffness(rho0, c0, gamma) -> the params[1] this model expects
+    stiffness: Callable[[float, float, float], float]
+
+
+EOS_MODELS = {
+    m.name: m
+    for m in (
+        EOSModel("tait", "p = B ((rho/rho0)^gamma - 1), B = rho0 c0^2 / gamma", tait,
+                 lambda rho0, c0, gamma: rho0 * c0 * c0 / gamma),
+        EOSModel("linear", "p = c0^2 (rho - rho0), the article's pseudo-pressure", linear,
+                 lambda rho0, c0, gamma: c0 * c0),
+    )
+}
+
+
+def eos_function(name: str, gamma: float):
+    """The numba function for a model (Tait with gamma = 7 gets the fast power)."""
+    model = EOS_MODELS[name]
+    if model.func is tait and gamma == 7.0:
+        return tait7
+    return model.func
+
+
+def eos_params(name: str, rho0: float, c0: float, gamma: float, clamp: bool) -> np.ndarray:
+    k = EOS_MODELS[name].stiffness(rho0, c0, gamma)
+    return np.array([rho0, k, gamma, 1.0 if clamp else 0.0], dtype=np.float64)

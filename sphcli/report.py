@@ -1,0 +1,131 @@
+"""What `sphcli check` and `sphcli info` print: numbers derived from a case, and the
+contents of a run directory."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from sphcli.case import Case
+from sphcli.integrate import dt_limits
+from sphcli.model import derive
+from sphcli.state import count_particles
+
+# Bytes of solver state per particle: pos, vel, acc (+2 swap buffers) x dim doubles,
+# rho, p, p/rho^2, ids (+ swap), cell, order.
+def _state_bytes(dim: int) -> int:
+    return 8 * (5 * dim + 3 + 2 + 2)
+
+
+def _frame_bytes(dim: int) -> int:
+    # points (3 doubles), velocity (3), density, pressure, id, connectivity+offset ids.
+    return 8 * (3 + 3 + 1 + 1 + 1 + 2)
+
+
+def check_report(case: Case) -> dict:
+    m = derive(case)
+    n = count_particles(case)
+    g = float(np.linalg.norm(m.gravity))
+    t = case.time
+    # Before the run, |v|max and |a|max are estimated by v_ref and |g|.
+    lim = dt_limits(m.h, m.c0, m.v_ref, g, m.nu_eff, t.cfl, t.force, t.viscous)
+    dt = t.dt if t.dt is not None else min(lim.values())
+    steps = math.ceil(t.end / dt)
+    if t.max_steps:
+        steps = min(steps, t.max_steps)
+    frames = int(math.floor(t.end / case.output.every + 1e-9)) + 1
+    per_frame = n * _frame_bytes(m.dim) * len(case.output.formats)
+    return {
+        "case": case.meta.name, "dimension": m.dim, "particles": n, "dx": m.dx, "H": m.H,
+        "h": m.h, "h_over_dx": case.particles.h_over_dx, "kernel": case.particles.kernel,
+        "search": m.search,
+        "neighbours_per_particle_lattice": m.lattice_neighbours,
+        "mass": m.mass, "rho0": m.rho0, "c0": m.c0, "v_ref": m.v_ref, "mach": m.mach,
+        "eos": case.fluid.eos, "monaghan_alpha": m.alpha,
+        "dt_limits": lim, "dt": dt, "dt_fixed": t.dt is not None,
+        "estimated_steps": steps, "estimated_particle_steps": steps * n,
+        "frames": frames, "memory_bytes": n * _state_bytes(m.dim),
+        "output_bytes_uncompressed": frames * per_frame,
+    }
+
+
+def _si(x: float, unit: str) -> str:
+    for f, p in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if abs(x) >= f:
+            return f"{x / f:.3g} {p}{unit}"
+    return f"{x:.3g} {unit}"
+
+
+def format_check(r: dict) -> str:
+    lim = r["dt_limits"]
+    lines = [
+        f"case {r['case']}: valid",
+        f"  particles            {r['particles']} ({r['dimension']}D)",
+        f"  dx, H, h             {r['dx']:g} m, {r['H']:g} m ({r['h_over_dx']:g} dx), "
+        f"{r['h']:g} m",
+        f"  kernel, search       {r['kernel']}, {r['search']} stencil",
+        f"  neighbours/particle  {r['neighbours_per_particle_lattice']:.0f} "
+        f"(initial lattice, r < H)",
+        f"  mass                 {r['mass']:.6g} kg",
+        f"  c0, Mach             {r['c0']:.4g} m/s, {r['mach']:.3g} "
+        f"(v_ref {r['v_ref']:.4g} m/s)",
+        f"  eos                  {r['eos']}",
+        f"  dt limits            cfl {lim['cfl']:.3e} s, force {lim['force']:.3e} s, "
+        f"viscous {lim['viscous']:.3e} s",
+        f"  dt                   {r['dt']:.3e} s ({'fixed' if r['dt_fixed'] else 'adaptive; '}"
+        f"{'' if r['dt_fixed'] else 'estimated with |v| = v_ref, |a| = |g|'})",
+        f"  steps (estimated)    {r['estimated_steps']} "
+        f"({_si(r['estimated_particle_steps'], 'particle-steps')})",
+        f"  frames               {r['frames']}",
+        f"  memory               {_si(r['memory_bytes'], 'B')}",
+        f"  output               {_si(r['output_bytes_uncompressed'], 'B')} uncompressed",
+    ]
+    return "\n".join(lines)
+
+
+def run_info(run_dir: Path) -> dict:
+    from sphcli.io import read_vtkhdf
+
+    rj = run_dir / "run.json"
+    if not rj.exists():
+        raise FileNotFoundError(f"{run_dir}: not a sphcli run directory (no run.json)")
+    prov = json.loads(rj.read_text())
+    out = {"run_dir": str(run_dir), "provenance": prov}
+    h5 = run_dir / "particles.vtkhdf"
+    if h5.exists():
+        r = read_vtkhdf(h5)
+        out["vtkhdf"] = {"frames": r.n_frames, "times": [float(x) for x in r.times],
+                         "fields": list(r.field_names)}
+        if r.n_frames:
+            pts, _ = r.frame(r.n_frames - 1)
+            out["vtkhdf"]["particles_last_frame"] = int(pts.shape[0])
+    pvd = run_dir / "particles.pvd"
+    if pvd.exists():
+        from sphcli.io import read_pvd
+
+        out["vtu_frames"] = len(read_pvd(pvd))
+    return out
+
+
+def format_info(r: dict) -> str:
+    p = r["provenance"]
+    lines = [f"run {r['run_dir']}",
+             f"  case        {p.get('case')}  ({p.get('case_file', '')})",
+             f"  status      {p.get('status')}",
+             f"  particles   {p.get('particles')} ({p.get('dimension')}D), dx {p.get('dx')}",
+             f"  steps       {p.get('steps')}, simulated to t = {p.get('t_end')}",
+             f"  wall time   {p.get('wall_time_s', 0):.1f} s, "
+             f"{p.get('particle_steps_per_s', 0) / 1e6:.2f} M particle-steps/s, "
+             f"{p.get('threads')} threads",
+             "  versions    " + ", ".join(f"{k} {v}" for k, v in p.get("versions", {}).items())]
+    v = r.get("vtkhdf")
+    if v:
+        t = v["times"]
+        lines.append(f"  frames      {v['frames']} in particles.vtkhdf"
+                     + (f", t = {t[0]:g} .. {t[-1]:g} s" if t else ""))
+        lines.append(f"  fields      {', '.join(v['fields'])}")
+    if "vtu_frames" in r:
+        lines.append(f"  vtu         {r['vtu_frames']} frames indexed by particles.pvd")
+    return "\n".join(lines)

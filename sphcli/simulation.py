@@ -1,0 +1,229 @@
+"""The run loop: a case in, a run directory out.
+
+Owns the schedules (frames every output.every of simulated time, hit exactly), the
+callbacks (writers, diagnostics, progress) and the stop conditions (end time, max steps,
+Ctrl-C/SIGTERM, a non-finite state). Every finished frame is on disk before the next step,
+so an interrupted or crashed run keeps what it wrote; run.json says how it ended.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import shutil
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numba
+import numpy as np
+
+from sphcli import __version__
+from sphcli.case import Case, case_to_toml
+from sphcli.diagnostics import frame_diagnostics
+from sphcli.io import WRITERS, DiagnosticsCSV
+from sphcli.model import Model, derive
+from sphcli.solver import PHASES, BlowUp, Solver
+from sphcli.state import initial_particles
+
+# What sphcli writes into a run directory: only these are removed by --overwrite.
+RUN_FILES = ("case.toml", "run.json", "diagnostics.csv", "particles.vtkhdf", "particles.pvd",
+             "vtu")
+
+
+class OutputExists(Exception):
+    """The run directory holds results and --overwrite was not given."""
+
+
+class Interrupted(Exception):
+    """Ctrl-C or SIGTERM stopped the run; the frames written so far are intact."""
+
+
+def versions() -> dict[str, str]:
+    return {"sphcli": __version__, "numba": numba.__version__, "numpy": np.__version__,
+            "python": platform.python_version()}
+
+
+def prepare_run_dir(run_dir: Path, overwrite: bool) -> None:
+    """Refuse to touch earlier results unless asked; with overwrite remove only our files."""
+    if run_dir.exists():
+        if not run_dir.is_dir():
+            raise OutputExists(f"{run_dir}: exists and is not a directory")
+        ours = [run_dir / f for f in RUN_FILES if (run_dir / f).exists()]
+        if ours and not overwrite:
+            raise OutputExists(f"{run_dir}: holds results of an earlier run "
+                               f"(use --overwrite to replace them, or -o to choose another)")
+        for p in ours:
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+    run_dir.mkdir(parents=True, exist_ok=True)
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
+    os.replace(tmp, path)
+
+
+class Progress:
+    """One line on stderr: simulated time, steps/s, ETA. Redrawn at most 4 times a second."""
+
+    def __init__(self, t_end: float, enabled: bool):
+        self.t_end = t_end
+        self.enabled = enabled
+        self.start = time.perf_counter()
+        self.last = 0.0
+
+    def update(self, t: float, steps: int, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if not force and now - self.last < 0.25:
+            return
+        self.last = now
+        el = now - self.start
+        frac = min(t / self.t_end, 1.0)
+        eta = el * (1.0 - frac) / frac if frac > 0 else math.inf
+        bar = "#" * int(24 * frac)
+        eta_s = "--:--:--" if not math.isfinite(eta) else str(_dt.timedelta(seconds=int(eta)))
+        sys.stderr.write(f"\r t {t:9.4f}/{self.t_end:g} s [{bar:<24}] {100 * frac:5.1f}%  "
+                         f"{steps / el if el > 0 else 0:7.1f} steps/s  ETA {eta_s} ")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+@dataclass
+class RunResult:
+    run_dir: Path
+    status: str
+    steps: int
+    frames: int
+    t: float
+    wall_s: float
+    particles: int
+    particle_steps_per_s: float
+
+
+def _term_to_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False,
+             progress: bool = False, log: Callable[[str], None] = lambda s: None,
+             source: str = "") -> RunResult:
+    """Run a validated case into run_dir. Raises OutputExists before writing anything,
+    Interrupted after a clean stop, BlowUp if the state became non-finite."""
+    model: Model = derive(case)  # may raise ValueError: before any output is touched
+    prepare_run_dir(run_dir, overwrite)
+    (run_dir / "case.toml").write_text(case_to_toml(case))
+    pos, vel = initial_particles(case)
+    n = pos.shape[1]
+    solver = Solver(model, pos, vel, threads=threads, integrator=case.time.integrator,
+                    cfl=case.time.cfl, force=case.time.force, viscous=case.time.viscous,
+                    dt_fixed=case.time.dt)
+    info = {
+        "case": case.meta.name, "case_file": source, "description": case.meta.description,
+        "versions": versions(), "threads": threads, "particles": n,
+        "dimension": model.dim, "dx": model.dx, "H": model.H, "c0": model.c0,
+        "mass": model.mass, "command": sys.argv,
+        "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "status": "running",
+    }
+    _write_json(run_dir / "run.json", info)
+    attrs = {"case": case.meta.name, "sphcli_version": __version__, "threads": str(threads),
+             "numba_version": numba.__version__}
+    writers = [WRITERS[f](run_dir, model.dim, attrs, compression=case.output.compression)
+               for f in case.output.formats]
+    diag_cols = ["time", "step", "dt", "kinetic_energy", "potential_energy", "momentum_x",
+                 "momentum_y"] + (["momentum_z"] if model.dim == 3 else []) + [
+                 "max_speed", "max_density_error", "penetrations", "wall_time"]
+    diag = DiagnosticsCSV(run_dir / "diagnostics.csv", diag_cols)
+    log(f"sphcli {__version__}: {case.meta.name}: {n} particles ({model.dim}D), "
+        f"dx = {model.dx:g} m, H = {model.H:g} m, c0 = {model.c0:.4g} m/s, threads = {threads}")
+
+    t_end = case.time.end
+    every = case.output.every
+    max_steps = case.time.max_steps
+    bar = Progress(t_end, progress)
+    frames = 0
+    last_frame_t = math.nan
+    wall0 = time.perf_counter()
+
+    def write_frame():
+        nonlocal frames, last_frame_t
+        t0 = time.perf_counter()
+        d = frame_diagnostics(solver.pos, solver.vel, solver.rho, model.mass, model.gravity,
+                              model.rho0)
+        points = solver.by_id(solver.pos).T
+        fields = {"velocity": solver.by_id(solver.vel).T, "density": solver.by_id(solver.rho),
+                  "pressure": solver.by_id(solver.p), "id": np.arange(n, dtype=np.int64)}
+        for w in writers:
+            w.write(solver.t, solver.steps, points, fields)
+        diag.write({"time": solver.t, "step": solver.steps, "dt": solver.dt, **d,
+                    "penetrations": solver.penetrations,
+                    "wall_time": time.perf_counter() - wall0})
+        frames += 1
+        last_frame_t = solver.t
+        timers["output"] += time.perf_counter() - t0
+
+    timers = {"output": 0.0}
+    status = "completed"
+    old_term = signal.signal(signal.SIGTERM, _term_to_interrupt)
+    try:
+        solver.compute()
+        write_frame()
+        k_out = 1
+        while solver.t < t_end * (1 - 1e-12):
+            if max_steps and solver.steps >= max_steps:
+                status = "stopped at time.max_steps"
+                break
+            target = min(k_out * every, t_end)
+            solver.step(dt_max=target - solver.t)
+            if target - solver.t <= 1e-9 * max(every, solver.dt):
+                solver.t = target  # snap: output times are hit exactly
+                solver.compute()
+                write_frame()
+                k_out += 1
+            bar.update(solver.t, solver.steps)
+        if solver.t != last_frame_t:  # stopped between output times (max_steps)
+            solver.compute()
+            write_frame()
+    except KeyboardInterrupt:
+        status = "interrupted"
+    except BlowUp as e:
+        status = f"failed: {e}"
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+        bar.update(solver.t, solver.steps, force=True)
+        bar.close()
+        diag.close()
+        for w in writers:
+            w.close()
+        wall = time.perf_counter() - wall0
+        psps = n * solver.steps / wall if wall > 0 else 0.0
+        steps = max(solver.steps, 1)
+        info.update({
+            "status": status, "steps": solver.steps, "frames": frames, "t_end": solver.t,
+            "wall_time_s": wall, "particle_steps_per_s": psps,
+            "ms_per_step": {**{p: 1e3 * solver.timers[p] / steps for p in PHASES},
+                            "output": 1e3 * timers["output"] / steps},
+            "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        })
+        _write_json(run_dir / "run.json", info)
+    result = RunResult(run_dir, status, solver.steps, frames, solver.t, wall, n, psps)
+    log(f"{status}: t = {solver.t:.6g} s in {solver.steps} steps, {frames} frames, "
+        f"{wall:.1f} s wall, {psps / 1e6:.2f} M particle-steps/s -> {run_dir}")
+    if status == "interrupted":
+        raise Interrupted(str(run_dir))
+    if status.startswith("failed"):
+        raise BlowUp(status[len("failed: "):])
+    return result
+

@@ -1,0 +1,237 @@
+"""Particle/diagnostics output: our files must read back identically with VTK's own readers
+(what ParaView uses), with meshio, and with sphcli's readers, after every single frame."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import meshio
+from vtkmodules.util.numpy_support import vtk_to_numpy
+from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as SDDP
+from vtkmodules.vtkIOHDF import vtkHDFReader
+from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
+
+from sphcli.io import (WRITERS, DiagnosticsCSV, VTKHDFWriter, VTUWriter, read_diagnostics,
+                       read_pvd, read_vtkhdf)
+from sphcli.io import vtkhdf as vtkhdf_module
+
+ATTRS = {"case": "dam_break", "sphcli_version": "0.1.0", "threads": "2"}
+
+
+def make_frames(dim, counts=(50, 37, 64), seed=0):
+    rng = np.random.default_rng(seed + dim)
+    frames = []
+    for k, n in enumerate(counts):
+        frames.append(dict(
+            time=0.125 * k + 0.01,
+            step=100 * k + 3,
+            points=rng.random((n, dim)),
+            fields={
+                "velocity": rng.standard_normal((n, dim)).astype(np.float32),
+                "density": 1000 + rng.random(n),
+                "material": rng.integers(0, 3, n).astype(np.int32),
+            },
+        ))
+    return frames
+
+
+def pad3(a):
+    a = np.asarray(a)
+    if a.ndim == 1 or a.shape[1] == 3:
+        return a
+    return np.hstack([a, np.zeros((a.shape[0], 3 - a.shape[1]), a.dtype)])
+
+
+def check_frame(points, fields, expected):
+    n = expected["points"].shape[0]
+    assert points.shape == (n, 3)
+    np.testing.assert_array_equal(points, pad3(expected["points"]))
+    assert set(fields) == set(expected["fields"])
+    for name, want in expected["fields"].items():
+        got = fields[name]
+        assert got.dtype == want.dtype, name
+        np.testing.assert_array_equal(got, pad3(want), err_msg=name)
+
+
+def vtkhdf_read_all(path):
+    """Step through the file with vtkHDFReader: list of (time, points, fields)."""
+    reader = vtkHDFReader()
+    reader.SetFileName(str(path))
+    reader.UpdateInformation()
+    info = reader.GetOutputInformation(0)
+    times = list(info.Get(SDDP.TIME_STEPS())) if info.Has(SDDP.TIME_STEPS()) else [None]
+    out = []
+    for t in times:
+        if t is None:
+            reader.Update()  # one step: VTK treats the file as static
+        else:
+            reader.UpdateTimeStep(t)
+        poly = reader.GetOutput()
+        n = poly.GetNumberOfPoints()
+        assert poly.GetNumberOfVerts() == n
+        assert poly.GetNumberOfCells() == n  # vertices only
+        pd = poly.GetPointData()
+        fields = {pd.GetArrayName(i): vtk_to_numpy(pd.GetArray(i)).copy()
+                  for i in range(pd.GetNumberOfArrays())}
+        points = vtk_to_numpy(poly.GetPoints().GetData()).copy() if n else np.zeros((0, 3))
+        out.append((t, points, fields))
+    return out
+
+
+@pytest.mark.parametrize("compression", [0, 1])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_vtkhdf_read_by_vtk_after_every_frame(tmp_path, dim, compression):
+    frames = make_frames(dim)
+    writer = VTKHDFWriter(tmp_path, dim, ATTRS, compression=compression)
+    path = tmp_path / "particles.vtkhdf"
+    for k, fr in enumerate(frames):
+        writer.write(fr["time"], fr["step"], fr["points"], fr["fields"])
+        # Every finished frame must be readable right away (a crash after it keeps it).
+        got = vtkhdf_read_all(path)
+        if k == 0:
+            assert len(got) == 1
+        else:
+            assert len(got) == k + 1
+            np.testing.assert_allclose([t for t, _, _ in got], [f["time"] for f in frames[: k + 1]])
+        for (_, points, fields), want in zip(got, frames):
+            check_frame(points, fields, want)
+    writer.close()
+    writer.close()  # no-op safe
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_read_vtkhdf_matches_written(tmp_path, dim):
+    frames = make_frames(dim)
+    with VTKHDFWriter(tmp_path, dim, ATTRS) as writer:
+        for fr in frames:
+            writer.write(fr["time"], fr["step"], fr["points"], fr["fields"])
+    run = read_vtkhdf(tmp_path / "particles.vtkhdf")
+    assert run.n_frames == 3
+    np.testing.assert_array_equal(run.times, [f["time"] for f in frames])
+    np.testing.assert_array_equal(run.steps, [f["step"] for f in frames])
+    assert run.steps.dtype.kind == "i"
+    assert sorted(run.field_names) == ["density", "material", "velocity"]
+    for key, value in ATTRS.items():
+        assert run.attrs[key] == value
+    assert run.dimension == dim
+    for k in (2, 0, 1):  # any order: each frame read on its own
+        check_frame(*run.frame(k), frames[k])
+    check_frame(*run.frame(-1), frames[-1])
+    with pytest.raises(IndexError):
+        run.frame(3)
+
+
+def test_vtkhdf_frames_across_chunk_boundaries(tmp_path, monkeypatch):
+    # Force small chunks so frames start and end inside chunks and span several of them.
+    monkeypatch.setattr(vtkhdf_module, "CHUNK_BYTES", 4096)
+    frames = make_frames(3, counts=(3000, 1500, 2600))
+    writer = VTKHDFWriter(tmp_path, 3, ATTRS)
+    for fr in frames:
+        writer.write(fr["time"], fr["step"], fr["points"], fr["fields"])
+    got = vtkhdf_read_all(tmp_path / "particles.vtkhdf")
+    assert len(got) == 3
+    run = read_vtkhdf(tmp_path / "particles.vtkhdf")
+    for k, want in enumerate(frames):
+        check_frame(*got[k][1:], want)
+        check_frame(*run.frame(k), want)
+
+
+def test_vtkhdf_rejects_changed_fields_and_keeps_file_valid(tmp_path):
+    frames = make_frames(2)
+    writer = VTKHDFWriter(tmp_path, 2, ATTRS)
+    writer.write(frames[0]["time"], frames[0]["step"], frames[0]["points"], frames[0]["fields"])
+    bad = dict(frames[1]["fields"], extra=np.zeros(len(frames[1]["points"])))
+    with pytest.raises(ValueError):
+        writer.write(frames[1]["time"], frames[1]["step"], frames[1]["points"], bad)
+    with pytest.raises(ValueError):
+        writer.write(0.0, 0, np.zeros((4, 3)), {})  # 3D points in a 2D run
+    with pytest.raises(ValueError):
+        writer.write(0.0, 0, np.zeros((4, 2)), dict(frames[0]["fields"]))  # wrong field length
+    writer.write(frames[1]["time"], frames[1]["step"], frames[1]["points"], frames[1]["fields"])
+    got = vtkhdf_read_all(tmp_path / "particles.vtkhdf")
+    assert len(got) == 2
+    for (_, points, fields), want in zip(got, frames):
+        check_frame(points, fields, want)
+
+
+def vtu_read_vtk(path):
+    reader = vtkXMLUnstructuredGridReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    grid = reader.GetOutput()
+    n = grid.GetNumberOfPoints()
+    assert grid.GetNumberOfCells() == n
+    assert all(grid.GetCellType(i) == 1 for i in range(n))  # VTK_VERTEX
+    pd = grid.GetPointData()
+    fields = {pd.GetArrayName(i): vtk_to_numpy(pd.GetArray(i)).copy()
+              for i in range(pd.GetNumberOfArrays())}
+    fd = grid.GetFieldData()
+    field_data = {fd.GetArrayName(i): vtk_to_numpy(fd.GetArray(i)).copy()
+                  for i in range(fd.GetNumberOfArrays())}
+    return vtk_to_numpy(grid.GetPoints().GetData()).copy(), fields, field_data
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_vtu_and_pvd(tmp_path, dim):
+    frames = make_frames(dim)
+    writer = VTUWriter(tmp_path, dim, ATTRS)
+    assert read_pvd(tmp_path / "particles.pvd") == []
+    for k, fr in enumerate(frames):
+        writer.write(fr["time"], fr["step"], fr["points"], fr["fields"])
+        listed = read_pvd(tmp_path / "particles.pvd")
+        assert [t for t, _ in listed] == [f["time"] for f in frames[: k + 1]]
+        assert [p.name for _, p in listed] == [f"particles_{i:06d}.vtu" for i in range(k + 1)]
+        assert all(p.parent == (tmp_path / "vtu").resolve() for _, p in listed)
+    writer.close()
+    assert not list(tmp_path.rglob("*.tmp"))
+    for (t, path), want in zip(read_pvd(tmp_path / "particles.pvd"), frames):
+        points, fields, field_data = vtu_read_vtk(path)
+        check_frame(points, fields, want)
+        assert field_data["TimeValue"][0] == t
+        assert field_data["Step"][0] == want["step"]
+
+        mesh = meshio.read(path)
+        n = want["points"].shape[0]
+        np.testing.assert_array_equal(mesh.cells_dict["vertex"].ravel(), np.arange(n))
+        check_frame(mesh.points, mesh.point_data, want)
+
+
+def test_writers_registry(tmp_path):
+    assert WRITERS == {"vtkhdf": VTKHDFWriter, "vtu": VTUWriter}
+    fr = make_frames(3, counts=(10,))[0]
+    for name, cls in WRITERS.items():
+        writer = cls(tmp_path / name, 3, ATTRS)
+        writer.write(fr["time"], fr["step"], fr["points"], fr["fields"])
+        writer.close()
+    assert (tmp_path / "vtkhdf" / "particles.vtkhdf").is_file()
+    assert (tmp_path / "vtu" / "particles.pvd").is_file()
+
+
+def test_diagnostics_csv_round_trip(tmp_path):
+    path = tmp_path / "diag" / "diagnostics.csv"
+    columns = ["step", "time", "dt", "kinetic_energy", "n_particles"]
+    rows = [
+        {"step": 0, "time": 0.0, "dt": 1e-4, "kinetic_energy": 0.0, "n_particles": 1000},
+        {"step": 100, "time": 0.1 / 3, "dt": np.float64(2.5e-4), "kinetic_energy": 1.2345678901234567e-3,
+         "n_particles": np.int64(999)},
+        {"step": 200, "time": 0.2, "dt": 3e-4, "kinetic_energy": 7.0, "n_particles": 998},
+    ]
+    diag = DiagnosticsCSV(path, columns)
+    diag.write(rows[0])
+    diag.write(rows[1])
+    # Rows must be on disk before close (a running or crashed simulation).
+    partial = read_diagnostics(path)
+    assert list(partial["step"]) == [0, 100]
+    diag.write(rows[2])
+    with pytest.raises(KeyError):
+        diag.write({"step": 1, "bogus": 2})
+    diag.close()
+    diag.close()
+    got = read_diagnostics(path)
+    assert list(got) == columns
+    for c in columns:
+        np.testing.assert_array_equal(got[c], [r[c] for r in rows])  # floats round-trip exactly
+    assert got["step"].dtype == np.int64
+    assert got["n_particles"].dtype == np.int64
+    assert got["time"].dtype == np.float64
