@@ -7,6 +7,7 @@ typed errors to exit codes (documented in README):
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -31,6 +32,37 @@ def _load(case_file: str, overrides: tuple[str, ...]):
         return load_case(case_file, overrides)
     except CaseError as e:
         _fail(str(e))
+
+
+def _json_safe(obj):
+    """inf / nan (an absent dt limit, say) as null: strict JSON has no Infinity."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+def _dumps(obj, **kw) -> str:
+    return json.dumps(_json_safe(obj), allow_nan=False, default=str, **kw)
+
+
+DEFAULT_BENCH_CASE = Path("cases") / "dam_break_3d.toml"
+
+
+def _default_bench_case() -> str:
+    """cases/dam_break_3d.toml: in the working directory (a repo checkout), else next to the
+    package source (an editable install)."""
+    here = Path.cwd() / DEFAULT_BENCH_CASE
+    source = Path(__file__).resolve().parent.parent / DEFAULT_BENCH_CASE
+    if here.is_file():
+        return str(DEFAULT_BENCH_CASE)
+    if source.is_file():
+        return str(source)
+    _fail(f"no CASE given and the default case {DEFAULT_BENCH_CASE} was found neither in "
+          f"{Path.cwd()} nor in {source.parent.parent}; give a case file: sphcli bench CASE.toml")
 
 
 def _default_threads() -> int:
@@ -61,6 +93,8 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet):
     from sphcli.simulation import Interrupted, OutputExists, run_case
     from sphcli.solver import BlowUp
 
+    if end_time is not None and not (math.isfinite(end_time) and end_time > 0):
+        _fail(f"--end-time: must be > 0, got {end_time:g} (allowed: > 0)")
     overrides = tuple(overrides) + ((f"time.end={end_time!r}",) if end_time is not None else ())
     case = _load(case_file, overrides)
     threads = threads or _default_threads()
@@ -74,9 +108,11 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet):
         _fail(str(e))
     except ValueError as e:
         _fail(f"{case_file}: {e}")
-    except Interrupted as e:
-        click.echo(f"sphcli: interrupted; the frames written so far are in {e}", err=True)
+    except (Interrupted, KeyboardInterrupt):
+        click.echo(f"sphcli: interrupted; the frames written so far are in {run_dir}", err=True)
         sys.exit(EXIT_INTERRUPTED)
+    except OSError as e:
+        _fail(f"{run_dir}: {e.strerror or e}", EXIT_FAILED)
     except BlowUp as e:
         _fail(f"simulation failed: {e}", EXIT_FAILED)
 
@@ -95,7 +131,7 @@ def check(case_file, overrides, as_json):
         rep = check_report(case)
     except ValueError as e:
         _fail(f"{case_file}: {e}")
-    click.echo(json.dumps(rep, indent=2) if as_json else format_check(rep))
+    click.echo(_dumps(rep, indent=2) if as_json else format_check(rep))
 
 
 @cli.command()
@@ -109,7 +145,9 @@ def info(run_dir, as_json):
         rep = run_info(Path(run_dir))
     except FileNotFoundError as e:
         _fail(str(e))
-    click.echo(json.dumps(rep, indent=2, default=str) if as_json else format_info(rep))
+    except (OSError, ValueError, KeyError) as e:
+        _fail(f"{run_dir}: unreadable run directory: {e}")
+    click.echo(_dumps(rep, indent=2) if as_json else format_info(rep))
 
 
 @cli.command()
@@ -125,8 +163,7 @@ def bench(case_file, threads, steps, overrides, as_json):
     """Time the SPH step per phase (default case: cases/dam_break_3d.toml)."""
     from sphcli.bench import format_bench, run_bench
 
-    case_file = case_file or str(Path(__file__).resolve().parent.parent / "cases" /
-                                 "dam_break_3d.toml")
+    case_file = case_file or _default_bench_case()
     try:
         counts = [int(t) for t in threads.split(",") if t.strip()]
     except ValueError:
@@ -134,12 +171,32 @@ def bench(case_file, threads, steps, overrides, as_json):
     if not counts or min(counts) < 1:
         _fail(f"--threads: {threads!r}: thread counts must be >= 1")
     case = _load(case_file, tuple(overrides))
-    res = run_bench(case, counts, steps)
-    click.echo(json.dumps(res) if as_json else format_bench(res))
+    try:
+        res = run_bench(case, counts, steps)
+    except ValueError as e:
+        _fail(str(e))
+    except KeyboardInterrupt:
+        sys.exit(EXIT_INTERRUPTED)
+    click.echo(_dumps(res) if as_json else format_bench(res))
 
 
 def main():
-    cli(prog_name="sphcli")
+    """Entry point. Usage errors are one line on stderr (exit 2), like bad case input;
+    Ctrl-C outside a run exits 130 without a traceback."""
+    try:
+        rc = cli.main(prog_name="sphcli", standalone_mode=False)
+    except click.UsageError as e:
+        hint = f" (see '{e.ctx.command_path} --help')" if e.ctx is not None else ""
+        msg = " ".join(e.format_message().split())
+        click.echo(f"sphcli: error: {msg}{hint}", err=True)
+        sys.exit(EXIT_INPUT)
+    except click.ClickException as e:
+        click.echo(f"sphcli: error: {' '.join(e.format_message().split())}", err=True)
+        sys.exit(e.exit_code)
+    except (click.Abort, KeyboardInterrupt):
+        click.echo("sphcli: interrupted", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    sys.exit(rc if isinstance(rc, int) else 0)
 
 
 if __name__ == "__main__":

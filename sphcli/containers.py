@@ -23,42 +23,45 @@ def box_planes(lower, upper) -> np.ndarray:
     return planes
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _worst_plane(pos, i, planes, dim):
+    """The face particle i is farthest behind (signed distance < 0), or -1 if inside."""
+    worst = -1
+    smin = 0.0
+    for p in range(planes.shape[0]):
+        s = -planes[p, dim]
+        for k in range(dim):
+            s += planes[p, k] * pos[k, i]
+        if s < smin:
+            smin = s
+            worst = p
+    return worst, smin
+
+
+@nb.njit(cache=True, parallel=True, error_model="numpy")
 def collide(pos, vel, planes, elasticity):
     """Move particles found behind a face back onto it and reflect their approaching
-    normal velocity, v <- v - (1 + e) v_n n. Up to 3 sweeps: a particle may lie behind
-    several faces (in a corner) and fixing one may not fix the others for a general
-    polytope. The container is at rest here (moving bodies come with issue 4).
-    Returns the number of particles still outside after the sweeps (penetrations)."""
+    normal velocity, v <- v - (1 + e) v_n n, which turns v_n into -e v_n. Up to 3 rounds,
+    deepest face first: a particle may lie behind several faces (in a corner), and for a
+    general polytope fixing one may not fix the others. The container is at rest here.
+    Returns how many particles are still outside after the rounds (penetrations)."""
     dim = pos.shape[0]
     n = pos.shape[1]
-    nplanes = planes.shape[0]
     outside = 0
     for i in nb.prange(n):
-        bad = 0
-        for sweep in range(3):
-            moved = False
-            for p in range(nplanes):
-                s = -planes[p, dim]
-                for k in range(dim):
-                    s += planes[p, k] * pos[k, i]
-                if s < 0.0:
-                    moved = True
-                    vn = 0.0
-                    for k in range(dim):
-                        pos[k, i] -= s * planes[p, k]
-                        vn += vel[k, i] * planes[p, k]
-                    if vn < 0.0:
-                        for k in range(dim):
-                            vel[k, i] -= (1.0 + elasticity) * vn * planes[p, k]
-            if not moved:
-                break
-        for p in range(nplanes):
-            s = -planes[p, dim]
+        p, s = _worst_plane(pos, i, planes, dim)
+        rounds = 0
+        while p >= 0 and rounds < 3:
+            vn = 0.0
             for k in range(dim):
-                s += planes[p, k] * pos[k, i]
-            # Round-off tolerance: a particle placed on a face may read as 1 ulp behind.
-            if s < -1e-12 * (1.0 + abs(planes[p, dim])):
-                bad = 1
-        outside += bad
+                pos[k, i] -= s * planes[p, k]
+                vn += vel[k, i] * planes[p, k]
+            if vn < 0.0:
+                for k in range(dim):
+                    vel[k, i] -= (1.0 + elasticity) * vn * planes[p, k]
+            rounds += 1
+            p, s = _worst_plane(pos, i, planes, dim)
+        # A particle moved onto a face may read as 1 ulp behind it: not a penetration.
+        if p >= 0 and s < -1e-12 * (1.0 + abs(planes[p, dim])):
+            outside += 1
     return outside

@@ -20,6 +20,7 @@ indices make LLVM emit gathers for the wraparound check (3-5x slower in 3D).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numba as nb
 import numpy as np
@@ -28,19 +29,6 @@ _jit = nb.njit(cache=True)
 _inline = nb.njit(cache=True, inline="always")
 
 
-@dataclass(frozen=True)
-class SearchMode:
-    name: str
-    doc: str
-
-
-SEARCH_MODES = {
-    m.name: m
-    for m in (
-        SearchMode("half", "the article's half stencil, each pair once, even/odd slab phases"),
-        SearchMode("full", "full-stencil gather, each particle writes only itself"),
-    )
-}
 
 
 @dataclass(frozen=True)
@@ -68,13 +56,13 @@ def make_grid(lower, upper, H: float) -> GridSpec:
     return GridSpec(lower=lower, cell=cell, dims=dims)
 
 
-@_jit
+@nb.njit(cache=True, parallel=True)
 def cell_of(pos, lower, inv_cell, dims, cells):
     """Cell index of each particle; particles outside the box go to the border cells
     (clamping never separates two particles closer than H by more than one cell)."""
     dim = pos.shape[0]
     n = pos.shape[1]
-    for i in range(n):
+    for i in nb.prange(n):
         c = 0
         stride = 1
         for k in range(dim):
@@ -180,6 +168,17 @@ def full_spans(cell_start, ix, iy, iz, dims, spans):
     return k
 
 
+def cell_groups(cell_start: np.ndarray, dims: np.ndarray, nthreads: int) -> np.ndarray:
+    """Split the cells into nthreads contiguous ranges holding equal numbers of particles
+    (for the gather, where any split is race-free): boundaries (nthreads + 1,)."""
+    n = cell_start[-1]
+    targets = n * np.arange(nthreads + 1) / nthreads
+    g = np.searchsorted(cell_start, targets, side="left").astype(np.int64)
+    g[0] = 0
+    g[-1] = cell_start.size - 1
+    return np.maximum.accumulate(np.minimum(g, cell_start.size - 1))
+
+
 def phase_groups(cell_start: np.ndarray, dims: np.ndarray, nthreads: int) -> np.ndarray:
     """Balance the half-stencil phases across threads by particle count.
 
@@ -275,6 +274,24 @@ def pairs_full(pos, cell_start, dims, H):
                     if r2 < H2:
                         out.append((i, j))
     return out
+
+
+@dataclass(frozen=True)
+class SearchMode:
+    name: str
+    doc: str
+    groups: Callable  # (cell_start, dims, nthreads) -> the work split the passes take
+
+
+SEARCH_MODES = {
+    m.name: m
+    for m in (
+        SearchMode("half", "the article's half stencil, each pair once, even/odd slab phases",
+                   phase_groups),
+        SearchMode("full", "full-stencil gather, each particle writes only itself",
+                   cell_groups),
+    )
+}
 
 
 class NeighbourGrid:

@@ -24,6 +24,20 @@ def _frame_bytes(dim: int) -> int:
     return 8 * (3 + 3 + 1 + 1 + 1 + 2)
 
 
+def lattice_neighbour_counts(dim: int, kappa: float) -> tuple[int, int]:
+    """Neighbours of a site of the initial lattice (spacing dx, itself excluded) within the
+    support radius H = kappa dx: (count with r < H, count with r <= H). The two differ by
+    the sites at exactly H, e.g. 8 and 12 in 2D, 26 and 32 in 3D for H = 2 dx; a kernel
+    that vanishes at q = 1 gives those zero weight."""
+    n = int(math.floor(kappa + 1e-9))
+    axis = np.arange(-n, n + 1)
+    sites = np.stack(np.meshgrid(*([axis] * dim), indexing="ij"), axis=-1).reshape(-1, dim)
+    r2 = (sites.astype(np.float64) ** 2).sum(axis=1)
+    k2 = kappa * kappa
+    tol = 1e-9 * max(k2, 1.0)  # kappa^2 an integer up to rounding: sites at r = H
+    return int(np.count_nonzero(r2 < k2 - tol)) - 1, int(np.count_nonzero(r2 <= k2 + tol)) - 1
+
+
 def check_report(case: Case) -> dict:
     m = derive(case)
     n = count_particles(case)
@@ -37,11 +51,13 @@ def check_report(case: Case) -> dict:
         steps = min(steps, t.max_steps)
     frames = int(math.floor(t.end / case.output.every + 1e-9)) + 1
     per_frame = n * _frame_bytes(m.dim) * len(case.output.formats)
+    nb_lt, nb_le = lattice_neighbour_counts(m.dim, case.particles.h_over_dx)
     return {
         "case": case.meta.name, "dimension": m.dim, "particles": n, "dx": m.dx, "H": m.H,
         "h": m.h, "h_over_dx": case.particles.h_over_dx, "kernel": case.particles.kernel,
         "search": m.search,
         "neighbours_per_particle_lattice": m.lattice_neighbours,
+        "neighbours_r_lt_H": nb_lt, "neighbours_r_le_H": nb_le,
         "mass": m.mass, "rho0": m.rho0, "c0": m.c0, "v_ref": m.v_ref, "mach": m.mach,
         "eos": case.fluid.eos, "monaghan_alpha": m.alpha,
         "dt_limits": lim, "dt": dt, "dt_fixed": t.dt is not None,
@@ -66,8 +82,8 @@ def format_check(r: dict) -> str:
         f"  dx, H, h             {r['dx']:g} m, {r['H']:g} m ({r['h_over_dx']:g} dx), "
         f"{r['h']:g} m",
         f"  kernel, search       {r['kernel']}, {r['search']} stencil",
-        f"  neighbours/particle  {r['neighbours_per_particle_lattice']:.0f} "
-        f"(initial lattice, r < H)",
+        f"  neighbours/particle  {r['neighbours_r_lt_H']} with r < H, "
+        f"{r['neighbours_r_le_H']} with r <= H (initial lattice, itself excluded)",
         f"  mass                 {r['mass']:.6g} kg",
         f"  c0, Mach             {r['c0']:.4g} m/s, {r['mach']:.3g} "
         f"(v_ref {r['v_ref']:.4g} m/s)",

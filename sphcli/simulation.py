@@ -15,6 +15,7 @@ import platform
 import shutil
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,7 +76,13 @@ class Progress:
     def __init__(self, t_end: float, enabled: bool):
         self.t_end = t_end
         self.enabled = enabled
+        self.restart(0.0, 0)
+
+    def restart(self, t: float, steps: int) -> None:
+        """Measure rates and the ETA from here (after setup and compilation)."""
         self.start = time.perf_counter()
+        self.t0 = t
+        self.steps0 = steps
         self.last = 0.0
 
     def update(self, t: float, steps: int, force: bool = False) -> None:
@@ -87,7 +94,9 @@ class Progress:
         self.last = now
         el = now - self.start
         frac = min(t / self.t_end, 1.0)
-        eta = el * (1.0 - frac) / frac if frac > 0 else math.inf
+        done = (t - self.t0) / (self.t_end - self.t0) if self.t_end > self.t0 else 1.0
+        eta = el * (1.0 - done) / done if done > 0 else math.inf
+        steps -= self.steps0
         bar = "#" * int(24 * frac)
         eta_s = "--:--:--" if not math.isfinite(eta) else str(_dt.timedelta(seconds=int(eta)))
         sys.stderr.write(f"\r t {t:9.4f}/{self.t_end:g} s [{bar:<24}] {100 * frac:5.1f}%  "
@@ -112,28 +121,64 @@ class RunResult:
     particle_steps_per_s: float
 
 
-def _term_to_interrupt(signum, frame):
-    raise KeyboardInterrupt
+class _StopRequest:
+    """SIGINT/SIGTERM handlers for the duration of a run.
+
+    A signal raises KeyboardInterrupt (Python runs handlers between bytecodes, so a numba
+    kernel always finishes first), except while a frame is being written: then it is held
+    until the frame is complete, unless a second signal comes. After the run ends (armed
+    False) signals are ignored so that run.json is always written. Installed only in the
+    main thread (Python allows signal handlers nowhere else).
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self.count = 0
+        self.armed = True  # False once the run is winding down
+        self.deferred = False  # True while a frame is being written
+        self._old: dict[int, object] = {}
+
+    def _handle(self, signum, frame):
+        self.count += 1
+        if self.signum is None:
+            self.signum = signum
+        if self.armed and (not self.deferred or self.count > 1):
+            raise KeyboardInterrupt
+
+    def __bool__(self) -> bool:
+        return self.signum is not None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._old.clear()
 
 
 def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False,
              progress: bool = False, log: Callable[[str], None] = lambda s: None,
              source: str = "") -> RunResult:
     """Run a validated case into run_dir. Raises OutputExists before writing anything,
-    Interrupted after a clean stop, BlowUp if the state became non-finite."""
+    Interrupted after a clean stop (SIGINT/SIGTERM; run.json says "interrupted"), BlowUp if
+    the state became non-finite (run.json says "failed: ...")."""
     model: Model = derive(case)  # may raise ValueError: before any output is touched
     prepare_run_dir(run_dir, overwrite)
     (run_dir / "case.toml").write_text(case_to_toml(case))
     pos, vel = initial_particles(case)
     n = pos.shape[1]
-    solver = Solver(model, pos, vel, threads=threads, integrator=case.time.integrator,
-                    cfl=case.time.cfl, force=case.time.force, viscous=case.time.viscous,
-                    dt_fixed=case.time.dt)
     info = {
         "case": case.meta.name, "case_file": source, "description": case.meta.description,
         "versions": versions(), "threads": threads, "particles": n,
         "dimension": model.dim, "dx": model.dx, "H": model.H, "c0": model.c0,
-        "mass": model.mass, "command": sys.argv,
+        "mass": model.mass, "output_every": case.output.every,
+        "output_formats": list(case.output.formats), "command": sys.argv,
         "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "status": "running",
     }
@@ -155,9 +200,21 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     bar = Progress(t_end, progress)
     frames = 0
     last_frame_t = math.nan
+    timers = {"output": 0.0}
     wall0 = time.perf_counter()
+    setup_s = math.nan  # wall time to the first frame: compilation / cache loading
+    solver = None
 
     def write_frame():
+        stop.deferred = True
+        try:
+            _write_frame()
+        finally:
+            stop.deferred = False
+        if stop:  # a signal came while writing: stop now that the frame is complete
+            raise KeyboardInterrupt
+
+    def _write_frame():
         nonlocal frames, last_frame_t
         t0 = time.perf_counter()
         d = frame_diagnostics(solver.pos, solver.vel, solver.rho, model.mass, model.gravity,
@@ -174,56 +231,77 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
         last_frame_t = solver.t
         timers["output"] += time.perf_counter() - t0
 
-    timers = {"output": 0.0}
     status = "completed"
-    old_term = signal.signal(signal.SIGTERM, _term_to_interrupt)
-    try:
-        solver.compute()
-        write_frame()
-        k_out = 1
-        while solver.t < t_end * (1 - 1e-12):
-            if max_steps and solver.steps >= max_steps:
-                status = "stopped at time.max_steps"
-                break
-            target = min(k_out * every, t_end)
-            solver.step(dt_max=target - solver.t)
-            if target - solver.t <= 1e-9 * max(every, solver.dt):
-                solver.t = target  # snap: output times are hit exactly
-                solver.compute()
-                write_frame()
-                k_out += 1
-            bar.update(solver.t, solver.steps)
-        if solver.t != last_frame_t:  # stopped between output times (max_steps)
+    with _StopRequest() as stop:
+        try:
+            solver = Solver(model, pos, vel, threads=threads, integrator=case.time.integrator,
+                            cfl=case.time.cfl, force=case.time.force,
+                            viscous=case.time.viscous, dt_fixed=case.time.dt)
             solver.compute()
             write_frame()
-    except KeyboardInterrupt:
-        status = "interrupted"
-    except BlowUp as e:
-        status = f"failed: {e}"
-    finally:
-        signal.signal(signal.SIGTERM, old_term)
-        bar.update(solver.t, solver.steps, force=True)
-        bar.close()
-        diag.close()
-        for w in writers:
-            w.close()
-        wall = time.perf_counter() - wall0
-        psps = n * solver.steps / wall if wall > 0 else 0.0
-        steps = max(solver.steps, 1)
-        info.update({
-            "status": status, "steps": solver.steps, "frames": frames, "t_end": solver.t,
-            "wall_time_s": wall, "particle_steps_per_s": psps,
-            "ms_per_step": {**{p: 1e3 * solver.timers[p] / steps for p in PHASES},
-                            "output": 1e3 * timers["output"] / steps},
-            "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        })
-        _write_json(run_dir / "run.json", info)
-    result = RunResult(run_dir, status, solver.steps, frames, solver.t, wall, n, psps)
-    log(f"{status}: t = {solver.t:.6g} s in {solver.steps} steps, {frames} frames, "
+            # Everything up to the first frame (compiling or loading the kernels) is setup.
+            setup_s = time.perf_counter() - wall0
+            timers["output"] = 0.0
+            solver.timers = dict.fromkeys(PHASES, 0.0)
+            bar.restart(solver.t, solver.steps)
+            k_out = 1
+            while solver.t < t_end * (1 - 1e-12):
+                if stop:
+                    raise KeyboardInterrupt
+                if max_steps and solver.steps >= max_steps:
+                    status = "stopped at time.max_steps"
+                    break
+                target = min(k_out * every, t_end)
+                solver.step(dt_max=target - solver.t)
+                if target - solver.t <= 1e-9 * max(every, solver.dt):
+                    solver.t = target  # snap: output times are hit exactly
+                    solver.compute()
+                    write_frame()
+                    k_out += 1
+                bar.update(solver.t, solver.steps)
+            if solver.t != last_frame_t:  # stopped between output times (max_steps)
+                solver.compute()
+                write_frame()
+        except KeyboardInterrupt:
+            status = "interrupted"
+        except BlowUp as e:
+            status = f"failed: {e}"
+        except BaseException as e:  # a bug or an I/O error: record it, then let it through
+            status = f"failed: {type(e).__name__}: {e}"
+            raise
+        finally:
+            stop.armed = False
+            t_now = solver.t if solver is not None else 0.0
+            n_steps = solver.steps if solver is not None else 0
+            bar.update(t_now, n_steps, force=True)
+            bar.close()
+            diag.close()
+            for w in writers:
+                w.close()
+            wall = time.perf_counter() - wall0
+            stepping = wall - setup_s if math.isfinite(setup_s) else wall
+            psps = n * n_steps / stepping if stepping > 0 else 0.0
+            per = 1e3 / max(n_steps, 1)
+            phase_ms = {p: per * (solver.timers[p] if solver is not None else 0.0)
+                        for p in PHASES}
+            info.update({
+                "status": status, "steps": n_steps, "frames": frames, "t_end": t_now,
+                "wall_time_s": wall, "setup_time_s": setup_s if math.isfinite(setup_s) else None,
+                "particle_steps_per_s": psps,
+                # Per step over the stepping (setup excluded); total = stepping wall time.
+                "ms_per_step": {**phase_ms, "output": per * timers["output"],
+                                "total": per * stepping},
+                "output_fraction": timers["output"] / stepping if stepping > 0 else 0.0,
+                "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            })
+            if stop.signum is not None:
+                info["signal"] = signal.Signals(stop.signum).name
+            _write_json(run_dir / "run.json", info)
+    result = RunResult(run_dir, status, n_steps, frames, t_now, wall, n, psps)
+    log(f"{status}: t = {t_now:.6g} s in {n_steps} steps, {frames} frames, "
         f"{wall:.1f} s wall, {psps / 1e6:.2f} M particle-steps/s -> {run_dir}")
     if status == "interrupted":
         raise Interrupted(str(run_dir))
     if status.startswith("failed"):
         raise BlowUp(status[len("failed: "):])
     return result
-

@@ -10,7 +10,7 @@ import numpy as np
 
 from sphcli import compile as compiler
 from sphcli.containers import collide
-from sphcli.grid import NeighbourGrid, permute, permute_columns, phase_groups
+from sphcli.grid import SEARCH_MODES, NeighbourGrid, permute, permute_columns
 from sphcli.integrate import INTEGRATORS, dt_limits, max_speeds
 from sphcli.model import Model
 from sphcli.physics import fused
@@ -33,6 +33,7 @@ class Solver:
         self.threads = threads
         numba.set_num_threads(threads)
         self.mod = compiler.load(model.combination)
+        self._split = SEARCH_MODES[model.search].groups
         self._density = getattr(self.mod, f"density_{model.search}")
         self._forces = getattr(self.mod, f"forces_{model.search}")
         self._advance = INTEGRATORS[integrator].step
@@ -79,7 +80,7 @@ class Solver:
         self.pos, self._pos2 = self._pos2, self.pos
         self.vel, self._vel2 = self._vel2, self.vel
         self.ids, self._ids2 = self._ids2, self.ids
-        self._groups = phase_groups(self.grid.cell_start, self.model.grid.dims, self.threads)
+        self._groups = self._split(self.grid.cell_start, self.model.grid.dims, self.threads)
 
     def _density_eos(self):
         m = self.model

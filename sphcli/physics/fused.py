@@ -26,9 +26,12 @@ DIM = 2
 MONAGHAN = True
 # --- end bindings ---
 
-_inline = nb.njit(cache=True, inline="always", fastmath=True)
-_par = nb.njit(cache=True, parallel=True, fastmath=True)
-_ser = nb.njit(cache=True, fastmath=True)
+# error_model="numpy": numba's default Python error model guards every division with a
+# ZeroDivisionError branch, which stops LLVM from vectorising the pair loops (measured
+# 1.6-1.8x on the force span). Pair loops are written branch-free (selects) for the same
+# reason.
+_inline = nb.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+_par = nb.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
 
 # Indices into the params array handed to the force pass.
 P_MASS, P_INV_H, P_H2, P_GNORM, P_ALPHA_C0_H, P_ETA2 = range(6)
@@ -41,35 +44,36 @@ def _xyz(a, i):
 
 
 @_inline
-def _r2(pos, xi, yi, zi, j):
-    dx = xi - pos[0, j]
-    dy = yi - pos[1, j]
-    r2 = dx * dx + dy * dy
-    if DIM == 3:
-        dz = zi - pos[2, j]
-        r2 += dz * dz
-    return r2
+def _density_span(pos, xi, yi, zi, a, b, invH, rho, scatter):
+    """Sum of W shapes over the span [a, b); with scatter, also adds them to each j.
+    Span loops run over unsigned indices: with signed ones numba's negative-index
+    wraparound makes LLVM emit gathers (measured 2x slower in 3D)."""
+    s = 0.0
+    for j in range(np.uint64(a), np.uint64(b)):
+        dx = xi - pos[0, j]
+        dy = yi - pos[1, j]
+        r2 = dx * dx + dy * dy
+        if DIM == 3:
+            dz = zi - pos[2, j]
+            r2 += dz * dz
+        w = W_F(np.sqrt(r2) * invH)  # zero beyond the support: no branch needed
+        s += w
+        if scatter:
+            rho[j] += w
+    return s
 
 
 @_inline
-def _density_span(pos, xi, yi, zi, a, b, invH, H2, rho, scatter):
-    """Sum of W shapes over the span [a, b); with scatter, also adds them to each j."""
-    s = 0.0
-    for j in range(a, b):
-        r2 = _r2(pos, xi, yi, zi, j)
-        if r2 < H2:
-            w = W_F(np.sqrt(r2) * invH)
-            s += w
-            if scatter:
-                rho[j] += w
-    return s
+def _cell_xyz(c, nx, ny):
+    t = c // nx
+    return c % nx, t % ny, t // ny
 
 
 @_par
 def density_half(pos, cell_start, dims, groups, H, w_norm, mass, rho):
-    """Summation density, each pair once; even slabs then odd slabs in parallel."""
+    """Summation density, each pair once; even slabs then odd slabs in parallel, thread g
+    taking the slabs groups[phase, g] .. groups[phase, g + 1] of that parity."""
     invH = 1.0 / H
-    H2 = H * H
     nx = dims[0]
     ny = dims[1]
     per_slab = nx * ny if DIM == 3 else nx
@@ -80,52 +84,46 @@ def density_half(pos, cell_start, dims, groups, H, w_norm, mass, rho):
         for g in nb.prange(nthreads):
             sp = spans[g]
             for k in range(groups[phase, g], groups[phase, g + 1]):
-                slab = phase + 2 * k
-                c0 = slab * per_slab
+                c0 = (phase + 2 * k) * per_slab
                 for c in range(c0, c0 + per_slab):
-                    ix = c % nx
-                    t = c // nx
-                    iy = t % ny
-                    iz = t // ny
+                    ix, iy, iz = _cell_xyz(c, nx, ny)
                     ns = half_spans(cell_start, c, ix, iy, iz, dims, sp)
                     e0 = own_span_end(cell_start, c, ix, nx)
                     for i in range(cell_start[c], cell_start[c + 1]):
                         xi, yi, zi = _xyz(pos, i)
-                        s = _density_span(pos, xi, yi, zi, i + 1, e0, invH, H2, rho, True)
+                        s = _density_span(pos, xi, yi, zi, i + 1, e0, invH, rho, True)
                         for q in range(ns):
-                            s += _density_span(pos, xi, yi, zi, sp[q, 0], sp[q, 1], invH, H2,
+                            s += _density_span(pos, xi, yi, zi, sp[q, 0], sp[q, 1], invH,
                                                rho, True)
                         rho[i] += s
     w0 = W_F(0.0)
     wmass = w_norm * mass
-    n = rho.size
-    for i in nb.prange(n):
+    for i in nb.prange(rho.size):
         rho[i] = (rho[i] + w0) * wmass
 
 
 @_par
 def density_full(pos, cell_start, dims, groups, H, w_norm, mass, rho):
-    """Summation density, gathered: each particle writes only itself."""
+    """Summation density, gathered: thread g takes cells groups[g] .. groups[g + 1] and
+    writes only their particles."""
     invH = 1.0 / H
-    H2 = H * H
     nx = dims[0]
     ny = dims[1]
-    ncell = cell_start.size - 1
     wmass = w_norm * mass
-    for c in nb.prange(ncell):
-        ix = c % nx
-        t = c // nx
-        iy = t % ny
-        iz = t // ny
-        sp = np.empty((9, 2), dtype=np.int64)
-        ns = full_spans(cell_start, ix, iy, iz, dims, sp)
-        for i in range(cell_start[c], cell_start[c + 1]):
-            xi, yi, zi = _xyz(pos, i)
-            s = 0.0
-            for q in range(ns):
-                s += _density_span(pos, xi, yi, zi, sp[q, 0], sp[q, 1], invH, H2, rho, False)
-            # The spans include i itself (r = 0): that is the self term.
-            rho[i] = s * wmass
+    nthreads = groups.size - 1
+    spans = np.empty((nthreads, 9, 2), dtype=np.int64)
+    for g in nb.prange(nthreads):
+        sp = spans[g]
+        for c in range(groups[g], groups[g + 1]):
+            ix, iy, iz = _cell_xyz(c, nx, ny)
+            ns = full_spans(cell_start, ix, iy, iz, dims, sp)
+            for i in range(cell_start[c], cell_start[c + 1]):
+                xi, yi, zi = _xyz(pos, i)
+                s = 0.0
+                for q in range(ns):
+                    s += _density_span(pos, xi, yi, zi, sp[q, 0], sp[q, 1], invH, rho,
+                                       False)
+                rho[i] = s * wmass  # the spans include i itself: the self term
 
 
 @_par
@@ -144,50 +142,73 @@ def _pair_coeffs(r2, xv, pr2_i, pr2_j, rho_i, rho_j, params):
     gw = params[P_GNORM] * G_F(q)  # grad_i W_ij = gw * x_ij
     c = pr2_i + pr2_j
     if MONAGHAN:
-        if xv < 0.0:
-            # Pi_ij = -alpha c0 mu_ij / rho_bar, mu_ij = h v.x / (r^2 + eta^2)
-            c -= params[P_ALPHA_C0_H] * xv / ((r2 + params[P_ETA2]) * 0.5 * (rho_i + rho_j))
+        # Pi_ij = -alpha c0 mu_ij / rho_bar, mu_ij = h v.x / (r^2 + eta^2), approaching only
+        xn = xv if xv < 0.0 else 0.0
+        c -= params[P_ALPHA_C0_H] * xn / ((r2 + params[P_ETA2]) * 0.5 * (rho_i + rho_j))
     return -params[P_MASS] * c * gw, 0.0
 
 
 @_inline
-def _force_span(pos, vel, rho, pr2, i, a, b, params, acc, scatter):
+def _force_span(pos, vel, rho, pr2, i, a, b, params, acc, scatter, nbuf):
     """Pair accelerations of the span [a, b) on i, returned as (ax, ay, az); with scatter,
-    the opposite is added to each j."""
+    the opposite is added to each j.
+
+    Two stages: the span's candidates (about 7 per true neighbour with cells of side H) are
+    first filtered by distance into nbuf, branch-free; the force is then computed for the
+    true neighbours only."""
     H2 = params[P_H2]
     xi, yi, zi = _xyz(pos, i)
+    k = 0
+    for j in range(np.uint64(a), np.uint64(b)):
+        dx = xi - pos[0, j]
+        dy = yi - pos[1, j]
+        r2 = dx * dx + dy * dy
+        if DIM == 3:
+            dz = zi - pos[2, j]
+            r2 += dz * dz
+        nbuf[k] = j
+        k += 1 if r2 < H2 else 0
     ui, vi, wi = _xyz(vel, i)
     pr2_i = pr2[i]
     rho_i = rho[i]
     ax = 0.0
     ay = 0.0
     az = 0.0
-    for j in range(a, b):
-        r2 = _r2(pos, xi, yi, zi, j)
-        if r2 < H2 and r2 > 0.0:
-            dx = xi - pos[0, j]
-            dy = yi - pos[1, j]
-            du = ui - vel[0, j]
-            dv = vi - vel[1, j]
-            xv = dx * du + dy * dv
-            if DIM == 3:
-                dz = zi - pos[2, j]
-                dw = wi - vel[2, j]
-                xv += dz * dw
-            ca, cb = _pair_coeffs(r2, xv, pr2_i, pr2[j], rho_i, rho[j], params)
-            fx = ca * dx + cb * du
-            fy = ca * dy + cb * dv
-            ax += fx
-            ay += fy
+    for t in range(k):
+        j = nbuf[t]
+        dx = xi - pos[0, j]
+        dy = yi - pos[1, j]
+        du = ui - vel[0, j]
+        dv = vi - vel[1, j]
+        r2 = dx * dx + dy * dy
+        xv = dx * du + dy * dv
+        if DIM == 3:
+            dz = zi - pos[2, j]
+            dw = wi - vel[2, j]
+            r2 += dz * dz
+            xv += dz * dw
+        ca, cb = _pair_coeffs(r2, xv, pr2_i, pr2[j], rho_i, rho[j], params)
+        fx = ca * dx + cb * du
+        fy = ca * dy + cb * dv
+        ax += fx
+        ay += fy
+        if scatter:
+            acc[0, j] -= fx
+            acc[1, j] -= fy
+        if DIM == 3:
+            fz = ca * dz + cb * dw
+            az += fz
             if scatter:
-                acc[0, j] -= fx
-                acc[1, j] -= fy
-            if DIM == 3:
-                fz = ca * dz + cb * dw
-                az += fz
-                if scatter:
-                    acc[2, j] -= fz
+                acc[2, j] -= fz
     return ax, ay, az
+
+
+@_inline
+def _max_occupancy(cell_start):
+    m = 0
+    for c in range(cell_start.size - 1):
+        m = max(m, cell_start[c + 1] - cell_start[c])
+    return m
 
 
 @_inline
@@ -205,31 +226,28 @@ def forces_half(pos, vel, rho, pr2, cell_start, dims, groups, params, gravity, a
     ny = dims[1]
     per_slab = nx * ny if DIM == 3 else nx
     nthreads = groups.shape[1] - 1
-    n = rho.size
-    for i in nb.prange(n):
+    for i in nb.prange(rho.size):
         for k in range(DIM):
             acc[k, i] = gravity[k]
     spans = np.empty((nthreads, 4, 2), dtype=np.int64)
+    nbufs = np.empty((nthreads, 3 * _max_occupancy(cell_start)), dtype=np.uint64)
     for phase in range(2):
         for g in nb.prange(nthreads):
             sp = spans[g]
-            for kk in range(groups[phase, g], groups[phase, g + 1]):
-                slab = phase + 2 * kk
-                c0 = slab * per_slab
+            nbuf = nbufs[g]
+            for k in range(groups[phase, g], groups[phase, g + 1]):
+                c0 = (phase + 2 * k) * per_slab
                 for c in range(c0, c0 + per_slab):
-                    ix = c % nx
-                    t = c // nx
-                    iy = t % ny
-                    iz = t // ny
+                    ix, iy, iz = _cell_xyz(c, nx, ny)
                     ns = half_spans(cell_start, c, ix, iy, iz, dims, sp)
                     e0 = own_span_end(cell_start, c, ix, nx)
                     for i in range(cell_start[c], cell_start[c + 1]):
                         ax, ay, az = _force_span(pos, vel, rho, pr2, i, i + 1, e0, params,
-                                                 acc, True)
+                                                 acc, True, nbuf)
                         _add(acc, i, ax, ay, az)
                         for q in range(ns):
                             ax, ay, az = _force_span(pos, vel, rho, pr2, i, sp[q, 0],
-                                                     sp[q, 1], params, acc, True)
+                                                     sp[q, 1], params, acc, True, nbuf)
                             _add(acc, i, ax, ay, az)
 
 
@@ -238,18 +256,19 @@ def forces_full(pos, vel, rho, pr2, cell_start, dims, groups, params, gravity, a
     """Pair accelerations gathered per particle (each pair computed from both ends)."""
     nx = dims[0]
     ny = dims[1]
-    ncell = cell_start.size - 1
-    for c in nb.prange(ncell):
-        ix = c % nx
-        t = c // nx
-        iy = t % ny
-        iz = t // ny
-        sp = np.empty((9, 2), dtype=np.int64)
-        ns = full_spans(cell_start, ix, iy, iz, dims, sp)
-        for i in range(cell_start[c], cell_start[c + 1]):
-            for k in range(DIM):
-                acc[k, i] = gravity[k]
-            for q in range(ns):
-                ax, ay, az = _force_span(pos, vel, rho, pr2, i, sp[q, 0], sp[q, 1], params,
-                                         acc, False)
-                _add(acc, i, ax, ay, az)
+    nthreads = groups.size - 1
+    spans = np.empty((nthreads, 9, 2), dtype=np.int64)
+    nbufs = np.empty((nthreads, 3 * _max_occupancy(cell_start)), dtype=np.uint64)
+    for g in nb.prange(nthreads):
+        sp = spans[g]
+        nbuf = nbufs[g]
+        for c in range(groups[g], groups[g + 1]):
+            ix, iy, iz = _cell_xyz(c, nx, ny)
+            ns = full_spans(cell_start, ix, iy, iz, dims, sp)
+            for i in range(cell_start[c], cell_start[c + 1]):
+                for k in range(DIM):
+                    acc[k, i] = gravity[k]
+                for q in range(ns):
+                    ax, ay, az = _force_span(pos, vel, rho, pr2, i, sp[q, 0], sp[q, 1],
+                                             params, acc, False, nbuf)
+                    _add(acc, i, ax, ay, az)
