@@ -79,3 +79,37 @@ def _allowed(f) -> str:
 
 def _cell(text: str) -> str:
     return text.replace("|", "\\|")
+
+
+BEGIN = "<!-- case-reference:begin"
+END = "<!-- case-reference:end -->"
+
+
+def readme_block() -> str:
+    """The reference as it stands in README.md: headings one level down."""
+    body = reference_markdown().split("\n", 2)[2]  # drop the document title
+    return body.replace("\n## ", "\n### ").replace("\n# ", "\n## ").strip() + "\n"
+
+
+def update_readme(path) -> bool:
+    """Rewrite the generated block of README.md; True if it changed."""
+    from pathlib import Path
+
+    p = Path(path)
+    text = p.read_text()
+    a = text.index(BEGIN)
+    a = text.index("\n", a) + 1
+    b = text.index(END)
+    new = text[:a] + readme_block() + text[b:]
+    if new != text:
+        p.write_text(new)
+    return new != text
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) > 1:
+        print("updated" if update_readme(sys.argv[1]) else "up to date", sys.argv[1])
+    else:
+        print(reference_markdown(), end="")
