@@ -168,7 +168,7 @@ def full_spans(cell_start, ix, iy, iz, dims, spans):
     return k
 
 
-def cell_groups(cell_start: np.ndarray, dims: np.ndarray, nthreads: int) -> np.ndarray:
+def cell_groups(cell_start: np.ndarray, dims: np.ndarray, nthreads: int, dim: int) -> np.ndarray:
     """Split the cells into nthreads contiguous ranges holding equal numbers of particles
     (for the gather, where any split is race-free): boundaries (nthreads + 1,)."""
     n = cell_start[-1]
@@ -179,15 +179,17 @@ def cell_groups(cell_start: np.ndarray, dims: np.ndarray, nthreads: int) -> np.n
     return np.maximum.accumulate(np.minimum(g, cell_start.size - 1))
 
 
-def phase_groups(cell_start: np.ndarray, dims: np.ndarray, nthreads: int) -> np.ndarray:
+def phase_groups(cell_start: np.ndarray, dims: np.ndarray, nthreads: int, dim: int) -> np.ndarray:
     """Balance the half-stencil phases across threads by particle count.
 
     Returns groups (2, nthreads + 1) of slab-list boundaries: in phase p, thread g takes
     slabs p + 2 k for groups[p, g] <= k < groups[p, g + 1]. Static even splitting of the
     slab list would leave a thread idle when the fluid fills only part of the box.
     """
-    nslab = int(dims[2]) if dims[2] > 1 else int(dims[1])
-    per_slab = int(dims[0]) * (int(dims[1]) if dims[2] > 1 else 1)
+    # Slabs are layers across the last axis (z in 3D, y in 2D); the dimension must be
+    # given, since a 3D grid one cell thick along z also has dims[2] == 1.
+    nslab = int(dims[dim - 1])
+    per_slab = int(np.prod(dims[: dim - 1]))
     bounds = cell_start[:: per_slab][: nslab + 1]
     counts = np.diff(bounds)
     groups = np.zeros((2, nthreads + 1), dtype=np.int64)
@@ -280,7 +282,7 @@ def pairs_full(pos, cell_start, dims, H):
 class SearchMode:
     name: str
     doc: str
-    groups: Callable  # (cell_start, dims, nthreads) -> the work split the passes take
+    groups: Callable  # (cell_start, dims, nthreads, dim) -> the work split the passes take
 
 
 SEARCH_MODES = {

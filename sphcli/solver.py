@@ -80,7 +80,8 @@ class Solver:
         self.pos, self._pos2 = self._pos2, self.pos
         self.vel, self._vel2 = self._vel2, self.vel
         self.ids, self._ids2 = self._ids2, self.ids
-        self._groups = self._split(self.grid.cell_start, self.model.grid.dims, self.threads)
+        self._groups = self._split(self.grid.cell_start, self.model.grid.dims, self.threads,
+                                  self.model.dim)
 
     def _density_eos(self):
         m = self.model
