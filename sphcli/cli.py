@@ -35,7 +35,10 @@ def _load(case_file: str, overrides: tuple[str, ...]):
 
 
 def _json_safe(obj):
-    """inf / nan (an absent dt limit, say) as null: strict JSON has no Infinity."""
+    """inf / nan (an absent dt limit, say) as null: strict JSON has no Infinity; numpy
+    scalars and arrays as plain numbers and lists."""
+    if hasattr(obj, "tolist") and not isinstance(obj, (str, bytes)):  # numpy scalar/array
+        obj = obj.tolist()
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
@@ -97,6 +100,9 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet):
         _fail(f"--end-time: must be > 0, got {end_time:g} (allowed: > 0)")
     overrides = tuple(overrides) + ((f"time.end={end_time!r}",) if end_time is not None else ())
     case = _load(case_file, overrides)
+    if threads is not None and threads > _default_threads():
+        _fail(f"--threads: {threads} is more than the {_default_threads()} this machine offers "
+              f"(allowed: 1 to {_default_threads()})")
     threads = threads or _default_threads()
     run_dir = Path(out) if out else Path("runs") / Path(case_file).stem
     log = (lambda s: None) if quiet else (lambda s: click.echo(s, err=True))

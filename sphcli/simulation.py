@@ -169,6 +169,9 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     Interrupted after a clean stop (SIGINT/SIGTERM; run.json says "interrupted"), BlowUp if
     the state became non-finite (run.json says "failed: ...")."""
     model: Model = derive(case)  # may raise ValueError: before any output is touched
+    if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
+        raise ValueError(f"threads = {threads}: allowed 1 to {numba.config.NUMBA_NUM_THREADS} "
+                         f"on this machine")
     prepare_run_dir(run_dir, overwrite)
     (run_dir / "case.toml").write_text(case_to_toml(case))
     pos, vel = initial_particles(case)
