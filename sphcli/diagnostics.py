@@ -18,6 +18,7 @@ def _sums(pos, vel, rho, gravity, rho0):
     pz = 0.0
     v2max = 0.0
     drho = 0.0
+    comp = -1.0
     for i in nb.prange(n):
         v2 = 0.0
         gx = 0.0
@@ -31,13 +32,17 @@ def _sums(pos, vel, rho, gravity, rho0):
         pz += vel[dim - 1, i] if dim == 3 else 0.0
         v2max = max(v2max, v2)
         drho = max(drho, abs(rho[i] / rho0 - 1.0))
-    return ke, pe, px, py, pz, v2max, drho
+        comp = max(comp, rho[i] / rho0 - 1.0)
+    return ke, pe, px, py, pz, v2max, drho, comp
 
 
 def frame_diagnostics(pos, vel, rho, mass: float, gravity: np.ndarray, rho0: float) -> dict:
-    """Kinetic and potential energy (relative to the origin), total momentum, max speed
-    and max |rho/rho0 - 1|. Masses are equal, so sums are scaled once."""
-    ke, pe, px, py, pz, v2max, drho = _sums(pos, vel, rho, gravity, rho0)
+    """Kinetic and potential energy (relative to the origin), total momentum, max speed,
+    max |rho/rho0 - 1| and the max compression max(rho/rho0 - 1). The density error is
+    dominated by the summation deficit at free surfaces (rho < rho0 there, from t = 0); the
+    compression is what weak compressibility bounds (about 1 % at Mach 0.1).
+    Masses are equal, so sums are scaled once."""
+    ke, pe, px, py, pz, v2max, drho, comp = _sums(pos, vel, rho, gravity, rho0)
     dim = pos.shape[0]
     out = {"kinetic_energy": mass * ke, "potential_energy": mass * pe,
            "momentum_x": mass * px, "momentum_y": mass * py}
@@ -45,4 +50,5 @@ def frame_diagnostics(pos, vel, rho, mass: float, gravity: np.ndarray, rho0: flo
         out["momentum_z"] = mass * pz
     out["max_speed"] = math.sqrt(v2max)
     out["max_density_error"] = drho
+    out["max_compression"] = comp
     return out

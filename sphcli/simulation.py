@@ -192,7 +192,7 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
                for f in case.output.formats]
     diag_cols = ["time", "step", "dt", "kinetic_energy", "potential_energy", "momentum_x",
                  "momentum_y"] + (["momentum_z"] if model.dim == 3 else []) + [
-                 "max_speed", "max_density_error", "penetrations", "wall_time"]
+                 "max_speed", "max_density_error", "max_compression", "penetrations", "wall_time"]
     diag = DiagnosticsCSV(run_dir / "diagnostics.csv", diag_cols)
     log(f"sphcli {__version__}: {case.meta.name}: {n} particles ({model.dim}D), "
         f"dx = {model.dx:g} m, H = {model.H:g} m, c0 = {model.c0:.4g} m/s, threads = {threads}")

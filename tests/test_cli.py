@@ -125,7 +125,7 @@ def test_diagnostics_one_row_per_frame(tiny_run):
     d = read_diagnostics(run_dir / "diagnostics.csv")
     frames = read_vtkhdf(run_dir / "particles.vtkhdf")
     for col in ("time", "step", "dt", "kinetic_energy", "potential_energy", "momentum_x",
-                "momentum_y", "max_speed", "max_density_error", "penetrations"):
+                "momentum_y", "max_speed", "max_density_error", "max_compression", "penetrations"):
         assert col in d, col
         assert len(d[col]) == frames.n_frames
     assert frames.n_frames == 5

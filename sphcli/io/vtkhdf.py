@@ -102,10 +102,7 @@ class VTKHDFWriter:
                 g = root.create_group(topo)
                 self._small(g, "NumberOfCells", np.int64)
                 self._small(g, "NumberOfConnectivityIds", np.int64)
-                if topo == "Vertices":
-                    self._big(g, "Connectivity", np.dtype(np.int64), ())
-                    self._big(g, "Offsets", np.dtype(np.int64), ())
-                else:
+                if topo != "Vertices":  # Vertices' big arrays are made with the first frame
                     self._small(g, "Connectivity", np.int64)
                     self._small(g, "Offsets", np.int64)
             root.create_group("PointData")
@@ -129,9 +126,12 @@ class VTKHDFWriter:
             chunks=(SMALL_CHUNK, *tail),
         )
 
-    def _big(self, group, name, dtype: np.dtype, tail: tuple[int, ...]):
+    def _big(self, group, name, dtype: np.dtype, tail: tuple[int, ...], frame_rows: int):
+        # Chunks of one frame's rows (up to CHUNK_BYTES): appending a frame then fills whole
+        # chunks instead of re-reading and recompressing a partly filled one (measured: a
+        # 5000-particle frame took 24 ms with 512 KiB chunks, a third of that with these).
         row_bytes = dtype.itemsize * int(np.prod(tail, dtype=np.int64))
-        rows = max(1024, 1 << int(np.log2(CHUNK_BYTES / row_bytes)))
+        rows = int(min(max(frame_rows, 1), max(1024, CHUNK_BYTES // row_bytes)))
         kw = {}
         if self.compression > 0:
             kw = dict(compression="gzip", compression_opts=self.compression, shuffle=True)
@@ -158,9 +158,11 @@ class VTKHDFWriter:
         with h5py.File(self.path, "a", rdcc_nbytes=CACHE_BYTES) as f:
             root = f["VTKHDF"]
             if self._layout is None:
-                self._big(root, "Points", points.dtype, (3,))
+                self._big(root, "Points", points.dtype, (3,), n)
                 for name, (dtype, tail) in layout.items():
-                    self._big(root["PointData"], name, dtype, tail)
+                    self._big(root["PointData"], name, dtype, tail, n)
+                self._big(root["Vertices"], "Connectivity", np.dtype(np.int64), (), n)
+                self._big(root["Vertices"], "Offsets", np.dtype(np.int64), (), n + 1)
                 self._layout = layout
             _put(root["NumberOfPoints"], s, n)
             _put(root["Points"], p, points)
