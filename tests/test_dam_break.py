@@ -39,7 +39,8 @@ needs_reference = pytest.mark.skipif(
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("dam_break") / "dam_break_2d"
     proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "run", str(CASE), "-o", str(out),
-                           "--end-time", str(END_TIME), "--threads", "2", "-q"],
+                           "--end-time", str(END_TIME), "--set", "output.every=0.02",
+                           "--threads", "2", "-q"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     return out

@@ -235,3 +235,30 @@ def test_diagnostics_csv_round_trip(tmp_path):
     assert got["step"].dtype == np.int64
     assert got["n_particles"].dtype == np.int64
     assert got["time"].dtype == np.float64
+
+
+def test_vtkhdf_writer_not_blocked_by_an_open_reader(tmp_path):
+    """A reader holding the file (ParaView, `sphcli info`) must never make a run fail."""
+    import subprocess
+    import sys
+    import textwrap
+
+    w = VTKHDFWriter(tmp_path, 2, {})
+    pts = np.random.default_rng(0).random((50, 2))
+    fields = {"density": np.ones(50)}
+    w.write(0.0, 0, pts, fields)
+    # Another process opens the file with HDF5's default locking and keeps it open.
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import h5py, sys, time
+        f = h5py.File({str(tmp_path / "particles.vtkhdf")!r}, "r")
+        print("open", flush=True)
+        time.sleep(5)
+    """)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "open"
+        w.write(0.1, 1, pts, fields)
+        w.write(0.2, 2, pts, fields)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert read_vtkhdf(tmp_path / "particles.vtkhdf").n_frames == 3

@@ -89,7 +89,7 @@ class VTKHDFWriter:
         # failed write leaves the next one to overwrite (and trim) its partial data.
         self._n_steps = 0
         self._n_points = 0
-        with h5py.File(self.path, "w") as f:
+        with h5py.File(self.path, "w", locking=False) as f:
             for key, value in attrs.items():
                 f.attrs[key] = str(value)
             f.attrs["dimension"] = np.int64(dimension)
@@ -155,7 +155,10 @@ class VTKHDFWriter:
         n = points.shape[0]
         s, p = self._n_steps, self._n_points
         ids = np.arange(n + 1, dtype=np.int64)
-        with h5py.File(self.path, "a", rdcc_nbytes=CACHE_BYTES) as f:
+        # locking=False: a reader that holds the file open (ParaView, a postprocess script,
+        # `sphcli info`) must never make the run fail; frames stay consistent for readers
+        # because NSteps is updated last.
+        with h5py.File(self.path, "a", rdcc_nbytes=CACHE_BYTES, locking=False) as f:
             root = f["VTKHDF"]
             if self._layout is None:
                 self._big(root, "Points", points.dtype, (3,), n)
