@@ -24,24 +24,37 @@ _END = "# --- end bindings ---\n"
 
 @dataclass(frozen=True)
 class Combination:
-    """What the pair passes are compiled for: chosen once, at setup."""
+    """What the passes are compiled for: chosen once, at setup, from registry names."""
 
     dim: int
     density_kernel: str
     gradient_kernel: str
     eos_func: str  # a function name in sphcli.physics.eos
-    monaghan: bool
+    gradient: int = 0  # sphcli.physics.pressure.GRADIENT_FORMS[...].code
+    monaghan: bool = True
+    laminar: bool = False
+    pse: bool = False
+    near: bool = False
+    buoyancy: bool = False
+    periodic: tuple[bool, bool, bool] = (False, False, False)
 
     def bindings(self) -> str:
         for k in (self.density_kernel, self.gradient_kernel):
             if k not in KERNELS:
                 raise KeyError(f"unknown kernel {k!r}")
+        px, py, pz = (bool(p) for p in self.periodic)
         return (
             f"from sphcli.kernels import {self.density_kernel}_f as W_F, "
             f"{self.gradient_kernel}_dfq as G_F  # noqa: E402\n"
             f"from sphcli.physics.eos import {self.eos_func} as EOS  # noqa: E402\n"
             f"DIM = {int(self.dim)}\n"
+            f"GRADIENT = {int(self.gradient)}\n"
             f"MONAGHAN = {bool(self.monaghan)}\n"
+            f"LAMINAR = {bool(self.laminar)}\n"
+            f"PSE = {bool(self.pse)}\n"
+            f"NEAR = {bool(self.near)}\n"
+            f"BUOYANCY = {bool(self.buoyancy)}\n"
+            f"PX = {px}\nPY = {py}\nPZ = {pz}\n"
         )
 
 

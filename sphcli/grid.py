@@ -33,27 +33,58 @@ _inline = nb.njit(cache=True, inline="always")
 
 @dataclass(frozen=True)
 class GridSpec:
-    """Geometry of the cell grid; dims is always 3 long (nz = 1 in 2D)."""
+    """Geometry of the cell grid. Arrays are 3 long (a 2D grid has nz = 1): cells per axis,
+    cell size per axis (each >= H), periodic flags and box lengths (for minimum images)."""
 
     lower: np.ndarray  # (dim,)
-    cell: float
+    cell: np.ndarray  # (3,)
     dims: np.ndarray  # (3,) int64: nx, ny, nz
+    periodic: np.ndarray  # (3,) int64, 1 for a periodic axis
+    length: np.ndarray  # (3,) box length per axis
 
     @property
     def ncells(self) -> int:
         return int(np.prod(self.dims))
 
+    @property
+    def box(self) -> np.ndarray:
+        """[Lx, Ly, Lz, 1/Lx, 1/Ly, 1/Lz]: what the pair loops need for minimum images."""
+        L = np.where(self.length > 0, self.length, 1.0)
+        return np.concatenate([L, 1.0 / L])
 
-def make_grid(lower, upper, H: float) -> GridSpec:
+
+def make_grid(lower, upper, H: float, periodic=None) -> GridSpec:
+    """Cells of side >= H tiling the box exactly along every axis.
+
+    A periodic axis needs at least 3 cells (so that the stencil's -1 and +1 neighbours are
+    different cells); along the slab axis (the last one) the count is made even so that the
+    wrap-around pair (last slab, slab 0) falls in different phases. Raises ValueError
+    when the box is too short for that.
+    """
     lower = np.asarray(lower, dtype=np.float64)
     upper = np.asarray(upper, dtype=np.float64)
-    n = np.maximum(np.floor((upper - lower) / H).astype(np.int64), 1)
-    # Cells at least H wide: stretch them to tile the box exactly.
-    cell = float(np.max((upper - lower) / n)) if n.size else H
-    cell = max(cell, H)
+    dim = lower.size
+    per = np.zeros(3, dtype=np.int64)
+    if periodic is not None:
+        per[:dim] = np.asarray(periodic, dtype=bool)
+    L = upper - lower
     dims = np.ones(3, dtype=np.int64)
-    dims[: lower.size] = np.maximum(np.ceil((upper - lower) / cell).astype(np.int64), 1)
-    return GridSpec(lower=lower, cell=cell, dims=dims)
+    cell = np.ones(3)
+    length = np.zeros(3)
+    for k in range(dim):
+        n = max(int(np.floor(L[k] / H * (1 + 1e-12))), 1)
+        if per[k]:
+            if k == dim - 1 and n % 2:
+                n -= 1
+            need = 4 if k == dim - 1 else 3
+            if n < need:
+                raise ValueError(
+                    f"periodic axis {'xyz'[k]}: the box ({L[k]:g} m) must be at least "
+                    f"{need} H = {need * H:g} m long")
+        dims[k] = n
+        cell[k] = L[k] / n
+        length[k] = L[k]
+    return GridSpec(lower=lower, cell=cell, dims=dims, periodic=per, length=length)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -66,7 +97,7 @@ def cell_of(pos, lower, inv_cell, dims, cells):
         c = 0
         stride = 1
         for k in range(dim):
-            ik = int(np.floor((pos[k, i] - lower[k]) * inv_cell))
+            ik = int(np.floor((pos[k, i] - lower[k]) * inv_cell[k]))
             if ik < 0:
                 ik = 0
             elif ik >= dims[k]:
@@ -74,6 +105,24 @@ def cell_of(pos, lower, inv_cell, dims, cells):
             c += ik * stride
             stride *= dims[k]
         cells[i] = c
+
+
+@nb.njit(cache=True, parallel=True)
+def wrap_positions(pos, lower, length, periodic):
+    """Bring particles back into the box along periodic axes."""
+    dim = pos.shape[0]
+    for i in nb.prange(pos.shape[1]):
+        for k in range(dim):
+            if periodic[k]:
+                pos[k, i] = lower[k] + (pos[k, i] - lower[k]) % length[k]
+
+
+@nb.njit(cache=True, inline="always", fastmath=True)
+def min_image(d, periodic, L, invL):
+    """Minimum-image separation along one axis (identity when not periodic)."""
+    if periodic:
+        return d - L * np.floor(d * invL + 0.5)
+    return d
 
 
 @_jit
@@ -109,62 +158,94 @@ def permute(a, order, out):
 
 
 @_inline
-def row_span(cell_start, ix, row_base, nx):
-    """Particle span of cells ix-1 .. ix+1 (clipped) in the row starting at cell row_base."""
-    lo = ix - 1 if ix > 0 else 0
-    hi = ix + 1 if ix + 1 < nx else nx - 1
-    return cell_start[row_base + lo], cell_start[row_base + hi + 1]
+def _row(cell_start, ix, row_base, nx, px, spans, k):
+    """Add the spans of cells ix-1 .. ix+1 of the row starting at cell row_base to
+    spans[k:]: one span, or two when the row wraps around a periodic x axis."""
+    lo = ix - 1
+    hi = ix + 1
+    if px:
+        if lo < 0:
+            spans[k, 0] = cell_start[row_base + nx - 1]
+            spans[k, 1] = cell_start[row_base + nx]
+            k += 1
+            lo = 0
+        if hi >= nx:
+            spans[k, 0] = cell_start[row_base]
+            spans[k, 1] = cell_start[row_base + 1]
+            k += 1
+            hi = nx - 1
+    else:
+        lo = max(lo, 0)
+        hi = min(hi, nx - 1)
+    spans[k, 0] = cell_start[row_base + lo]
+    spans[k, 1] = cell_start[row_base + hi + 1]
+    return k + 1
 
 
 @_inline
-def half_spans(cell_start, c, ix, iy, iz, dims, spans):
-    """The forward spans of cell c (excluding the own-cell/+x span, which starts at i+1).
-    Fills spans[k, 0:2]; returns how many."""
+def _wrap(j, n, p):
+    """Neighbour row/slab index j along an axis of n cells: wrapped if periodic, -1 if it
+    falls outside a closed axis."""
+    if j < 0:
+        return n - 1 if p else -1
+    if j >= n:
+        return 0 if p else -1
+    return j
+
+
+MAX_HALF_SPANS = 10  # 3D periodic worst case: +x wrap, 2 for row iy+1, 2 for each iz+1 row
+MAX_FULL_SPANS = 18
+
+
+@_inline
+def half_spans(cell_start, c, ix, iy, iz, dims, per, spans):
+    """The forward spans of cell c, apart from the span that starts at i+1 (see
+    own_span_end): the +x cell when it wraps, row (iy+1, iz) and, in 3D, rows
+    (iy-1 .. iy+1, iz+1). Fills spans[k, 0:2]; returns how many."""
     nx = dims[0]
     ny = dims[1]
     nz = dims[2]
     k = 0
-    if iy + 1 < ny:
-        s, e = row_span(cell_start, ix, (iy + 1 + ny * iz) * nx, nx)
-        spans[k, 0] = s
-        spans[k, 1] = e
+    if ix + 1 >= nx and per[0] and nx > 1:
+        base = c - ix
+        spans[k, 0] = cell_start[base]
+        spans[k, 1] = cell_start[base + 1]
         k += 1
-    if iz + 1 < nz:
+    jy = _wrap(iy + 1, ny, per[1])
+    if jy >= 0 and ny > 1:
+        k = _row(cell_start, ix, (jy + ny * iz) * nx, nx, per[0], spans, k)
+    jz = _wrap(iz + 1, nz, per[2])
+    if jz >= 0 and nz > 1:
         for dy in range(-1, 2):
-            jy = iy + dy
-            if jy >= 0 and jy < ny:
-                s, e = row_span(cell_start, ix, (jy + ny * (iz + 1)) * nx, nx)
-                spans[k, 0] = s
-                spans[k, 1] = e
-                k += 1
+            jy = _wrap(iy + dy, ny, per[1])
+            if jy >= 0:
+                k = _row(cell_start, ix, (jy + ny * jz) * nx, nx, per[0], spans, k)
     return k
 
 
 @_inline
 def own_span_end(cell_start, c, ix, nx):
-    """End of the span that starts at i+1: the own cell and the +x cell."""
+    """End of the span that starts at i+1: the own cell and, if it follows in memory, the
+    +x cell."""
     return cell_start[c + 2] if ix + 1 < nx else cell_start[c + 1]
 
 
 @_inline
-def full_spans(cell_start, ix, iy, iz, dims, spans):
-    """All rows of the 3 x 3 (x 3) stencil around a cell, each a 3-cell span."""
+def full_spans(cell_start, ix, iy, iz, dims, per, spans):
+    """All rows of the 3 x 3 (x 3) stencil around a cell, as spans."""
     nx = dims[0]
     ny = dims[1]
     nz = dims[2]
     k = 0
     for dz in range(-1, 2):
-        jz = iz + dz
-        if jz < 0 or jz >= nz:
+        jz = _wrap(iz + dz, nz, per[2]) if nz > 1 else (0 if dz == 0 else -1)
+        if jz < 0:
             continue
         for dy in range(-1, 2):
-            jy = iy + dy
-            if jy < 0 or jy >= ny:
+            jy = _wrap(iy + dy, ny, per[1]) if ny > 1 else (0 if dy == 0 else -1)
+            if jy < 0:
                 continue
-            s, e = row_span(cell_start, ix, (jy + ny * jz) * nx, nx)
-            spans[k, 0] = s
-            spans[k, 1] = e
-            k += 1
+            k = _row(cell_start, ix, (jy + ny * jz) * nx, nx, per[0] and nx > 1, spans, k)
     return k
 
 
@@ -204,20 +285,24 @@ def phase_groups(cell_start: np.ndarray, dims: np.ndarray, nthreads: int, dim: i
     return groups
 
 
+@_inline
+def _dist2(pos, i, j, per, box):
+    r2 = 0.0
+    for k in range(pos.shape[0]):
+        d = min_image(pos[k, i] - pos[k, j], per[k], box[k], box[3 + k])
+        r2 += d * d
+    return r2
+
+
 @_jit
-def pairs_brute(pos, H):
-    """All pairs (i < j) closer than H, by brute force (tests only)."""
+def pairs_brute(pos, H, per, box):
+    """All pairs (i < j) closer than H (minimum image on periodic axes), by brute force."""
     n = pos.shape[1]
-    dim = pos.shape[0]
     out = []
     H2 = H * H
     for i in range(n):
         for j in range(i + 1, n):
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[k, i] - pos[k, j]
-                r2 += d * d
-            if r2 < H2:
+            if _dist2(pos, i, j, per, box) < H2:
                 out.append((i, j))
     return out
 
@@ -230,50 +315,38 @@ def _cell_coords(c, dims):
 
 
 @_jit
-def pairs_half(pos, cell_start, dims, H):
-    """Pairs (i, j) closer than H found by the half stencil, in sorted order (tests)."""
+def pairs_half(pos, cell_start, dims, per, box, H):
+    """Pairs (i, j) closer than H found by the half stencil, in visiting order (tests)."""
     H2 = H * H
-    dim = pos.shape[0]
     out = []
-    spans = np.empty((4, 2), dtype=np.int64)
+    spans = np.empty((MAX_HALF_SPANS, 2), dtype=np.int64)
     for c in range(cell_start.size - 1):
         ix, iy, iz = _cell_coords(c, dims)
-        ns = half_spans(cell_start, c, ix, iy, iz, dims, spans)
+        ns = half_spans(cell_start, c, ix, iy, iz, dims, per, spans)
         e0 = own_span_end(cell_start, c, ix, dims[0])
         for i in range(cell_start[c], cell_start[c + 1]):
             for s in range(-1, ns):
                 a = i + 1 if s < 0 else spans[s, 0]
                 b = e0 if s < 0 else spans[s, 1]
                 for j in range(a, b):
-                    r2 = 0.0
-                    for k in range(dim):
-                        d = pos[k, i] - pos[k, j]
-                        r2 += d * d
-                    if r2 < H2:
+                    if _dist2(pos, i, j, per, box) < H2:
                         out.append((i, j))
     return out
 
 
 @_jit
-def pairs_full(pos, cell_start, dims, H):
+def pairs_full(pos, cell_start, dims, per, box, H):
     """Ordered pairs (i, j), i != j, closer than H found by the full stencil (tests)."""
     H2 = H * H
-    dim = pos.shape[0]
     out = []
-    spans = np.empty((9, 2), dtype=np.int64)
+    spans = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
     for c in range(cell_start.size - 1):
         ix, iy, iz = _cell_coords(c, dims)
-        ns = full_spans(cell_start, ix, iy, iz, dims, spans)
+        ns = full_spans(cell_start, ix, iy, iz, dims, per, spans)
         for i in range(cell_start[c], cell_start[c + 1]):
             for s in range(ns):
                 for j in range(spans[s, 0], spans[s, 1]):
-                    if j == i:
-                        continue
-                    r2 = 0.0
-                    for k in range(dim):
-                        d = pos[k, i] - pos[k, j]
-                        r2 += d * d
-                    if r2 < H2:
+                    if j != i and _dist2(pos, i, j, per, box) < H2:
                         out.append((i, j))
     return out
 
@@ -314,22 +387,17 @@ class NeighbourGrid:
 
 
 @nb.njit(cache=True, parallel=True)
-def count_neighbours(pos, cell_start, dims, H):
+def count_neighbours(pos, cell_start, dims, per, box, H):
     """Number of ordered neighbour pairs (i != j, r < H): neighbours per particle times n."""
     H2 = H * H
-    dim = pos.shape[0]
     total = 0
     for c in nb.prange(cell_start.size - 1):
         ix, iy, iz = _cell_coords(c, dims)
-        spans = np.empty((9, 2), dtype=np.int64)
-        ns = full_spans(cell_start, ix, iy, iz, dims, spans)
+        spans = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
+        ns = full_spans(cell_start, ix, iy, iz, dims, per, spans)
         for i in range(cell_start[c], cell_start[c + 1]):
             for s in range(ns):
                 for j in range(spans[s, 0], spans[s, 1]):
-                    r2 = 0.0
-                    for k in range(dim):
-                        d = pos[k, i] - pos[k, j]
-                        r2 += d * d
-                    if r2 < H2 and j != i:
+                    if j != i and _dist2(pos, i, j, per, box) < H2:
                         total += 1
     return total

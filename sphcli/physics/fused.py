@@ -1,41 +1,62 @@
-"""The SPH pair passes, as a template compiled once per model combination.
+"""The SPH passes, as a template compiled once per model combination.
 
 The block between the ``bindings`` markers names the chosen kernel functions, dimension and
 switches as module globals. numba freezes globals at compile time, so a switch that is off
-is dead code and the pair loop carries no branch on model names. ``sphcli.compile`` writes
+is dead code and the pair loops carry no branch on model names. ``sphcli.compile`` writes
 a copy of this file with other bindings for each combination a case selects; numba's
 on-disk cache then serves it to later runs. Imported as it is, this module is the default
 combination in 2D.
 
-Passes (spec sections 2-5):
-  density  rho_i = m sum_j W_ij (j includes i), summation density;
-  eos      p_i from rho_i, and p_i / rho_i^2 for the symmetric gradient;
-  forces   dv_i/dt = -sum_j m (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad_i W_ij + g,
-           Pi_ij the Monaghan (1992) artificial viscosity for approaching pairs.
-Every pair term is a * x_ij + b * v_ij with scalar a, b, so one accumulation serves all.
+One step's passes (spec sections 2-5):
+  density  visits the cell grid (half or full stencil), sums rho_i = m sum_j W_ij
+           (mass density; number density n_i = sum_j W_ij gives rho_i = m n_i, the same
+           with equal masses), the near-pressure sums D_i, D_near_i when enabled, and
+           records each particle's neighbours (r < H) in a list;
+  eos      p_i and the per-particle factors the gradient forms need;
+  forces   walks the neighbour lists: pressure gradient (symmetric, difference or
+           canonical form), near-pressure, viscosities, body force;
+  radial   the article's radial-velocity averaging (a velocity change, not a force).
+Every pair term is a x_ij + b v_ij: on particle i with coefficients (a_i, b) and on j with
+(a_j, b) and the opposite sign, a_j = a_i for the forms that conserve momentum.
+
+Neighbour lists: in the half mode particle i lists the j it visits (each pair once, j in
+i's slab or the next), so the later passes keep the even/odd slab phases; in the full mode
+every particle lists all its neighbours and writes only itself.
 """
 import numba as nb
 import numpy as np
 
-from sphcli.grid import full_spans, half_spans, own_span_end
+from sphcli.grid import MAX_FULL_SPANS, MAX_HALF_SPANS, full_spans, half_spans, own_span_end
 
 # --- bindings ---
 from sphcli.kernels import wendland_c2_f as W_F, wendland_c2_dfq as G_F  # noqa: E402
-from sphcli.physics.eos import tait as EOS  # noqa: E402
+from sphcli.physics.eos import tait7 as EOS  # noqa: E402
 DIM = 2
+GRADIENT = 0  # 0 symmetric, 1 difference, 2 canonical (sphcli.physics.pressure)
 MONAGHAN = True
+LAMINAR = False
+PSE = False
+NEAR = False
+BUOYANCY = False
+PX = False
+PY = False
+PZ = False
 # --- end bindings ---
 
 # error_model="numpy": numba's default Python error model guards every division with a
-# ZeroDivisionError branch, which stops LLVM from vectorising the pair loops (measured
-# 1.6-1.8x on the force span). Pair loops are written branch-free (selects) for the same
-# reason.
+# ZeroDivisionError branch, which stops LLVM from vectorising pair loops (measured 1.6x on
+# a force loop). Pair loops are written branch-free (selects) for the same reason.
 _inline = nb.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 _par = nb.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
 
-# Indices into the params array handed to the force pass.
-P_MASS, P_INV_H, P_H2, P_GNORM, P_ALPHA_C0_H, P_ETA2 = range(6)
-N_PARAMS = 6
+# The params array (built by sphcli.solver.pass_params).
+(P_MASS, P_INV_H, P_H2, P_WNORM, P_GNORM, P_ALPHA_C0_H, P_ETA2, P_NU2, P_NUD, P_KNEAR,
+ P_KNN, P_D0, P_RHO_AMB, P_GAIN) = range(14)
+N_PARAMS = 14
+
+# Rows of the per-particle aux array filled by eos_pass.
+AUX_PR2, AUX_P, AUX_INV_RHO, AUX_PNEAR, AUX_PNN = range(5)
+N_AUX = 5
 
 
 @_inline
@@ -44,23 +65,18 @@ def _xyz(a, i):
 
 
 @_inline
-def _density_span(pos, xi, yi, zi, a, b, invH, rho, scatter):
-    """Sum of W shapes over the span [a, b); with scatter, also adds them to each j.
-    Span loops run over unsigned indices: with signed ones numba's negative-index
-    wraparound makes LLVM emit gathers (measured 2x slower in 3D)."""
-    s = 0.0
-    for j in range(np.uint64(a), np.uint64(b)):
-        dx = xi - pos[0, j]
-        dy = yi - pos[1, j]
-        r2 = dx * dx + dy * dy
-        if DIM == 3:
-            dz = zi - pos[2, j]
-            r2 += dz * dz
-        w = W_F(np.sqrt(r2) * invH)  # zero beyond the support: no branch needed
-        s += w
-        if scatter:
-            rho[j] += w
-    return s
+def _sep(pos, xi, yi, zi, j, box):
+    """x_i - x_j (minimum image along periodic axes: folded away when none is)."""
+    dx = xi - pos[0, j]
+    dy = yi - pos[1, j]
+    dz = (zi - pos[2, j]) if DIM == 3 else 0.0
+    if PX:
+        dx -= box[0] * np.floor(dx * box[3] + 0.5)
+    if PY:
+        dy -= box[1] * np.floor(dy * box[4] + 0.5)
+    if PZ and DIM == 3:
+        dz -= box[2] * np.floor(dz * box[5] + 0.5)
+    return dx, dy, dz
 
 
 @_inline
@@ -69,17 +85,67 @@ def _cell_xyz(c, nx, ny):
     return c % nx, t % ny, t // ny
 
 
+# ---- density: grid visitation, neighbour lists -------------------------------------------
+@_inline
+def _collect(pos, xi, yi, zi, a, b, box, H2, nl, i, k, cap):
+    """Append to i's neighbour list the j in [a, b) with r < H (branch-free: the slot is
+    written always, the count advances only for neighbours); returns the new count."""
+    for j in range(np.uint64(a), np.uint64(b)):
+        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
+        r2 = dx * dx + dy * dy + dz * dz
+        nl[i, min(k, cap - 1)] = j
+        k += 1 if r2 < H2 else 0
+    return k
+
+
+@_inline
+def _density_i(pos, i, cnt, nl, box, params, rho, near, scatter):
+    """Kernel sums over i's listed neighbours; with scatter (half lists) each pair's share
+    is also added to j."""
+    xi, yi, zi = _xyz(pos, i)
+    invH = params[P_INV_H]
+    s = 0.0
+    d1 = 0.0
+    d2 = 0.0
+    for t in range(cnt[i]):
+        j = nl[i, t]
+        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
+        q = np.sqrt(dx * dx + dy * dy + dz * dz) * invH
+        w = W_F(q)
+        s += w
+        if scatter:
+            rho[j] += w
+        if NEAR:
+            u = 1.0 - q
+            u2 = u * u
+            d1 += u2
+            d2 += u2 * u
+            if scatter:
+                near[0, j] += u2
+                near[1, j] += u2 * u
+    rho[i] += s
+    if NEAR:
+        near[0, i] += d1
+        near[1, i] += d2
+
+
 @_par
-def density_half(pos, cell_start, dims, groups, H, w_norm, mass, rho):
-    """Summation density, each pair once; even slabs then odd slabs in parallel, thread g
-    taking the slabs groups[phase, g] .. groups[phase, g + 1] of that parity."""
-    invH = 1.0 / H
+def density_half(pos, cell_start, dims, per, box, groups, params, rho, near, nl, cnt):
+    """Summation density and half neighbour lists: each pair once, listed at the particle
+    that visits it; even slabs then odd slabs in parallel, thread g taking the slabs
+    groups[phase, g] .. groups[phase, g + 1] of that parity. Returns the longest list
+    (the caller grows nl and repeats if it exceeds nl's capacity)."""
+    H2 = params[P_H2]
     nx = dims[0]
     ny = dims[1]
     per_slab = nx * ny if DIM == 3 else nx
     nthreads = groups.shape[1] - 1
+    cap = nl.shape[1]
     rho[:] = 0.0
-    spans = np.empty((nthreads, 4, 2), dtype=np.int64)
+    if NEAR:
+        near[:] = 0.0
+    spans = np.empty((nthreads, MAX_HALF_SPANS, 2), dtype=np.int64)
+    longest = np.zeros(nthreads, dtype=np.int64)
     for phase in range(2):
         for g in nb.prange(nthreads):
             sp = spans[g]
@@ -87,132 +153,166 @@ def density_half(pos, cell_start, dims, groups, H, w_norm, mass, rho):
                 c0 = (phase + 2 * k) * per_slab
                 for c in range(c0, c0 + per_slab):
                     ix, iy, iz = _cell_xyz(c, nx, ny)
-                    ns = half_spans(cell_start, c, ix, iy, iz, dims, sp)
+                    ns = half_spans(cell_start, c, ix, iy, iz, dims, per, sp)
                     e0 = own_span_end(cell_start, c, ix, nx)
                     for i in range(cell_start[c], cell_start[c + 1]):
                         xi, yi, zi = _xyz(pos, i)
-                        s = _density_span(pos, xi, yi, zi, i + 1, e0, invH, rho, True)
+                        m = _collect(pos, xi, yi, zi, i + 1, e0, box, H2, nl, i, 0, cap)
                         for q in range(ns):
-                            s += _density_span(pos, xi, yi, zi, sp[q, 0], sp[q, 1], invH,
-                                               rho, True)
-                        rho[i] += s
-    w0 = W_F(0.0)
-    wmass = w_norm * mass
+                            m = _collect(pos, xi, yi, zi, sp[q, 0], sp[q, 1], box, H2, nl, i,
+                                         m, cap)
+                        longest[g] = max(longest[g], m)
+                        cnt[i] = min(m, cap)
+                        _density_i(pos, i, cnt, nl, box, params, rho, near, True)
+    w0 = W_F(0.0)  # the self term
+    wm = params[P_WNORM] * params[P_MASS]
     for i in nb.prange(rho.size):
-        rho[i] = (rho[i] + w0) * wmass
+        rho[i] = (rho[i] + w0) * wm
+    return longest.max()
 
 
 @_par
-def density_full(pos, cell_start, dims, groups, H, w_norm, mass, rho):
-    """Summation density, gathered: thread g takes cells groups[g] .. groups[g + 1] and
-    writes only their particles."""
-    invH = 1.0 / H
+def density_full(pos, cell_start, dims, per, box, groups, params, rho, near, nl, cnt):
+    """Summation density and full neighbour lists, gathered: thread g takes the cells
+    groups[g] .. groups[g + 1] and writes only their particles."""
+    H2 = params[P_H2]
     nx = dims[0]
     ny = dims[1]
-    wmass = w_norm * mass
     nthreads = groups.size - 1
-    spans = np.empty((nthreads, 9, 2), dtype=np.int64)
+    cap = nl.shape[1]
+    spans = np.empty((nthreads, MAX_FULL_SPANS, 2), dtype=np.int64)
+    longest = np.zeros(nthreads, dtype=np.int64)
     for g in nb.prange(nthreads):
         sp = spans[g]
         for c in range(groups[g], groups[g + 1]):
             ix, iy, iz = _cell_xyz(c, nx, ny)
-            ns = full_spans(cell_start, ix, iy, iz, dims, sp)
+            ns = full_spans(cell_start, ix, iy, iz, dims, per, sp)
             for i in range(cell_start[c], cell_start[c + 1]):
                 xi, yi, zi = _xyz(pos, i)
-                s = 0.0
+                m = 0
                 for q in range(ns):
-                    s += _density_span(pos, xi, yi, zi, sp[q, 0], sp[q, 1], invH, rho,
-                                       False)
-                rho[i] = s * wmass  # the spans include i itself: the self term
-
-
-@_par
-def eos_pass(rho, eos_params, p, pr2):
-    """Pressure from the equation of state, and p / rho^2 for the symmetric gradient."""
+                    # Split the span around i itself: the list holds neighbours only.
+                    a = sp[q, 0]
+                    b = sp[q, 1]
+                    if a <= i < b:
+                        m = _collect(pos, xi, yi, zi, a, i, box, H2, nl, i, m, cap)
+                        m = _collect(pos, xi, yi, zi, i + 1, b, box, H2, nl, i, m, cap)
+                    else:
+                        m = _collect(pos, xi, yi, zi, a, b, box, H2, nl, i, m, cap)
+                longest[g] = max(longest[g], m)
+                cnt[i] = min(m, cap)
+                rho[i] = 0.0
+                if NEAR:
+                    near[0, i] = 0.0
+                    near[1, i] = 0.0
+                _density_i(pos, i, cnt, nl, box, params, rho, near, False)
+    w0 = W_F(0.0)  # the self term
+    wm = params[P_WNORM] * params[P_MASS]
     for i in nb.prange(rho.size):
-        pi = EOS(rho[i], eos_params)
-        p[i] = pi
-        pr2[i] = pi / (rho[i] * rho[i])
+        rho[i] = (rho[i] + w0) * wm
+    return longest.max()
 
 
+# ---- equation of state ---------------------------------------------------------------------
+@_par
+def eos_pass(rho, near, eos_params, params, aux):
+    """Pressure from the equation of state and the per-particle factors of the pair terms;
+    near-pressure P_i = k (D_i - D_0), P_near_i = k_near D_near_i (Clavet et al. 2005)."""
+    for i in nb.prange(rho.size):
+        r = rho[i]
+        p = EOS(r, eos_params)
+        inv = 1.0 / r
+        aux[AUX_P, i] = p
+        aux[AUX_INV_RHO, i] = inv
+        aux[AUX_PR2, i] = p * inv * inv
+        if NEAR:
+            aux[AUX_PNEAR, i] = params[P_KNEAR] * (near[0, i] - params[P_D0])
+            aux[AUX_PNN, i] = params[P_KNN] * near[1, i]
+
+
+# ---- forces --------------------------------------------------------------------------------
 @_inline
-def _pair_coeffs(r2, xv, pr2_i, pr2_j, rho_i, rho_j, params):
-    """Scalar coefficients (a, b) of the pair acceleration a x_ij + b v_ij on particle i."""
-    q = np.sqrt(r2) * params[P_INV_H]
-    gw = params[P_GNORM] * G_F(q)  # grad_i W_ij = gw * x_ij
-    c = pr2_i + pr2_j
+def _pair_coeffs(r2, xv, aux, i, j, params):
+    """(a_i, a_j, b): the pair's acceleration is a_i x_ij + b v_ij on i and
+    -(a_j x_ij + b v_ij) on j."""
+    m = params[P_MASS]
+    r = np.sqrt(r2)
+    q = r * params[P_INV_H]
+    gw = params[P_GNORM] * G_F(q)  # grad_i W_ij = gw x_ij
+    # Pressure gradient (spec 3): -(1/rho_i) grad p_i.
+    if GRADIENT == 0:  # symmetric: equal and opposite
+        ai = -m * (aux[AUX_PR2, i] + aux[AUX_PR2, j]) * gw
+        aj = ai
+    elif GRADIENT == 1:  # difference: grad p_i = (1/rho_i) sum m (p_j - p_i) grad W
+        dp = aux[AUX_P, j] - aux[AUX_P, i]
+        ai = -m * dp * aux[AUX_INV_RHO, i] * aux[AUX_INV_RHO, i] * gw
+        aj = m * dp * aux[AUX_INV_RHO, j] * aux[AUX_INV_RHO, j] * gw
+    else:  # canonical: grad p_i = sum (m / rho_j) p_j grad W
+        f = -m * aux[AUX_INV_RHO, i] * aux[AUX_INV_RHO, j] * gw
+        ai = f * aux[AUX_P, j]
+        aj = f * aux[AUX_P, i]
+    b = 0.0
+    inv_rho_bar = 2.0 * aux[AUX_INV_RHO, i] * aux[AUX_INV_RHO, j] / (
+        aux[AUX_INV_RHO, i] + aux[AUX_INV_RHO, j])
+    if MONAGHAN or LAMINAR:
+        inv_r2e = 1.0 / (r2 + params[P_ETA2])
     if MONAGHAN:
         # Pi_ij = -alpha c0 mu_ij / rho_bar, mu_ij = h v.x / (r^2 + eta^2), approaching only
         xn = xv if xv < 0.0 else 0.0
-        c -= params[P_ALPHA_C0_H] * xn / ((r2 + params[P_ETA2]) * 0.5 * (rho_i + rho_j))
-    return -params[P_MASS] * c * gw, 0.0
+        v = m * params[P_ALPHA_C0_H] * xn * inv_r2e * inv_rho_bar * gw
+        ai += v
+        aj += v
+    if LAMINAR:
+        # Morris et al. (1997): m 2 nu (x . grad W) / (rho_bar (r^2 + eta^2)) v_ij
+        b += m * params[P_NU2] * gw * r2 * inv_rho_bar * inv_r2e
+    if PSE:
+        # Shear diffusion: nu_d (m / rho) (v_j - v_i) W_ij, rho the pair mean (symmetric)
+        b -= params[P_NUD] * m * params[P_WNORM] * W_F(q) * inv_rho_bar
+    if NEAR:
+        u = 1.0 - q if q < 1.0 else 0.0
+        mag = 0.5 * ((aux[AUX_PNEAR, i] + aux[AUX_PNEAR, j]) * u
+                     + (aux[AUX_PNN, i] + aux[AUX_PNN, j]) * u * u)
+        c = mag / r if r2 > 0.0 else 0.0
+        ai += c
+        aj += c
+    return ai, aj, b
 
 
 @_inline
-def _force_span(pos, vel, rho, pr2, i, a, b, params, acc, scatter, nbuf):
-    """Pair accelerations of the span [a, b) on i, returned as (ax, ay, az); with scatter,
-    the opposite is added to each j.
+def _body_force(acc, i, gravity, aux, params):
+    """Gravity, with buoyancy against an ambient density: g (rho - rho_amb) / rho."""
+    f = 1.0
+    if BUOYANCY:
+        f = 1.0 - params[P_RHO_AMB] * aux[AUX_INV_RHO, i]
+    for k in range(DIM):
+        acc[k, i] = gravity[k] * f
 
-    Two stages: the span's candidates (about 7 per true neighbour with cells of side H) are
-    first filtered by distance into nbuf, branch-free; the force is then computed for the
-    true neighbours only."""
-    H2 = params[P_H2]
+
+@_inline
+def _forces_i(pos, vel, aux, i, cnt, nl, box, params, acc, scatter):
     xi, yi, zi = _xyz(pos, i)
-    k = 0
-    for j in range(np.uint64(a), np.uint64(b)):
-        dx = xi - pos[0, j]
-        dy = yi - pos[1, j]
-        r2 = dx * dx + dy * dy
-        if DIM == 3:
-            dz = zi - pos[2, j]
-            r2 += dz * dz
-        nbuf[k] = j
-        k += 1 if r2 < H2 else 0
     ui, vi, wi = _xyz(vel, i)
-    pr2_i = pr2[i]
-    rho_i = rho[i]
     ax = 0.0
     ay = 0.0
     az = 0.0
-    for t in range(k):
-        j = nbuf[t]
-        dx = xi - pos[0, j]
-        dy = yi - pos[1, j]
+    for t in range(cnt[i]):
+        j = nl[i, t]
+        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
         du = ui - vel[0, j]
         dv = vi - vel[1, j]
-        r2 = dx * dx + dy * dy
-        xv = dx * du + dy * dv
-        if DIM == 3:
-            dz = zi - pos[2, j]
-            dw = wi - vel[2, j]
-            r2 += dz * dz
-            xv += dz * dw
-        ca, cb = _pair_coeffs(r2, xv, pr2_i, pr2[j], rho_i, rho[j], params)
-        fx = ca * dx + cb * du
-        fy = ca * dy + cb * dv
-        ax += fx
-        ay += fy
+        dw = (wi - vel[2, j]) if DIM == 3 else 0.0
+        r2 = dx * dx + dy * dy + dz * dz
+        xv = dx * du + dy * dv + dz * dw
+        ai, aj, b = _pair_coeffs(r2, xv, aux, i, j, params)
+        ax += ai * dx + b * du
+        ay += ai * dy + b * dv
         if scatter:
-            acc[0, j] -= fx
-            acc[1, j] -= fy
+            acc[0, j] -= aj * dx + b * du
+            acc[1, j] -= aj * dy + b * dv
         if DIM == 3:
-            fz = ca * dz + cb * dw
-            az += fz
+            az += ai * dz + b * dw
             if scatter:
-                acc[2, j] -= fz
-    return ax, ay, az
-
-
-@_inline
-def _max_occupancy(cell_start):
-    m = 0
-    for c in range(cell_start.size - 1):
-        m = max(m, cell_start[c + 1] - cell_start[c])
-    return m
-
-
-@_inline
-def _add(acc, i, ax, ay, az):
+                acc[2, j] -= aj * dz + b * dw
     acc[0, i] += ax
     acc[1, i] += ay
     if DIM == 3:
@@ -220,55 +320,86 @@ def _add(acc, i, ax, ay, az):
 
 
 @_par
-def forces_half(pos, vel, rho, pr2, cell_start, dims, groups, params, gravity, acc):
-    """Pair accelerations, each pair once (equal and opposite), plus the body force."""
+def forces_half(pos, vel, aux, cell_start, dims, per, box, groups, params, gravity, nl, cnt,
+                acc):
+    """Pair accelerations over the half lists (each pair once, both ends), plus the body
+    force; the lists' pairs touch a slab and the next, hence the even/odd phases."""
     nx = dims[0]
     ny = dims[1]
     per_slab = nx * ny if DIM == 3 else nx
     nthreads = groups.shape[1] - 1
-    for i in nb.prange(rho.size):
-        for k in range(DIM):
-            acc[k, i] = gravity[k]
-    spans = np.empty((nthreads, 4, 2), dtype=np.int64)
-    nbufs = np.empty((nthreads, 3 * _max_occupancy(cell_start)), dtype=np.uint64)
+    for i in nb.prange(cnt.size):
+        _body_force(acc, i, gravity, aux, params)
     for phase in range(2):
         for g in nb.prange(nthreads):
-            sp = spans[g]
-            nbuf = nbufs[g]
             for k in range(groups[phase, g], groups[phase, g + 1]):
                 c0 = (phase + 2 * k) * per_slab
-                for c in range(c0, c0 + per_slab):
-                    ix, iy, iz = _cell_xyz(c, nx, ny)
-                    ns = half_spans(cell_start, c, ix, iy, iz, dims, sp)
-                    e0 = own_span_end(cell_start, c, ix, nx)
-                    for i in range(cell_start[c], cell_start[c + 1]):
-                        ax, ay, az = _force_span(pos, vel, rho, pr2, i, i + 1, e0, params,
-                                                 acc, True, nbuf)
-                        _add(acc, i, ax, ay, az)
-                        for q in range(ns):
-                            ax, ay, az = _force_span(pos, vel, rho, pr2, i, sp[q, 0],
-                                                     sp[q, 1], params, acc, True, nbuf)
-                            _add(acc, i, ax, ay, az)
+                # A slab's particles are contiguous in cell order.
+                for i in range(cell_start[c0], cell_start[c0 + per_slab]):
+                    _forces_i(pos, vel, aux, i, cnt, nl, box, params, acc, True)
 
 
 @_par
-def forces_full(pos, vel, rho, pr2, cell_start, dims, groups, params, gravity, acc):
-    """Pair accelerations gathered per particle (each pair computed from both ends)."""
+def forces_full(pos, vel, aux, cell_start, dims, per, box, groups, params, gravity, nl, cnt,
+                acc):
+    """Pair accelerations gathered over the full lists: each particle writes only itself."""
+    nthreads = groups.size - 1
+    for g in nb.prange(nthreads):
+        for i in range(cell_start[groups[g]], cell_start[groups[g + 1]]):
+            _body_force(acc, i, gravity, aux, params)
+            _forces_i(pos, vel, aux, i, cnt, nl, box, params, acc, False)
+
+
+# ---- radial-velocity averaging (the article's viscosity) -------------------------------------
+@_inline
+def _radial_i(pos, vel, i, cnt, nl, box, params, dvel, scatter):
+    """For each approaching pair, move both radial velocities toward their mean by
+    gain (1 - r/H): dv_i = -gain (1 - q) (v_ij . x_ij) x_ij / (2 r^2), dv_j = -dv_i."""
+    xi, yi, zi = _xyz(pos, i)
+    ui, vi, wi = _xyz(vel, i)
+    gain = params[P_GAIN]
+    for t in range(cnt[i]):
+        j = nl[i, t]
+        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
+        r2 = dx * dx + dy * dy + dz * dz
+        xv = dx * (ui - vel[0, j]) + dy * (vi - vel[1, j])
+        if DIM == 3:
+            xv += dz * (wi - vel[2, j])
+        q = np.sqrt(r2) * params[P_INV_H]
+        c = -0.5 * gain * (1.0 - q) * xv / r2 if (xv < 0.0 and r2 > 0.0) else 0.0
+        dvel[0, i] += c * dx
+        dvel[1, i] += c * dy
+        if scatter:
+            dvel[0, j] -= c * dx
+            dvel[1, j] -= c * dy
+        if DIM == 3:
+            dvel[2, i] += c * dz
+            if scatter:
+                dvel[2, j] -= c * dz
+
+
+@_par
+def radial_half(pos, vel, cell_start, dims, per, box, groups, params, nl, cnt, dvel):
+    """Velocity changes of radial averaging over the half lists (applied by the caller
+    all at once, so the result does not depend on the visiting order)."""
     nx = dims[0]
     ny = dims[1]
+    per_slab = nx * ny if DIM == 3 else nx
+    nthreads = groups.shape[1] - 1
+    dvel[:] = 0.0
+    for phase in range(2):
+        for g in nb.prange(nthreads):
+            for k in range(groups[phase, g], groups[phase, g + 1]):
+                c0 = (phase + 2 * k) * per_slab
+                for i in range(cell_start[c0], cell_start[c0 + per_slab]):
+                    _radial_i(pos, vel, i, cnt, nl, box, params, dvel, True)
+
+
+@_par
+def radial_full(pos, vel, cell_start, dims, per, box, groups, params, nl, cnt, dvel):
     nthreads = groups.size - 1
-    spans = np.empty((nthreads, 9, 2), dtype=np.int64)
-    nbufs = np.empty((nthreads, 3 * _max_occupancy(cell_start)), dtype=np.uint64)
     for g in nb.prange(nthreads):
-        sp = spans[g]
-        nbuf = nbufs[g]
-        for c in range(groups[g], groups[g + 1]):
-            ix, iy, iz = _cell_xyz(c, nx, ny)
-            ns = full_spans(cell_start, ix, iy, iz, dims, sp)
-            for i in range(cell_start[c], cell_start[c + 1]):
-                for k in range(DIM):
-                    acc[k, i] = gravity[k]
-                for q in range(ns):
-                    ax, ay, az = _force_span(pos, vel, rho, pr2, i, sp[q, 0], sp[q, 1],
-                                             params, acc, False, nbuf)
-                    _add(acc, i, ax, ay, az)
+        for i in range(cell_start[groups[g]], cell_start[groups[g + 1]]):
+            for k in range(DIM):
+                dvel[k, i] = 0.0
+            _radial_i(pos, vel, i, cnt, nl, box, params, dvel, False)
