@@ -24,7 +24,8 @@ def _output_ms(case: Case, solver: Solver) -> float:
     n = solver.n
     points = solver.by_id(solver.pos).T
     fields = {"velocity": solver.by_id(solver.vel).T, "density": solver.by_id(solver.rho),
-              "pressure": solver.by_id(solver.p), "id": np.arange(n, dtype=np.int64)}
+              "pressure": solver.by_id(solver.p), "id": np.arange(n, dtype=np.int64),
+              "kind": solver.by_id(solver.kind)}
     with tempfile.TemporaryDirectory(prefix="sphcli-bench-") as tmp:
         writers = [WRITERS[f](Path(tmp), solver.model.dim, {}, compression=case.output.compression)
                    for f in case.output.formats]
@@ -40,7 +41,7 @@ def _output_ms(case: Case, solver: Solver) -> float:
 
 def run_bench(case: Case, thread_counts: list[int], steps: int) -> dict:
     model = derive(case)
-    pos0, vel0 = initial_particles(case)
+    pos0, vel0, kind0 = initial_particles(case)
     n = pos0.shape[1]
     maxt = numba.config.NUMBA_NUM_THREADS
     results = []
@@ -48,7 +49,7 @@ def run_bench(case: Case, thread_counts: list[int], steps: int) -> dict:
     for threads in thread_counts:
         if threads > maxt:
             raise ValueError(f"--threads {threads}: more than the {maxt} this machine offers")
-        s = Solver(model, pos0.copy(), vel0.copy(), threads=threads,
+        s = Solver(model, pos0.copy(), vel0.copy(), kind0, threads=threads,
                    integrator=case.time.integrator, cfl=case.time.cfl, force=case.time.force,
                    viscous=case.time.viscous, dt_fixed=case.time.dt)
         for _ in range(WARMUP_STEPS):  # compile / load from cache, settle the caches
@@ -62,6 +63,7 @@ def run_bench(case: Case, thread_counts: list[int], steps: int) -> dict:
         if nb_per_particle is None:
             s.compute()
             nb_per_particle = count_neighbours(s.pos, s.grid.cell_start, model.grid.dims,
+                                               model.grid.periodic, model.grid.box,
                                                model.H) / n
         ms = {p: 1e3 * s.timers[p] / steps for p in PHASES}
         out_frame_ms = _output_ms(case, s)

@@ -39,16 +39,19 @@ def _worst_plane(pos, i, planes, dim):
 
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
-def collide(pos, vel, planes, elasticity):
+def collide(pos, vel, kind, planes, elasticity):
     """Move particles found behind a face back onto it and reflect their approaching
     normal velocity, v <- v - (1 + e) v_n n, which turns v_n into -e v_n. Up to 3 rounds,
     deepest face first: a particle may lie behind several faces (in a corner), and for a
     general polytope fixing one may not fix the others. The container is at rest here.
+    Boundary particles (kind != 0) move only as prescribed and are skipped.
     Returns how many particles are still outside after the rounds (penetrations)."""
     dim = pos.shape[0]
     n = pos.shape[1]
     outside = 0
     for i in nb.prange(n):
+        if kind[i] != 0:
+            continue
         p, s = _worst_plane(pos, i, planes, dim)
         rounds = 0
         while p >= 0 and rounds < 3:

@@ -8,7 +8,7 @@ import numpy as np
 
 
 @nb.njit(cache=True, parallel=True)
-def _sums(pos, vel, rho, gravity, rho0):
+def _sums(pos, vel, rho, kind, gravity, rho0):
     dim = pos.shape[0]
     n = pos.shape[1]
     ke = 0.0
@@ -20,6 +20,8 @@ def _sums(pos, vel, rho, gravity, rho0):
     drho = 0.0
     comp = -1.0
     for i in nb.prange(n):
+        if kind[i] != 0:
+            continue
         v2 = 0.0
         gx = 0.0
         for k in range(dim):
@@ -36,13 +38,15 @@ def _sums(pos, vel, rho, gravity, rho0):
     return ke, pe, px, py, pz, v2max, drho, comp
 
 
-def frame_diagnostics(pos, vel, rho, mass: float, gravity: np.ndarray, rho0: float) -> dict:
+def frame_diagnostics(pos, vel, rho, kind, mass: float, gravity: np.ndarray,
+                      rho0: float) -> dict:
     """Kinetic and potential energy (relative to the origin), total momentum, max speed,
     max |rho/rho0 - 1| and the max compression max(rho/rho0 - 1). The density error is
     dominated by the summation deficit at free surfaces (rho < rho0 there, from t = 0); the
     compression is what weak compressibility bounds (about 1 % at Mach 0.1).
-    Masses are equal, so sums are scaled once."""
-    ke, pe, px, py, pz, v2max, drho, comp = _sums(pos, vel, rho, gravity, rho0)
+    Over the fluid particles only (boundary particles move as prescribed). Masses are
+    equal, so sums are scaled once."""
+    ke, pe, px, py, pz, v2max, drho, comp = _sums(pos, vel, rho, kind, gravity, rho0)
     dim = pos.shape[0]
     out = {"kinetic_energy": mass * ke, "potential_energy": mass * pe,
            "momentum_x": mass * px, "momentum_y": mass * py}

@@ -1,26 +1,51 @@
-"""Time integration and the time-step limits (spec section 6)."""
+"""Time integration and the time-step limits (spec section 6).
+
+Boundary particles (kind != 0) keep their prescribed velocity: kicks and velocity
+corrections skip them, drifts move them.
+"""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numba as nb
 
+_par = nb.njit(cache=True, parallel=True, fastmath=True)
 
-@nb.njit(cache=True, parallel=True, fastmath=True)
-def kick_drift(pos, vel, acc, dt):
-    """Symplectic Euler: v <- v + dt a, then x <- x + dt v (with the new v)."""
+
+@_par
+def kick(vel, acc, kind, dt):
+    """v <- v + dt a for the fluid."""
+    dim = vel.shape[0]
+    for i in nb.prange(vel.shape[1]):
+        if kind[i] == 0:
+            for k in range(dim):
+                vel[k, i] += dt * acc[k, i]
+
+
+@_par
+def drift(pos, vel, dt):
+    """x <- x + dt v for every particle."""
     dim = pos.shape[0]
     for i in nb.prange(pos.shape[1]):
         for k in range(dim):
-            v = vel[k, i] + dt * acc[k, i]
-            vel[k, i] = v
-            pos[k, i] += dt * v
+            pos[k, i] += dt * vel[k, i]
 
 
-@nb.njit(cache=True, parallel=True, fastmath=True)
-def max_speeds(vel, acc):
-    """(max |v|, max |a|) over particles."""
+@_par
+def correct(vel, dvel, kind, factor):
+    """v <- (v + dv) factor for the fluid: radial averaging (dv) and dissipation (factor)."""
+    dim = vel.shape[0]
+    for i in nb.prange(vel.shape[1]):
+        if kind[i] == 0:
+            for k in range(dim):
+                vel[k, i] = (vel[k, i] + dvel[k, i]) * factor
+
+
+@_par
+def max_speeds(vel, acc, kind):
+    """(max |v| over all particles, max |a| over the fluid)."""
     dim = vel.shape[0]
     v2 = 0.0
     a2 = 0.0
@@ -31,20 +56,45 @@ def max_speeds(vel, acc):
             sv += vel[k, i] * vel[k, i]
             sa += acc[k, i] * acc[k, i]
         v2 = max(v2, sv)
-        a2 = max(a2, sa)
+        if kind[i] == 0:
+            a2 = max(a2, sa)
     return math.sqrt(v2), math.sqrt(a2)
+
+
+def symplectic_euler(s, dt: float) -> None:
+    """Kick-drift (symplectic Euler): v_{n+1} = v_n + dt a_n, x_{n+1} = x_n + dt v_{n+1}."""
+    kick(s.vel, s.acc, s.kind, dt)
+    s.velocity_corrections(dt)
+    drift(s.pos, s.vel, dt)
+    s.constrain()
+
+
+def velocity_verlet(s, dt: float) -> None:
+    """Kick-drift-kick leapfrog (velocity Verlet): half kick, drift, new accelerations at
+    the new positions (with the half-step velocities), half kick."""
+    kick(s.vel, s.acc, s.kind, 0.5 * dt)
+    drift(s.pos, s.vel, dt)
+    s.constrain()
+    s.compute()
+    kick(s.vel, s.acc, s.kind, 0.5 * dt)
+    s.velocity_corrections(dt)
 
 
 @dataclass(frozen=True)
 class Integrator:
     name: str
     doc: str
-    step: object  # numba function (pos, vel, acc, dt)
+    step: Callable  # (solver, dt) -> None
+    # Whether a step leaves the accelerations of the new state computed.
+    leaves_forces: bool
 
 
 INTEGRATORS = {
     i.name: i
-    for i in (Integrator("symplectic_euler", "kick-drift symplectic Euler", kick_drift),)
+    for i in (
+        Integrator("symplectic_euler", "kick-drift symplectic Euler", symplectic_euler, False),
+        Integrator("velocity_verlet", "kick-drift-kick leapfrog", velocity_verlet, True),
+    )
 }
 
 

@@ -11,9 +11,19 @@ from sphcli.compile import Combination
 from sphcli.containers import box_planes
 from sphcli.grid import GridSpec, make_grid
 from sphcli.kernels import get_kernel
+from sphcli.physics import fused
 from sphcli.physics.eos import eos_function, eos_params
+from sphcli.physics.pressure import GRADIENT_FORMS
 
 DEFAULT_G = 9.81
+
+
+class ModelError(ValueError):
+    """A case that parses but cannot be run as given (a key and what is wrong)."""
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        super().__init__(f"{key}: {message}")
 
 
 @dataclass(frozen=True)
@@ -28,87 +38,147 @@ class Model:
     v_ref: float
     gravity: np.ndarray
     eos_params: np.ndarray
-    w_norm: float  # sigma_d / H^d
-    g_norm: float  # sigma_d / H^(d+2): grad W = g_norm dfq(q) x_ij
-    alpha: float
+    params: np.ndarray  # the passes' parameter array (sphcli.physics.fused.P_*)
     nu_eff: float  # kinematic viscosity the viscous dt limit sees
+    dissipation: float  # kappa of v <- v (1 - kappa dt)
+    radial_gain: float
     planes: np.ndarray
     elasticity: float
     grid: GridSpec
     search: str
     combination: Combination
-    lattice_neighbours: float  # neighbours per particle (excluding itself) in the lattice
+    lattice_neighbours: float  # neighbours per particle (r < H) in the initial lattice
+    dt_max: float  # the largest step the run can take (fixed dt, or the CFL limit at rest)
 
     @property
     def mach(self) -> float:
         return self.v_ref / self.c0
 
+    @property
+    def alpha(self) -> float:
+        return float(self.params[fused.P_ALPHA_C0_H] / (self.c0 * self.h))
 
-def lattice_sum(kernel_name: str, dim: int, kappa: float) -> tuple[float, int]:
-    """Sum of f(q) over an infinite lattice of unit spacing around one site (itself
-    included), H = kappa, and the number of other sites within H."""
-    k = get_kernel(kernel_name)
+
+def lattice_offsets(dim: int, kappa: float) -> np.ndarray:
+    """q = r / H of the sites of a unit lattice (spacing 1, H = kappa) inside the support,
+    the centre site (q = 0) first."""
     n = int(math.ceil(kappa)) + 1
     axes = [np.arange(-n, n + 1, dtype=np.float64)] * dim
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, dim)
-    q = np.sqrt((pts**2).sum(axis=1)) / kappa
-    q = q[q < 1.0]
+    q = np.sort(np.sqrt((pts**2).sum(axis=1)) / kappa)
+    return q[q < 1.0]
+
+
+def lattice_sum(kernel_name: str, dim: int, kappa: float) -> tuple[float, int]:
+    """Sum of f(q) over the lattice around one site (itself included), and the number of
+    other sites within H."""
+    k = get_kernel(kernel_name)
+    q = lattice_offsets(dim, kappa)
     return float(sum(k.f(float(x)) for x in q)), int(q.size - 1)
 
 
 def fluid_height(case: Case, gravity: np.ndarray) -> float:
     """Extent of the fluid blocks along gravity (for the reference speed)."""
-    gnorm = np.linalg.norm(gravity)
-    if gnorm == 0.0:
+    gnorm = float(np.linalg.norm(gravity))
+    blocks = [b for b in case.blocks if b.kind == "fluid"]
+    if gnorm == 0.0 or not blocks:
         return 0.0
     e = gravity / gnorm
-    lo = min(float(np.dot(np.minimum(np.asarray(b.lower) * e, np.asarray(b.upper) * e),
-                          np.ones_like(e))) for b in case.blocks)
-    hi = max(float(np.dot(np.maximum(np.asarray(b.lower) * e, np.asarray(b.upper) * e),
-                          np.ones_like(e))) for b in case.blocks)
+    # Projection of a box onto e: sum over axes of the lower/upper end along e.
+    lo = min(float(np.minimum(np.multiply(b.lower, e), np.multiply(b.upper, e)).sum())
+             for b in blocks)
+    hi = max(float(np.maximum(np.multiply(b.lower, e), np.multiply(b.upper, e)).sum())
+             for b in blocks)
     return hi - lo
 
 
 def derive(case: Case) -> Model:
     dim = case.domain.dimension
     p = case.particles
-    kernel = get_kernel(p.kernel)
+    dens_kernel = p.density_kernel or p.kernel
+    grad_kernel = p.gradient_kernel or p.kernel
     H = p.h_over_dx * p.dx
+    h = 0.5 * H
     if case.forces.gravity is None:
         g = np.zeros(dim)
         g[-1] = -DEFAULT_G
     else:
         g = np.asarray(case.forces.gravity, dtype=np.float64)
     f = case.fluid
-    if f.v_ref is not None:
-        v_ref = f.v_ref
-    else:
-        v_ref = math.sqrt(2.0 * float(np.linalg.norm(g)) * fluid_height(case, g))
+    v_ref = f.v_ref if f.v_ref is not None else math.sqrt(
+        2.0 * float(np.linalg.norm(g)) * fluid_height(case, g))
     if f.c0 is not None:
         c0 = f.c0
     elif v_ref > 0.0:
         c0 = v_ref / f.mach
     else:
-        raise ValueError("fluid.c0 is needed when there is no gravity to derive it from")
+        raise ModelError("fluid.c0", "needed when there is no gravity (or fluid.v_ref) to "
+                         "derive it from")
     # Calibrate the mass so the unperturbed lattice has density rho0 exactly: a lattice sum
     # of W is only approximately 1/dx^d, and the difference would start as a pressure jolt.
-    s, nb_lattice = lattice_sum(p.kernel, dim, p.h_over_dx)
-    w_norm = kernel.norm(dim, H)
+    s, nb_lattice = lattice_sum(dens_kernel, dim, p.h_over_dx)
+    w_norm = get_kernel(dens_kernel).norm(dim, H)
     mass = f.rho0 / (w_norm * s)
-    alpha = case.viscosity.monaghan.alpha
-    h = 0.5 * H
+
+    v = case.viscosity
+    t = case.time
+    dt_max = t.dt if t.dt is not None else t.cfl * h / c0
+    for key, rate in (("viscosity.pse.nu_d", v.pse.nu_d),
+                      ("viscosity.dissipation.rate", v.dissipation.rate)):
+        if rate * dt_max > 1.0:
+            raise ModelError(key, f"{rate:g} 1/s times the largest time step {dt_max:.3g} s "
+                             f"is {rate * dt_max:.3g}: the article's constraint rate dt <= 1 "
+                             f"(so that the velocity never reverses) is broken (allowed: "
+                             f"<= {1.0 / dt_max:.4g} 1/s)")
+    near = case.near_pressure
+    d0 = near.d0
+    if near.enabled and d0 is None:
+        q = lattice_offsets(dim, p.h_over_dx)[1:]
+        d0 = float(((1.0 - q) ** 2).sum())
+
+    params = np.zeros(fused.N_PARAMS)
+    params[fused.P_MASS] = mass
+    params[fused.P_INV_H] = 1.0 / H
+    params[fused.P_H2] = H * H
+    params[fused.P_WNORM] = w_norm
+    params[fused.P_GNORM] = get_kernel(grad_kernel).sigma[dim] / H ** (dim + 2)
+    params[fused.P_ALPHA_C0_H] = v.monaghan.alpha * c0 * h
+    params[fused.P_ETA2] = 0.01 * h * h
+    params[fused.P_NU2] = 2.0 * v.laminar.nu
+    params[fused.P_NUD] = v.pse.nu_d
+    params[fused.P_KNEAR] = near.k
+    params[fused.P_KNN] = near.k_near
+    params[fused.P_D0] = d0 or 0.0
+    params[fused.P_RHO_AMB] = case.forces.ambient_density
+    params[fused.P_GAIN] = v.radial_averaging.gain
+
+    periodic = tuple(case.domain.periodic or (False,) * dim)
+    try:
+        grid = make_grid(case.domain.lower, case.domain.upper, H, periodic)
+    except ValueError as e:
+        raise ModelError("domain.periodic", str(e)) from None
     c = case.container
     lower = c.lower if c.lower is not None else case.domain.lower
     upper = c.upper if c.upper is not None else case.domain.upper
-    combo = Combination(dim=dim, density_kernel=p.kernel, gradient_kernel=p.kernel,
-                        eos_func=eos_function(f.eos, f.gamma).__name__, monaghan=alpha > 0.0)
+    planes = box_planes(lower, upper)
+    # A periodic axis has no walls.
+    keep = [i for i in range(planes.shape[0]) if not periodic[i // 2]]
+    planes = np.ascontiguousarray(planes[keep]) if keep else np.zeros((0, dim + 1))
+
+    combo = Combination(
+        dim=dim, density_kernel=dens_kernel, gradient_kernel=grad_kernel,
+        eos_func=eos_function(f.eos, f.gamma).__name__,
+        gradient=GRADIENT_FORMS[p.gradient].code,
+        monaghan=v.monaghan.alpha > 0.0, laminar=v.laminar.nu > 0.0, pse=v.pse.nu_d > 0.0,
+        near=near.enabled, buoyancy=case.forces.ambient_density > 0.0,
+        periodic=tuple(bool(x) for x in (periodic + (False,) * 3)[:3]))
+    # Monaghan's term acts like nu = alpha h c0 / (2 (d + 2)) (Monaghan 2005); the viscous
+    # dt limit sees the largest physical or effective viscosity.
+    nu_eff = max(v.monaghan.alpha * h * c0 / (2.0 * (dim + 2)), v.laminar.nu)
     return Model(
-        dim=dim, dx=p.dx, H=H, h=h, mass=mass, rho0=f.rho0, c0=c0, v_ref=v_ref,
-        gravity=g, eos_params=eos_params(f.eos, f.rho0, c0, f.gamma, f.clamp_negative_pressure),
-        w_norm=w_norm, g_norm=kernel.sigma[dim] / H ** (dim + 2), alpha=alpha,
-        # Monaghan's term acts like nu = alpha h c0 / (2 (d + 2)) (Monaghan 2005).
-        nu_eff=alpha * h * c0 / (2.0 * (dim + 2)),
-        planes=box_planes(lower, upper), elasticity=c.elasticity,
-        grid=make_grid(case.domain.lower, case.domain.upper, H), search=p.search,
-        combination=combo, lattice_neighbours=float(nb_lattice),
-    )
+        dim=dim, dx=p.dx, H=H, h=h, mass=mass, rho0=f.rho0, c0=c0, v_ref=v_ref, gravity=g,
+        eos_params=eos_params(f.eos, f.rho0, c0, f.gamma, f.clamp_negative_pressure),
+        params=params, nu_eff=nu_eff, dissipation=v.dissipation.rate,
+        radial_gain=v.radial_averaging.gain, planes=planes, elasticity=c.elasticity,
+        grid=grid, search=p.search, combination=combo,
+        lattice_neighbours=float(nb_lattice), dt_max=dt_max)

@@ -174,7 +174,7 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
                          f"on this machine")
     prepare_run_dir(run_dir, overwrite)
     (run_dir / "case.toml").write_text(case_to_toml(case))
-    pos, vel = initial_particles(case)
+    pos, vel, kind = initial_particles(case)
     n = pos.shape[1]
     info = {
         "case": case.meta.name, "case_file": source, "description": case.meta.description,
@@ -220,11 +220,13 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     def _write_frame():
         nonlocal frames, last_frame_t
         t0 = time.perf_counter()
-        d = frame_diagnostics(solver.pos, solver.vel, solver.rho, model.mass, model.gravity,
+        d = frame_diagnostics(solver.pos, solver.vel, solver.rho, solver.kind, model.mass,
+                              model.gravity,
                               model.rho0)
         points = solver.by_id(solver.pos).T
         fields = {"velocity": solver.by_id(solver.vel).T, "density": solver.by_id(solver.rho),
-                  "pressure": solver.by_id(solver.p), "id": np.arange(n, dtype=np.int64)}
+                  "pressure": solver.by_id(solver.p), "id": np.arange(n, dtype=np.int64),
+                  "kind": solver.by_id(solver.kind)}
         for w in writers:
             w.write(solver.t, solver.steps, points, fields)
         diag.write({"time": solver.t, "step": solver.steps, "dt": solver.dt, **d,
@@ -237,7 +239,7 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     status = "completed"
     with _StopRequest() as stop:
         try:
-            solver = Solver(model, pos, vel, threads=threads, integrator=case.time.integrator,
+            solver = Solver(model, pos, vel, kind, threads=threads, integrator=case.time.integrator,
                             cfl=case.time.cfl, force=case.time.force,
                             viscous=case.time.viscous, dt_fixed=case.time.dt)
             solver.compute()

@@ -10,8 +10,8 @@ import numpy as np
 
 from sphcli import compile as compiler
 from sphcli.containers import collide
-from sphcli.grid import SEARCH_MODES, NeighbourGrid, permute, permute_columns
-from sphcli.integrate import INTEGRATORS, dt_limits, max_speeds
+from sphcli.grid import SEARCH_MODES, NeighbourGrid, permute, permute_columns, wrap_positions
+from sphcli.integrate import INTEGRATORS, correct, dt_limits, max_speeds
 from sphcli.model import Model
 from sphcli.physics import fused
 
@@ -25,42 +25,46 @@ class BlowUp(RuntimeError):
 class Solver:
     """Owns the particle arrays, kept in cell order; ids map them back to particles."""
 
-    def __init__(self, model: Model, pos: np.ndarray, vel: np.ndarray, *,
-                 threads: int, integrator: str = "symplectic_euler",
-                 cfl: float = 0.25, force: float = 0.25, viscous: float = 0.125,
-                 dt_fixed: float | None = None):
+    def __init__(self, model: Model, pos: np.ndarray, vel: np.ndarray,
+                 kind: np.ndarray | None = None, *, threads: int,
+                 integrator: str = "symplectic_euler", cfl: float = 0.25, force: float = 0.25,
+                 viscous: float = 0.125, dt_fixed: float | None = None):
         self.model = model
         self.threads = threads
         numba.set_num_threads(threads)
         self.mod = compiler.load(model.combination)
-        self._split = SEARCH_MODES[model.search].groups
-        self._density = getattr(self.mod, f"density_{model.search}")
-        self._forces = getattr(self.mod, f"forces_{model.search}")
-        self._advance = INTEGRATORS[integrator].step
+        mode = model.search
+        self._split = SEARCH_MODES[mode].groups
+        self._density = getattr(self.mod, f"density_{mode}")
+        self._forces = getattr(self.mod, f"forces_{mode}")
+        self._radial = getattr(self.mod, f"radial_{mode}")
+        self._integrator = INTEGRATORS[integrator]
         self.coeffs = (cfl, force, viscous)
         self.dt_fixed = dt_fixed
         n = pos.shape[1]
+        dim = model.dim
         self.n = n
         self.pos = np.ascontiguousarray(pos, dtype=np.float64)
         self.vel = np.ascontiguousarray(vel, dtype=np.float64)
+        self.kind = (np.zeros(n, dtype=np.int8) if kind is None
+                     else np.ascontiguousarray(kind, dtype=np.int8))
         self.ids = np.arange(n, dtype=np.int64)
-        self._pos2 = np.empty_like(self.pos)
-        self._vel2 = np.empty_like(self.vel)
-        self._ids2 = np.empty_like(self.ids)
+        self._swap = {name: np.empty_like(getattr(self, name))
+                      for name in ("pos", "vel", "kind", "ids")}
         self.acc = np.zeros_like(self.pos)
+        self.dvel = np.zeros_like(self.pos)
         self.rho = np.zeros(n)
-        self.p = np.zeros(n)
-        self.pr2 = np.zeros(n)
+        self.near = np.zeros((2, n))
+        self.aux = np.zeros((fused.N_AUX, n))
+        self.cnt = np.zeros(n, dtype=np.int64)
+        # Neighbour-list capacity: twice the lattice's neighbours; grown on overflow.
+        self.nl = np.zeros((n, max(16, int(2 * model.lattice_neighbours) + 8)), dtype=np.uint32)
         self.grid = NeighbourGrid(model.grid, n)
-        m = model
-        params = np.zeros(fused.N_PARAMS)
-        params[fused.P_MASS] = m.mass
-        params[fused.P_INV_H] = 1.0 / m.H
-        params[fused.P_H2] = m.H * m.H
-        params[fused.P_GNORM] = m.g_norm
-        params[fused.P_ALPHA_C0_H] = m.alpha * m.c0 * m.h
-        params[fused.P_ETA2] = 0.01 * m.h * m.h
-        self.params = params
+        g = model.grid
+        self._per = g.periodic
+        self._box = g.box
+        self._lower = np.asarray(g.lower, dtype=np.float64)
+        self.params = model.params
         self.t = 0.0
         self.steps = 0
         self.dt = 0.0
@@ -71,28 +75,45 @@ class Solver:
         self._groups = None
         self._have_forces = False
 
+    @property
+    def p(self) -> np.ndarray:
+        return self.aux[fused.AUX_P]
+
     # -- phases ---------------------------------------------------------------------------
     def _sort(self):
         order = self.grid.sort(self.pos)
-        permute_columns(self.pos, order, self._pos2)
-        permute_columns(self.vel, order, self._vel2)
-        permute(self.ids, order, self._ids2)
-        self.pos, self._pos2 = self._pos2, self.pos
-        self.vel, self._vel2 = self._vel2, self.vel
-        self.ids, self._ids2 = self._ids2, self.ids
+        for name in ("pos", "vel"):
+            a, out = getattr(self, name), self._swap[name]
+            permute_columns(a, order, out)
+            setattr(self, name, out)
+            self._swap[name] = a
+        for name in ("kind", "ids"):
+            a, out = getattr(self, name), self._swap[name]
+            permute(a, order, out)
+            setattr(self, name, out)
+            self._swap[name] = a
         self._groups = self._split(self.grid.cell_start, self.model.grid.dims, self.threads,
-                                  self.model.dim)
+                                   self.model.dim)
 
     def _density_eos(self):
         m = self.model
-        self._density(self.pos, self.grid.cell_start, m.grid.dims, self._groups, m.H,
-                      m.w_norm, m.mass, self.rho)
-        self.mod.eos_pass(self.rho, m.eos_params, self.p, self.pr2)
+        g = self.grid
+        while True:
+            longest = self._density(self.pos, g.cell_start, m.grid.dims, self._per, self._box,
+                                    self._groups, self.params, self.rho, self.near, self.nl,
+                                    self.cnt)
+            if longest <= self.nl.shape[1]:
+                break
+            # More neighbours than the lists hold (strong compression, clustering): grow
+            # them and repeat; nothing was lost but the time of one pass.
+            self.nl = np.zeros((self.n, int(longest * 1.25) + 4), dtype=np.uint32)
+        self.mod.eos_pass(self.rho, self.near, m.eos_params, self.params, self.aux)
 
     def _accelerations(self):
         m = self.model
-        self._forces(self.pos, self.vel, self.rho, self.pr2, self.grid.cell_start, m.grid.dims,
-                     self._groups, self.params, m.gravity, self.acc)
+        self._forces(self.pos, self.vel, self.aux, self.grid.cell_start, m.grid.dims, self._per,
+                     self._box, self._groups, self.params, m.gravity, self.nl, self.cnt,
+                     self.acc)
 
     def compute(self):
         """Neighbours, density, pressure and accelerations at the current positions."""
@@ -108,8 +129,30 @@ class Solver:
         self.timers["forces"] += t3 - t2
         self._have_forces = True
 
+    # -- pieces the integrators call --------------------------------------------------------
+    def velocity_corrections(self, dt: float) -> None:
+        """Radial-velocity averaging and dissipation (spec 5.2), after a kick."""
+        m = self.model
+        if m.radial_gain <= 0.0 and m.dissipation <= 0.0:
+            return
+        if m.radial_gain > 0.0:
+            self._radial(self.pos, self.vel, self.grid.cell_start, m.grid.dims, self._per,
+                         self._box, self._groups, self.params, self.nl, self.cnt, self.dvel)
+        else:
+            self.dvel[:] = 0.0
+        correct(self.vel, self.dvel, self.kind, 1.0 - m.dissipation * dt)
+
+    def constrain(self) -> None:
+        """Periodic wrap and container collisions, after a drift."""
+        if self._per.any():
+            wrap_positions(self.pos, self._lower, self.model.grid.length, self._per)
+        m = self.model
+        if m.planes.shape[0]:
+            self.penetrations = collide(self.pos, self.vel, self.kind, m.planes, m.elasticity)
+
+    # -- the step ---------------------------------------------------------------------------
     def next_dt(self) -> float:
-        self.vmax, self.amax = max_speeds(self.vel, self.acc)
+        self.vmax, self.amax = max_speeds(self.vel, self.acc, self.kind)
         if not (math.isfinite(self.vmax) and math.isfinite(self.amax)):
             raise BlowUp(f"non-finite velocity or acceleration at step {self.steps}, "
                          f"t = {self.t:.6g} s")
@@ -125,14 +168,16 @@ class Solver:
             self.compute()
         t0 = time.perf_counter()
         dt = min(self.next_dt(), dt_max)
-        self._advance(self.pos, self.vel, self.acc, dt)
-        self.penetrations = collide(self.pos, self.vel, self.model.planes,
-                                    self.model.elasticity)
-        self.timers["integrate"] += time.perf_counter() - t0
+        timers_before = sum(self.timers[p] for p in ("neighbours", "density", "forces"))
+        self._have_forces = False
+        self._integrator.step(self, dt)
+        self._have_forces = self._integrator.leaves_forces
+        # What the integrator spent on force evaluations is already counted there.
+        inner = sum(self.timers[p] for p in ("neighbours", "density", "forces")) - timers_before
+        self.timers["integrate"] += time.perf_counter() - t0 - inner
         self.t += dt
         self.dt = dt
         self.steps += 1
-        self._have_forces = False
         return dt
 
     # -- views in particle-id order, for output ---------------------------------------------

@@ -312,6 +312,8 @@ def _convert(tp, meta, value, key: str, ctx: _Context):
             return _convert_vector(meta, value, key, ctx)
         if item is str:
             return _convert_strings(meta, value, key, ctx)
+        if item is bool:
+            return _convert_bools(meta, value, key, ctx)
         raise TypeError(f"unsupported schema type {tp} at {key}")
     return _convert_scalar(tp, meta, value, key, ctx)
 
@@ -338,6 +340,18 @@ def _convert_vector(meta, value, key, ctx):
             raise ctx.error(key, f"component {i} must be finite, got {v}")
         out.append(float(v))
     return tuple(out)
+
+
+def _convert_bools(meta, value, key, ctx):
+    if not isinstance(value, list):
+        raise ctx.error(key, f"expected an array of true/false, got {_toml_type(value)}")
+    if meta.get("length") == "dim" and ctx.dim is not None and len(value) != ctx.dim:
+        raise ctx.error(key, f"expected {ctx.dim} components (domain.dimension = {ctx.dim}), "
+                        f"got {len(value)}", related=["domain.dimension"])
+    for i, v in enumerate(value):
+        if not isinstance(v, bool):
+            raise ctx.error(key, f"component {i} must be true or false, got {_toml_type(v)}")
+    return tuple(value)
 
 
 def _convert_strings(meta, value, key, ctx):

@@ -44,6 +44,24 @@ def _search_names():
     return sorted(SEARCH_MODES)
 
 
+def _density_names():
+    from sphcli.physics.density import DENSITY_FORMS
+
+    return sorted(DENSITY_FORMS)
+
+
+def _gradient_names():
+    from sphcli.physics.pressure import GRADIENT_FORMS
+
+    return sorted(GRADIENT_FORMS)
+
+
+def _field_names():
+    from sphcli.state import VELOCITY_FIELDS
+
+    return sorted(VELOCITY_FIELDS)
+
+
 def _integrator_names():
     from sphcli.integrate import INTEGRATORS
 
@@ -67,6 +85,10 @@ class Domain:
     dimension: int = _req("Spatial dimension.", choices=lambda: [2, 3])
     lower: tuple[float, ...] = _req("Lower corner of the simulation box.", "m", length="dim")
     upper: tuple[float, ...] = _req("Upper corner of the simulation box.", "m", length="dim")
+    periodic: tuple[bool, ...] | None = _f(
+        None, "Periodic axes, e.g. [true, false] (default: none). A periodic axis has no "
+        "container walls and needs a box at least 3 H long (4 H along the last axis).",
+        length="dim")
 
 
 @dataclass(frozen=True)
@@ -88,7 +110,17 @@ class Block:
     lower: tuple[float, ...] = _req("Lower corner of the block of fluid.", "m", length="dim")
     upper: tuple[float, ...] = _req("Upper corner of the block of fluid.", "m", length="dim")
     velocity: tuple[float, ...] | None = _f(
-        None, "Initial velocity (default: at rest).", "m/s", length="dim")
+        None, "Initial velocity (default: at rest); added to velocity_field.", "m/s",
+        length="dim")
+    velocity_field: str = _f("none", "A named initial velocity field (taylor_green: "
+                             "u = -U cos(2 pi x/L) sin(2 pi y/L), v = U sin cos).",
+                             choices=_field_names)
+    amplitude: float = _f(1.0, "Amplitude U of velocity_field.", "m/s")
+    wavelength: float = _f(1.0, "Wavelength L of velocity_field.", "m", gt=0.0)
+    kind: str = _f("fluid", "fluid: integrated; boundary: fixed layers that take part in "
+                   "the density, pressure and viscous sums but move only with `velocity` "
+                   "(DualSPHysics-style dynamic boundary, e.g. walls with no slip).",
+                   choices=lambda: ["boundary", "fluid"])
 
 
 @dataclass(frozen=True)
@@ -96,6 +128,15 @@ class Particles:
     dx: float = _req("Initial particle spacing (lattice step).", "m", gt=0.0)
     kernel: str = _f("wendland_c2", "Smoothing kernel (density and gradient).",
                      choices=_kernel_names)
+    density_kernel: str | None = _f(None, "Kernel of the density sum (default: kernel), e.g. "
+                                    "poly6 with a spiky gradient (Mueller et al. 2003).",
+                                    choices=_kernel_names)
+    gradient_kernel: str | None = _f(None, "Kernel of the pressure gradient and viscous terms "
+                                     "(default: kernel).", choices=_kernel_names)
+    density: str = _f("mass", "Density summation: mass (sum m W) or number (m sum W).",
+                      choices=_density_names)
+    gradient: str = _f("symmetric", "Gradient form of the pressure term (spec 3); only "
+                       "symmetric conserves momentum.", choices=_gradient_names)
     h_over_dx: float = _f(2.0, "Kernel support radius H in units of dx (kappa).", "-",
                           min=1.0, max=4.0)
     search: str = _f("half", "Neighbour visitation: the article's half stencil with even/odd "
@@ -108,9 +149,45 @@ class Monaghan:
 
 
 @dataclass(frozen=True)
+class Laminar:
+    nu: float = _f(0.0, "Kinematic viscosity nu (0: off).", "m^2/s", min=0.0)
+
+
+@dataclass(frozen=True)
+class PSE:
+    nu_d: float = _f(0.0, "Diffusion rate nu_d (0: off); needs nu_d dt <= 1.", "1/s", min=0.0)
+
+
+@dataclass(frozen=True)
+class RadialAveraging:
+    gain: float = _f(0.0, "Fraction of the approach speed removed at r = 0 (0: off).", "-",
+                     min=0.0, max=1.0)
+
+
+@dataclass(frozen=True)
+class Dissipation:
+    rate: float = _f(0.0, "Rate kappa of v <- v (1 - kappa dt) (0: off); needs kappa dt <= 1.",
+                     "1/s", min=0.0)
+
+
+@dataclass(frozen=True)
 class Viscosity:
     monaghan: Monaghan = _f(
         Monaghan(), "Monaghan (1992) artificial viscosity; alpha = 0 switches it off.")
+    laminar: Laminar = _f(Laminar(), "Laminar viscosity of Morris, Fox & Zhu (1997).")
+    pse: PSE = _f(PSE(), "Shear diffusion by particle strength exchange (the article's).")
+    radial_averaging: RadialAveraging = _f(
+        RadialAveraging(), "The article's radial-velocity averaging of approaching pairs.")
+    dissipation: Dissipation = _f(Dissipation(), "Uniform velocity damping.")
+
+
+@dataclass(frozen=True)
+class NearPressure:
+    enabled: bool = _f(False, "Add the near-pressure term of Clavet et al. (2005).")
+    k: float = _f(0.0, "Stiffness k of P = k (D - D0), an acceleration.", "m/s^2", min=0.0)
+    k_near: float = _f(0.0, "Stiffness k_near of P_near = k_near D_near.", "m/s^2", min=0.0)
+    d0: float | None = _f(None, "Rest value D0 of D = sum (1 - q)^2 (default: the lattice "
+                          "value).", "-", min=0.0)
 
 
 @dataclass(frozen=True)
@@ -118,6 +195,8 @@ class Forces:
     gravity: tuple[float, ...] | None = _f(
         None, "Gravitational acceleration (default: -9.81 along the last axis).", "m/s^2",
         length="dim")
+    ambient_density: float = _f(0.0, "Buoyancy: the body force is g (rho - rho_amb) / rho "
+                                "(0: plain gravity).", "kg/m^3", min=0.0)
 
 
 @dataclass(frozen=True)
@@ -160,7 +239,8 @@ class Case:
     blocks: tuple[Block, ...] = _req("Fluid blocks ([[blocks]] tables), filled at spacing dx.")
     meta: Meta = _f(Meta(), "Name and description.")
     fluid: Fluid = _f(Fluid(), "Fluid properties and equation of state.")
-    viscosity: Viscosity = _f(Viscosity(), "Viscous terms.")
+    viscosity: Viscosity = _f(Viscosity(), "Viscous terms; any combination.")
+    near_pressure: NearPressure = _f(NearPressure(), "Clustering relief (spec 5.1).")
     forces: Forces = _f(Forces(), "Body forces.")
     container: Container = _f(Container(), "The box the fluid is in.")
     output: Output = _f(Output(), "What is written and how often.")
