@@ -36,6 +36,7 @@ class Combination:
     pse: bool = False
     near: bool = False
     buoyancy: bool = False
+    continuity: bool = False
     periodic: tuple[bool, bool, bool] = (False, False, False)
 
     def bindings(self) -> str:
@@ -54,6 +55,7 @@ class Combination:
             f"PSE = {bool(self.pse)}\n"
             f"NEAR = {bool(self.near)}\n"
             f"BUOYANCY = {bool(self.buoyancy)}\n"
+            f"CONTINUITY = {bool(self.continuity)}\n"
             f"PX = {px}\nPY = {py}\nPZ = {pz}\n"
         )
 

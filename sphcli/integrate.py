@@ -25,6 +25,13 @@ def kick(vel, acc, kind, dt):
 
 
 @_par
+def kick_density(rho, drho, dt):
+    """rho <- rho + dt d rho/dt (continuity density, every particle)."""
+    for i in nb.prange(rho.size):
+        rho[i] += dt * drho[i]
+
+
+@_par
 def drift(pos, vel, dt):
     """x <- x + dt v for every particle."""
     dim = pos.shape[0]
@@ -41,6 +48,21 @@ def correct(vel, dvel, kind, factor):
         if kind[i] == 0:
             for k in range(dim):
                 vel[k, i] = (vel[k, i] + dvel[k, i]) * factor
+
+
+@_par
+def shift(pos, vel, grad, kind, coeff):
+    """x <- x - coeff |v| grad C for the fluid (Skillen et al. 2013: D = A h |v| dt, with
+    coeff = A h dt)."""
+    dim = pos.shape[0]
+    for i in nb.prange(pos.shape[1]):
+        if kind[i] == 0:
+            v2 = 0.0
+            for k in range(dim):
+                v2 += vel[k, i] * vel[k, i]
+            f = coeff * math.sqrt(v2)
+            for k in range(dim):
+                pos[k, i] -= f * grad[k, i]
 
 
 @_par
@@ -63,20 +85,22 @@ def max_speeds(vel, acc, kind):
 
 def symplectic_euler(s, dt: float) -> None:
     """Kick-drift (symplectic Euler): v_{n+1} = v_n + dt a_n, x_{n+1} = x_n + dt v_{n+1}."""
-    kick(s.vel, s.acc, s.kind, dt)
+    s.kick(dt)
     s.velocity_corrections(dt)
     drift(s.pos, s.vel, dt)
+    s.shift(dt)
     s.constrain()
 
 
 def velocity_verlet(s, dt: float) -> None:
     """Kick-drift-kick leapfrog (velocity Verlet): half kick, drift, new accelerations at
     the new positions (with the half-step velocities), half kick."""
-    kick(s.vel, s.acc, s.kind, 0.5 * dt)
+    s.kick(0.5 * dt)
     drift(s.pos, s.vel, dt)
+    s.shift(dt)
     s.constrain()
     s.compute()
-    kick(s.vel, s.acc, s.kind, 0.5 * dt)
+    s.kick(0.5 * dt)
     s.velocity_corrections(dt)
 
 

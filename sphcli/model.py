@@ -13,6 +13,7 @@ from sphcli.grid import GridSpec, make_grid
 from sphcli.kernels import get_kernel
 from sphcli.physics import fused
 from sphcli.physics.eos import eos_function, eos_params
+from sphcli.physics.density import DENSITY_FORMS
 from sphcli.physics.pressure import GRADIENT_FORMS
 
 DEFAULT_G = 9.81
@@ -42,6 +43,7 @@ class Model:
     nu_eff: float  # kinematic viscosity the viscous dt limit sees
     dissipation: float  # kappa of v <- v (1 - kappa dt)
     radial_gain: float
+    shifting: float  # Skillen's A (0: off)
     planes: np.ndarray
     elasticity: float
     grid: GridSpec
@@ -171,14 +173,17 @@ def derive(case: Case) -> Model:
         gradient=GRADIENT_FORMS[p.gradient].code,
         monaghan=v.monaghan.alpha > 0.0, laminar=v.laminar.nu > 0.0, pse=v.pse.nu_d > 0.0,
         near=near.enabled, buoyancy=case.forces.ambient_density > 0.0,
+        continuity=DENSITY_FORMS[p.density].continuity,
         periodic=tuple(bool(x) for x in (periodic + (False,) * 3)[:3]))
     # Monaghan's term acts like nu = alpha h c0 / (2 (d + 2)) (Monaghan 2005); the viscous
     # dt limit sees the largest physical or effective viscosity.
     nu_eff = max(v.monaghan.alpha * h * c0 / (2.0 * (dim + 2)), v.laminar.nu)
     return Model(
         dim=dim, dx=p.dx, H=H, h=h, mass=mass, rho0=f.rho0, c0=c0, v_ref=v_ref, gravity=g,
-        eos_params=eos_params(f.eos, f.rho0, c0, f.gamma, f.clamp_negative_pressure),
+        eos_params=eos_params(f.eos, f.rho0, c0, f.gamma, f.clamp_negative_pressure,
+                              f.background_pressure),
         params=params, nu_eff=nu_eff, dissipation=v.dissipation.rate,
-        radial_gain=v.radial_averaging.gain, planes=planes, elasticity=c.elasticity,
+        radial_gain=v.radial_averaging.gain,
+        shifting=case.shifting.coefficient if case.shifting.enabled else 0.0, planes=planes, elasticity=c.elasticity,
         grid=grid, search=p.search, combination=combo,
         lattice_neighbours=float(nb_lattice), dt_max=dt_max)

@@ -38,6 +38,35 @@ def lattice_neighbour_counts(dim: int, kappa: float) -> tuple[int, int]:
     return int(np.count_nonzero(r2 < k2 - tol)) - 1, int(np.count_nonzero(r2 <= k2 + tol)) - 1
 
 
+def selected_models(case: Case) -> dict[str, str]:
+    """The registry names a case selected, one line per concern (for `check`)."""
+    p, f, v = case.particles, case.fluid, case.viscosity
+    visc = [name for name, on in (
+        (f"monaghan(alpha={v.monaghan.alpha:g})", v.monaghan.alpha > 0),
+        (f"laminar(nu={v.laminar.nu:g})", v.laminar.nu > 0),
+        (f"pse(nu_d={v.pse.nu_d:g})", v.pse.nu_d > 0),
+        (f"radial_averaging(gain={v.radial_averaging.gain:g})", v.radial_averaging.gain > 0),
+        (f"dissipation(rate={v.dissipation.rate:g})", v.dissipation.rate > 0)) if on]
+    near = case.near_pressure
+    return {
+        "density kernel": p.density_kernel or p.kernel,
+        "gradient kernel": p.gradient_kernel or p.kernel,
+        "density": p.density,
+        "pressure gradient": p.gradient,
+        "eos": f"{f.eos}" + (", negative pressure clamped" if f.clamp_negative_pressure else "")
+               + (f", background {f.background_pressure:g} Pa" if f.background_pressure else ""),
+        "viscosity": ", ".join(visc) or "none",
+        "near pressure": (f"k={near.k:g}, k_near={near.k_near:g}" if near.enabled else "off"),
+        "body force": "gravity" + (f" with buoyancy (rho_amb={case.forces.ambient_density:g})"
+                                   if case.forces.ambient_density > 0 else ""),
+        "shifting": f"A={case.shifting.coefficient:g}" if case.shifting.enabled else "off",
+        "integrator": case.time.integrator,
+        "neighbour search": p.search,
+        "periodic axes": ", ".join("xyz"[k] for k, on in enumerate(case.domain.periodic or ())
+                                   if on) or "none",
+    }
+
+
 def check_report(case: Case) -> dict:
     m = derive(case)
     n = count_particles(case)
@@ -64,6 +93,7 @@ def check_report(case: Case) -> dict:
         "estimated_steps": steps, "estimated_particle_steps": steps * n,
         "frames": frames, "memory_bytes": n * _state_bytes(m.dim),
         "output_bytes_uncompressed": frames * per_frame,
+        "models": selected_models(case),
     }
 
 
@@ -97,7 +127,9 @@ def format_check(r: dict) -> str:
         f"  frames               {r['frames']}",
         f"  memory               {_si(r['memory_bytes'], 'B')}",
         f"  output               {_si(r['output_bytes_uncompressed'], 'B')} uncompressed",
+        "models",
     ]
+    lines += [f"  {k:<20} {v}" for k, v in r["models"].items()]
     return "\n".join(lines)
 
 

@@ -11,7 +11,8 @@ import numpy as np
 from sphcli import compile as compiler
 from sphcli.containers import collide
 from sphcli.grid import SEARCH_MODES, NeighbourGrid, permute, permute_columns, wrap_positions
-from sphcli.integrate import INTEGRATORS, correct, dt_limits, max_speeds
+from sphcli.integrate import (INTEGRATORS, correct, dt_limits, kick, kick_density, max_speeds,
+                              shift)
 from sphcli.model import Model
 from sphcli.physics import fused
 
@@ -38,6 +39,8 @@ class Solver:
         self._density = getattr(self.mod, f"density_{mode}")
         self._forces = getattr(self.mod, f"forces_{mode}")
         self._radial = getattr(self.mod, f"radial_{mode}")
+        self._wall_velocity = getattr(self.mod, f"wall_velocity_{mode}")
+        self._shift = getattr(self.mod, f"shift_{mode}")
         self._integrator = INTEGRATORS[integrator]
         self.coeffs = (cfl, force, viscous)
         self.dt_fixed = dt_fixed
@@ -49,11 +52,19 @@ class Solver:
         self.kind = (np.zeros(n, dtype=np.int8) if kind is None
                      else np.ascontiguousarray(kind, dtype=np.int8))
         self.ids = np.arange(n, dtype=np.int64)
+        # Summation density is recomputed every step; continuity density is state.
+        self._continuity = model.combination.continuity
+        self.rho = np.full(n, model.rho0)
         self._swap = {name: np.empty_like(getattr(self, name))
-                      for name in ("pos", "vel", "kind", "ids")}
+                      for name in ("pos", "vel", "kind", "ids", "rho")}
         self.acc = np.zeros_like(self.pos)
         self.dvel = np.zeros_like(self.pos)
-        self.rho = np.zeros(n)
+        # Walls of boundary particles: the velocities the viscous terms see (no slip).
+        self._walls = bool((self.kind != 0).any())
+        if self._walls:
+            self.vv = np.zeros_like(self.pos)
+            self._vsum = np.zeros_like(self.pos)
+            self._wsum = np.zeros(n)
         self.near = np.zeros((2, n))
         self.aux = np.zeros((fused.N_AUX, n))
         self.cnt = np.zeros(n, dtype=np.int64)
@@ -87,7 +98,7 @@ class Solver:
             permute_columns(a, order, out)
             setattr(self, name, out)
             self._swap[name] = a
-        for name in ("kind", "ids"):
+        for name in ("kind", "ids", "rho") if self._continuity else ("kind", "ids"):
             a, out = getattr(self, name), self._swap[name]
             permute(a, order, out)
             setattr(self, name, out)
@@ -111,7 +122,14 @@ class Solver:
 
     def _accelerations(self):
         m = self.model
-        self._forces(self.pos, self.vel, self.aux, self.grid.cell_start, m.grid.dims, self._per,
+        g = self.grid
+        vel = self.vel
+        if self._walls:
+            self._wall_velocity(self.pos, self.vel, self.kind, g.cell_start, m.grid.dims,
+                                self._per, self._box, self._groups, self.params, self.nl,
+                                self.cnt, self._vsum, self._wsum, self.vv)
+            vel = self.vv
+        self._forces(self.pos, vel, self.aux, g.cell_start, m.grid.dims, self._per,
                      self._box, self._groups, self.params, m.gravity, self.nl, self.cnt,
                      self.acc)
 
@@ -130,6 +148,11 @@ class Solver:
         self._have_forces = True
 
     # -- pieces the integrators call --------------------------------------------------------
+    def kick(self, dt: float) -> None:
+        kick(self.vel, self.acc, self.kind, dt)
+        if self._continuity:
+            kick_density(self.rho, self.aux[fused.AUX_DRHO], dt)
+
     def velocity_corrections(self, dt: float) -> None:
         """Radial-velocity averaging and dissipation (spec 5.2), after a kick."""
         m = self.model
@@ -141,6 +164,17 @@ class Solver:
         else:
             self.dvel[:] = 0.0
         correct(self.vel, self.dvel, self.kind, 1.0 - m.dissipation * dt)
+
+    def shift(self, dt: float) -> None:
+        """Particle shifting along -grad C (off unless the case asks for it). Uses the
+        lists and densities of the last force evaluation."""
+        m = self.model
+        if m.shifting <= 0.0:
+            return
+        g = self.grid
+        self._shift(self.pos, self.aux, g.cell_start, m.grid.dims, self._per, self._box,
+                    self._groups, self.params, self.nl, self.cnt, self.dvel)
+        shift(self.pos, self.vel, self.dvel, self.kind, m.shifting * m.h * dt)
 
     def constrain(self) -> None:
         """Periodic wrap and container collisions, after a drift."""

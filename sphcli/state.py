@@ -58,9 +58,12 @@ def block_lattice(lower, upper, dx: float) -> np.ndarray:
 def initial_particles(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Positions, velocities and kinds (FLUID, BOUNDARY) of all blocks, in block order."""
     dx = case.particles.dx
+    rng = np.random.default_rng(case.particles.seed)
     pos, vel, kind = [], [], []
     for b in case.blocks:
         x = block_lattice(b.lower, b.upper, dx)
+        if case.particles.jitter > 0.0 and b.kind == "fluid":
+            x += case.particles.jitter * dx * rng.uniform(-1.0, 1.0, size=x.shape)
         v = VELOCITY_FIELDS[b.velocity_field].func(x, b)
         if b.velocity is not None:
             v += np.asarray(b.velocity, dtype=np.float64)[:, None]

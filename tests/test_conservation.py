@@ -12,6 +12,7 @@ from sphcli.compile import Combination, load
 from sphcli.grid import SEARCH_MODES, NeighbourGrid, make_grid
 from sphcli.kernels import KERNELS
 from sphcli.model import derive
+from sphcli.physics import fused
 from sphcli.solver import Solver
 from sphcli.state import initial_particles
 
@@ -19,10 +20,10 @@ EPS = np.finfo(np.float64).eps
 THREADS = min(2, numba.config.NUMBA_NUM_THREADS)
 
 COMBOS = {
-    "wendland-2d": Combination(2, "wendland_c2", "wendland_c2", "tait7", True),
-    "wendland-3d": Combination(3, "wendland_c2", "wendland_c2", "tait7", True),
+    "wendland-2d": Combination(2, "wendland_c2", "wendland_c2", "tait7", monaghan=True),
+    "wendland-3d": Combination(3, "wendland_c2", "wendland_c2", "tait7", monaghan=True),
     # Mueller et al.'s mix: poly6 density, spiky gradient (whose gradient is not 0 at r = 0)
-    "poly6-spiky-2d": Combination(2, "poly6", "spiky", "linear", True),
+    "poly6-spiky-2d": Combination(2, "poly6", "spiky", "linear", monaghan=True),
 }
 
 
@@ -41,36 +42,48 @@ def random_cloud(combo, seed):
     pos = np.ascontiguousarray(pos[:, order])
     vel = np.ascontiguousarray(rng.standard_normal((dim, n)))
     rho = rng.uniform(900.0, 1100.0, n)
-    pr2 = rng.uniform(-2e4, 2e5, n) / rho**2
+    p = rng.uniform(-2e4, 2e5, n)
     mod = load(combo)
+    aux = np.zeros((mod.N_AUX, n))
+    aux[mod.AUX_P] = p
+    aux[mod.AUX_INV_RHO] = 1.0 / rho
+    aux[mod.AUX_PR2] = p / rho**2
     mass = 1000.0 * (H / 2.6) ** dim
     h = 0.5 * H
     params = np.zeros(mod.N_PARAMS)
     params[mod.P_MASS] = mass
     params[mod.P_INV_H] = 1.0 / H
     params[mod.P_H2] = H * H
+    params[mod.P_WNORM] = KERNELS[combo.density_kernel].norm(dim, H)
     params[mod.P_GNORM] = KERNELS[combo.gradient_kernel].sigma[dim] / H ** (dim + 2)
     params[mod.P_ALPHA_C0_H] = 0.5 * 30.0 * h  # alpha = 0.5, c0 = 30
     params[mod.P_ETA2] = 0.01 * h * h
     gravity = np.zeros(dim)
     gravity[-1] = -9.81
-    return mod, spec, grid.cell_start, pos, vel, rho, pr2, params, gravity, mass
+    return mod, spec, grid.cell_start, pos, vel, aux, params, gravity, mass
 
 
-# The poly6/spiky combination only with the gather (whose spans include i itself, r = 0,
-# where spiky's dfq is guarded): one compile less keeps the cold run short.
+# The poly6/spiky combination only with the gather: one compile less keeps the cold run
+# short (the coincident pair puts r = 0, where spiky's dfq is guarded, in both modes).
 FORCE_CASES = [("wendland-2d", "half"), ("wendland-2d", "full"), ("wendland-3d", "half"),
                ("wendland-3d", "full"), ("poly6-spiky-2d", "full")]
 
 
 @pytest.mark.parametrize("name,search", FORCE_CASES, ids=[f"{a}-{b}" for a, b in FORCE_CASES])
 def test_pair_forces_sum_to_zero(name, search):
-    mod, spec, cs, pos, vel, rho, pr2, params, g, m = random_cloud(COMBOS[name], seed=11)
-    fn = getattr(mod, f"forces_{search}")
+    mod, spec, cs, pos, vel, aux, params, g, m = random_cloud(COMBOS[name], seed=11)
+    n = pos.shape[1]
+    gr = SEARCH_MODES[search].groups(cs, spec.dims, THREADS, pos.shape[0])
+    # The density pass builds the neighbour lists the force pass walks; its pressures are
+    # then replaced by the random ones above.
+    nl = np.zeros((n, 256), dtype=np.uint32)
+    cnt = np.zeros(n, dtype=np.int64)
+    longest = getattr(mod, f"density_{search}")(pos, cs, spec.dims, spec.periodic, spec.box, gr,
+                                                params, np.zeros(n), np.zeros((2, n)), nl, cnt)
+    assert longest < nl.shape[1]
     acc = np.full_like(pos, np.nan)
-    fn(pos, vel, rho, pr2, cs, spec.dims, SEARCH_MODES[search].groups(cs, spec.dims, THREADS,
-                                                                  pos.shape[0]),
-       params, g, acc)
+    getattr(mod, f"forces_{search}")(pos, vel, aux, cs, spec.dims, spec.periodic, spec.box, gr,
+                                     params, g, nl, cnt, acc)
     assert np.all(np.isfinite(acc))
     # The coincident pair (ids 0, 1 before sorting) feels the same force: x_01 = 0.
     pair = m * (acc - g[:, None])
@@ -128,10 +141,10 @@ def pair_scale(solver):
     xij = x[i] - x[j]
     r2 = d2[i, j]
     xv = ((v[i] - v[j]) * xij).sum(-1)
-    c = solver.pr2[i] + solver.pr2[j]
+    c = solver.aux[fused.AUX_PR2][i] + solver.aux[fused.AUX_PR2][j]
     c -= md.alpha * md.c0 * md.h * np.minimum(xv, 0) / ((r2 + 0.01 * md.h**2)
                                                         * 0.5 * (solver.rho[i] + solver.rho[j]))
-    gw = md.g_norm * np.array([k.dfq(float(q)) for q in np.sqrt(r2) / md.H])
+    gw = md.params[fused.P_GNORM] * np.array([k.dfq(float(q)) for q in np.sqrt(r2) / md.H])
     return md.mass * np.abs(md.mass * (c * gw)[:, None] * xij).sum()
 
 
@@ -149,13 +162,14 @@ def wall_gap(solver):
 
 def make_solver(case, seed, noise, threads=THREADS):
     model = derive(case)
-    pos, vel = initial_particles(case)
+    pos, vel, kind = initial_particles(case)
     rng = np.random.default_rng(seed)
     # Random velocities (approaching pairs: Monaghan's term acts) and a slightly jittered
     # lattice (pressures vary from particle to particle).
     vel = vel + noise * rng.standard_normal(vel.shape)
     pos = pos + 0.05 * case.particles.dx * rng.uniform(-1, 1, pos.shape)
-    return Solver(model, np.ascontiguousarray(pos), np.ascontiguousarray(vel), threads=threads)
+    return Solver(model, np.ascontiguousarray(pos), np.ascontiguousarray(vel), kind,
+                  threads=threads)
 
 
 class MomentumLedger:

@@ -51,12 +51,44 @@ def groups(search, cs, dims, nthreads, rng=None, dim=None):
     return SEARCH_MODES[search].groups(cs, dims, nthreads, dim)
 
 
-def binned(pos, lower, upper, H):
-    spec = make_grid(lower, upper, H)
+def binned(pos, lower, upper, H, periodic=None):
+    spec = make_grid(lower, upper, H, periodic)
     grid = NeighbourGrid(spec, pos.shape[1])
     order = grid.sort(pos).copy()
     ps = np.ascontiguousarray(pos[:, order])
     return spec, grid.cell_start.copy(), order, ps
+
+
+def pass_params(mod, dim, H, mass=1.0, kernel=KERNEL):
+    """A params array with what the density pass reads (and the kernel gradient norm)."""
+    params = np.zeros(mod.N_PARAMS)
+    params[mod.P_MASS] = mass
+    params[mod.P_INV_H] = 1.0 / H
+    params[mod.P_H2] = H * H
+    params[mod.P_WNORM] = KERNELS[kernel].norm(dim, H)
+    params[mod.P_GNORM] = KERNELS[kernel].sigma[dim] / H ** (dim + 2)
+    return params
+
+
+def run_density(mod, search, ps, cs, spec, gr, params, cap=4):
+    """One density pass of the given mode, starting from a too-small neighbour-list
+    capacity and growing it as the solver does (with a margin: a list exactly at capacity
+    is test_list_exactly_at_capacity's). Returns rho, near, nl, cnt, longest and how many
+    passes it took."""
+    fn = getattr(mod, f"density_{search}")
+    n = ps.shape[1]
+    rho = np.full(n, np.nan)
+    near = np.zeros((2, n))
+    cnt = np.full(n, -1, dtype=np.int64)
+    passes = 0
+    while True:
+        nl = np.zeros((n, cap), dtype=np.uint32)
+        longest = fn(ps, cs, spec.dims, spec.periodic, spec.box, gr, params, rho, near, nl,
+                     cnt)
+        passes += 1
+        if longest <= cap:
+            return rho, near, nl, cnt, longest, passes
+        cap = int(longest * 1.25) + 4
 
 
 # ---- particle clouds: (pos (dim, n), lower, upper, H) ------------------------------------
@@ -129,12 +161,15 @@ def as_original(pairs, order):
 def test_stencils_match_brute_force(kind, dim):
     pos, lower, upper, H = cloud(kind, dim)
     spec, cs, order, ps = binned(pos, lower, upper, H)
-    assert np.all(spec.dims[:dim] >= 1) and spec.cell >= H
-    brute = pairs_brute(pos, H)
+    assert np.all(spec.dims[:dim] >= 1)
+    assert np.all((spec.cell[:dim] >= H * (1 - 1e-12)) | (spec.dims[:dim] == 1))
+    per, box = spec.periodic, spec.box
+    assert not per.any()
+    brute = pairs_brute(pos, H, per, box)
     assert len(brute) > 0
     brute_set = {(i, j) for i, j in brute}
-    half = pairs_half(ps, cs, spec.dims, H)
-    full = pairs_full(ps, cs, spec.dims, H)
+    half = pairs_half(ps, cs, spec.dims, per, box, H)
+    full = pairs_full(ps, cs, spec.dims, per, box, H)
     assert len(half) == len(set(half)), "a pair visited twice by the half stencil"
     assert len(full) == len(set(full)), "an ordered pair visited twice by the full stencil"
     assert as_original(half, order) == brute_set
@@ -143,18 +178,31 @@ def test_stencils_match_brute_force(kind, dim):
     # full pairs are exactly the symmetric closure of the half pairs
     closure = set(half) | {(j, i) for i, j in half}
     assert set(full) == closure
-    assert count_neighbours(ps, cs, spec.dims, H) == len(full) == 2 * len(brute)
+    assert count_neighbours(ps, cs, spec.dims, per, box, H) == len(full) == 2 * len(brute)
 
 
 def test_make_grid_cells_at_least_H():
     for lower, upper, H in [([0, 0], [1, 1], 0.1), ([0, 0, 0], [1.0, 0.3, 0.05], 0.1),
-                            ([-1, 2], [3.3, 2.7], 0.23), ([0, 0], [0.05, 1], 0.1)]:
+                            ([-1, 2], [3.3, 2.7], 0.23), ([0, 0], [0.05, 1], 0.1),
+                            ([0, 0, 0], [0.7, 0.29, 1.3], 0.1), ([0.1, 0.2], [0.4, 0.5], 0.1)]:
         spec = make_grid(lower, upper, H)
         d = len(lower)
-        assert spec.cell >= H
+        L = np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)
+        assert spec.cell.shape == (3,) and spec.dims.shape == (3,)
         assert np.all(spec.dims[d:] == 1)
-        # the cells cover the box
-        assert np.all(spec.dims[:d] * spec.cell >= np.asarray(upper) - np.asarray(lower) - 1e-12)
+        assert not spec.periodic.any()
+        np.testing.assert_array_equal(spec.length[:d], L)
+        np.testing.assert_array_equal(spec.box[:d], L)
+        np.testing.assert_allclose(spec.box[3:3 + d], 1.0 / L, rtol=1e-15)
+        # Each cell at least H (up to an ulp: 0.3 / 3 rounds to just under 0.1), unless the
+        # box is shorter than H and is one cell; and as many cells as fit: one more would
+        # make them shorter than H.
+        c = spec.cell[:d]
+        n = spec.dims[:d]
+        assert np.all((c >= H * (1 - 1e-12)) | ((n == 1) & (L < H)))
+        assert np.all(L / (n + 1) < H)
+        # the cells tile the box exactly
+        np.testing.assert_allclose(n * c, L, rtol=1e-15)
 
 
 def test_sort_is_a_stable_counting_sort():
@@ -166,7 +214,8 @@ def test_sort_is_a_stable_counting_sort():
     c = np.repeat(np.arange(cs.size - 1), np.diff(cs))
     ijk = np.stack([c % spec.dims[0], (c // spec.dims[0]) % spec.dims[1],
                     c // (spec.dims[0] * spec.dims[1])])[:3]
-    expect = np.clip(np.floor((ps - lower[:, None]) / spec.cell), 0, spec.dims[:3, None] - 1)
+    expect = np.clip(np.floor((ps - lower[:, None]) / spec.cell[:3, None]), 0,
+                     spec.dims[:3, None] - 1)
     assert np.array_equal(ijk, expect.astype(np.int64))
     # stable: within a cell, original order is kept
     for a, b in zip(cs[:-1], cs[1:]):
@@ -189,19 +238,76 @@ def test_density_half_full_brute(kind, dim):
     pos, lower, upper, H = cloud(kind, dim)
     spec, cs, order, ps = binned(pos, lower, upper, H)
     mass = 0.37
-    w_norm = KERNELS[KERNEL].norm(dim, H)
+    params = pass_params(mod, dim, H, mass)
     ref = brute_density(ps, H, mass)
     rng = np.random.default_rng(1)
     # Sums of <= 300 positive terms in different orders: relative error <= 300 eps ~ 7e-14.
     for nthreads, r in ((2, None), (3, rng), (1, None), (7, None), (5, rng)):
-        rho_full = np.full(ps.shape[1], np.nan)
-        mod.density_full(ps, cs, spec.dims, groups("full", cs, spec.dims, nthreads, r), H,
-                         w_norm, mass, rho_full)
+        gf = groups("full", cs, spec.dims, nthreads, r, dim)
+        rho_full, _, nl, cnt, longest, passes = run_density(mod, "full", ps, cs, spec, gf,
+                                                            params)
         np.testing.assert_allclose(rho_full, ref, rtol=1e-12, atol=0)
-        rho_half = np.full(ps.shape[1], np.nan)
-        mod.density_half(ps, cs, spec.dims, groups("half", cs, spec.dims, nthreads), H, w_norm,
-                         mass, rho_half)
+        # the longest list is what the lists hold; a first pass with capacity 4 overflowed
+        assert longest == cnt.max() and passes == (2 if longest > 4 else 1)
+        gh = groups("half", cs, spec.dims, nthreads, None, dim)
+        rho_half, _, nl, cnt, longest, passes = run_density(mod, "half", ps, cs, spec, gh,
+                                                            params)
         np.testing.assert_allclose(rho_half, rho_full, rtol=1e-12, atol=0)
+        assert longest == cnt.max() and passes == (2 if longest > 4 else 1)
+
+
+LIST_CASES = [(k, d) for d in (2, 3) for k in ("uniform", "clustered", "outside",
+                                               "on_boundaries", "thin_b", "thin_d")]
+
+
+@pytest.mark.parametrize("kind,dim", LIST_CASES, ids=ids(LIST_CASES))
+def test_neighbour_lists(kind, dim):
+    """The density passes' lists: full lists hold exactly each particle's neighbours, half
+    lists each pair once, at a particle whose slab is the pair's lower one (what lets the
+    later passes keep the even/odd phases)."""
+    mod = load(combo(dim))
+    pos, lower, upper, H = cloud(kind, dim)
+    spec, cs, order, ps = binned(pos, lower, upper, H)
+    params = pass_params(mod, dim, H)
+    n = ps.shape[1]
+    per, box = spec.periodic, spec.box
+    half_pairs = set(pairs_half(ps, cs, spec.dims, per, box, H))
+    full_pairs = set(pairs_full(ps, cs, spec.dims, per, box, H))
+    nslab = int(spec.dims[dim - 1])
+    per_slab = int(np.prod(spec.dims[:dim - 1]))
+    slab = np.repeat(np.arange(cs.size - 1), np.diff(cs)) // per_slab
+    for search, expect in (("full", full_pairs), ("half", half_pairs)):
+        gr = groups(search, cs, spec.dims, 3, None, dim)
+        _, _, nl, cnt, longest, _ = run_density(mod, search, ps, cs, spec, gr, params)
+        assert np.all(cnt >= 0) and longest == cnt.max()
+        got = [(i, int(j)) for i in range(n) for j in nl[i, :cnt[i]]]
+        assert len(got) == len(set(got)), f"{search}: a neighbour listed twice"
+        assert set(got) == expect
+        if search == "half":
+            a = np.array(got).reshape(-1, 2)
+            assert np.all(np.isin((slab[a[:, 1]] - slab[a[:, 0]]) % max(nslab, 1), [0, 1]))
+
+
+@pytest.mark.xfail(strict=True, reason="sphcli bug: fused._collect writes every candidate "
+                   "to slot min(k, cap - 1), so when a list holds exactly cap neighbours the "
+                   "later non-neighbour candidates overwrite its last entry, while the pass "
+                   "returns longest == cap, which the documented contract (and the solver's "
+                   "`longest <= nl.shape[1]`) takes as no overflow")
+@pytest.mark.parametrize("search", ["full", "half"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_list_exactly_at_capacity(dim, search):
+    mod = load(combo(dim))
+    pos, lower, upper, H = cloud("offset_box", dim)
+    spec, cs, order, ps = binned(pos, lower, upper, H)
+    params = pass_params(mod, dim, H, 0.37)
+    gr = groups(search, cs, spec.dims, 2, None, dim)
+    longest = run_density(mod, search, ps, cs, spec, gr, params)[4]
+    rho, _, nl, cnt, got, passes = run_density(mod, search, ps, cs, spec, gr, params,
+                                               cap=longest)
+    assert passes == 1 and got == longest  # the pass reports: no overflow
+    ref = run_density(mod, search, ps, cs, spec, gr, params, cap=longest + 1)
+    np.testing.assert_array_equal(nl, ref[2][:, :longest])
+    np.testing.assert_allclose(rho, brute_density(ps, H, 0.37), rtol=1e-12, atol=0)
 
 
 _CRASH_SCRIPT = textwrap.dedent("""
@@ -211,17 +317,18 @@ _CRASH_SCRIPT = textwrap.dedent("""
     mod = T.load(T.combo(3))
     pos, lower, upper, H = T.cloud({kind!r}, 3)
     spec, cs, order, ps = T.binned(pos, lower, upper, H)
-    w = T.KERNELS[T.KERNEL].norm(3, H)
-    groups = T.phase_groups(cs, spec.dims, 2, 3)
-    a = np.zeros(ps.shape[1]); b = np.zeros(ps.shape[1])
-    mod.density_full(ps, cs, spec.dims, T.cell_groups(cs, spec.dims, 2, 3), H, w, 1.0, a)
-    mod.density_half(ps, cs, spec.dims, groups, H, w, 1.0, b)
-    ok = np.allclose(a, b, rtol=1e-12, atol=0)
+    params = T.pass_params(mod, 3, H)
+    params[mod.P_ETA2] = 1e-4
+    gh = T.phase_groups(cs, spec.dims, 2, 3)
+    gf = T.cell_groups(cs, spec.dims, 2, 3)
+    a = T.run_density(mod, "full", ps, cs, spec, gf, params)[0]
+    rho, near, nl, cnt = T.run_density(mod, "half", ps, cs, spec, gh, params)[:4]
+    ok = np.allclose(a, rho, rtol=1e-12, atol=0)
     acc = np.zeros_like(ps)
-    rho = 1000.0 + np.zeros(ps.shape[1]); pr2 = np.ones(ps.shape[1])
-    params = np.array([1.0, 1 / H, H * H, 1.0, 0.0, 1e-4])
-    mod.forces_half(ps, np.zeros_like(ps), rho, pr2, cs, spec.dims, groups, params,
-                    np.zeros(3), acc)
+    aux = np.ones((mod.N_AUX, ps.shape[1]))
+    mod.forces_half(ps, np.zeros_like(ps), aux, cs, spec.dims, spec.periodic, spec.box, gh,
+                    params, np.zeros(3), nl, cnt, acc)
+    ok = ok and np.all(np.isfinite(acc))
     sys.exit(0 if ok else 3)
 """)
 
@@ -250,16 +357,33 @@ def random_state(dim, seed=5, kind="uniform"):
     mass = 1000.0 * (H / 2.6) ** dim
     c0, alpha, h = 30.0, 0.1, 0.5 * H
     mod = load(combo(dim))
-    params = np.zeros(mod.N_PARAMS)
-    params[mod.P_MASS] = mass
-    params[mod.P_INV_H] = 1.0 / H
-    params[mod.P_H2] = H * H
-    params[mod.P_GNORM] = KERNELS[KERNEL].sigma[dim] / H ** (dim + 2)
+    params = pass_params(mod, dim, H, mass)
     params[mod.P_ALPHA_C0_H] = alpha * c0 * h
     params[mod.P_ETA2] = 0.01 * h * h
     gravity = np.zeros(dim)
     gravity[-1] = -9.81
     return mod, spec, cs, ps, vel, rho, pr2, params, gravity, H
+
+
+def make_aux(mod, rho, p):
+    """The eos pass's per-particle rows for given densities and pressures."""
+    aux = np.zeros((mod.N_AUX, rho.size))
+    aux[mod.AUX_P] = p
+    aux[mod.AUX_INV_RHO] = 1.0 / rho
+    aux[mod.AUX_PR2] = p / rho**2
+    return aux
+
+
+def forces(mod, search, ps, vel, rho, pr2, cs, spec, gr, params, gravity):
+    """Density pass (for the neighbour lists) then the force pass of one mode, with the
+    given densities and pressures (p = pr2 rho^2) in place of the eos pass's."""
+    nl, cnt = run_density(mod, search, ps, cs, spec, gr, params)[2:4]
+    aux = make_aux(mod, rho, pr2 * rho**2)
+    aux[mod.AUX_PR2] = pr2
+    acc = np.full_like(ps, np.nan)
+    getattr(mod, f"forces_{search}")(ps, vel, aux, cs, spec.dims, spec.periodic, spec.box, gr,
+                                    params, gravity, nl, cnt, acc)
+    return acc
 
 
 def brute_forces(ps, vel, rho, pr2, params, gravity, H, mod):
@@ -300,13 +424,11 @@ def test_forces_half_full_brute(kind, dim):
     tol = 1e-12 * scale
     rng = np.random.default_rng(2)
     for nthreads, r in ((2, None), (3, rng), (1, None), (7, None)):
-        acc_full = np.full_like(ps, np.nan)
-        mod.forces_full(ps, vel, rho, pr2, cs, spec.dims,
-                        groups("full", cs, spec.dims, nthreads, r), params, gravity, acc_full)
+        acc_full = forces(mod, "full", ps, vel, rho, pr2, cs, spec,
+                          groups("full", cs, spec.dims, nthreads, r, dim), params, gravity)
         assert np.all(np.abs(acc_full - ref) <= tol)
-        acc_half = np.full_like(ps, np.nan)
-        mod.forces_half(ps, vel, rho, pr2, cs, spec.dims, groups("half", cs, spec.dims, nthreads),
-                        params, gravity, acc_half)
+        acc_half = forces(mod, "half", ps, vel, rho, pr2, cs, spec,
+                          groups("half", cs, spec.dims, nthreads, None, dim), params, gravity)
         assert np.all(np.abs(acc_half - ref) <= tol)
         assert np.all(np.abs(acc_half - acc_full) <= 2 * tol)
     # the viscous branch was exercised: some pairs approach, some recede
@@ -320,9 +442,8 @@ def test_monaghan_term_only_for_approaching_pairs():
     H = 0.1
     pos = np.ascontiguousarray([[0.5, 0.53], [0.5, 0.5]])
     spec, cs, order, ps = binned(pos, [0, 0], [1, 1], H)
-    params = np.zeros(mod.N_PARAMS)
-    params[[mod.P_MASS, mod.P_INV_H, mod.P_H2, mod.P_GNORM, mod.P_ALPHA_C0_H, mod.P_ETA2]] = [
-        1.0, 1 / H, H * H, KERNELS[KERNEL].sigma[2] / H**4, 1.0, 1e-6]
+    params = pass_params(mod, dim, H)
+    params[[mod.P_ALPHA_C0_H, mod.P_ETA2]] = [1.0, 1e-6]
     rho = np.full(2, 1000.0)
     pr2 = np.zeros(2)
     gr = phase_groups(cs, spec.dims, 1, 2)
@@ -330,8 +451,7 @@ def test_monaghan_term_only_for_approaching_pairs():
     for sign in (+1, -1):  # +1: receding, -1: approaching
         vel = np.zeros_like(ps)
         vel[0] = sign * np.sign(x - x.mean())
-        acc = np.zeros_like(ps)
-        mod.forces_half(ps, vel, rho, pr2, cs, spec.dims, gr, params, np.zeros(2), acc)
+        acc = forces(mod, "half", ps, vel, rho, pr2, cs, spec, gr, params, np.zeros(2))
         if sign > 0:
             assert np.all(acc == 0.0)
         else:

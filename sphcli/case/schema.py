@@ -103,6 +103,8 @@ class Fluid:
     eos: str = _f("tait", "Equation of state.", choices=_eos_names)
     gamma: float = _f(7.0, "Tait exponent.", "-", min=1.0, max=10.0)
     clamp_negative_pressure: bool = _f(False, "Clamp negative pressure to zero.")
+    background_pressure: float = _f(0.0, "Uniform pressure added after the equation of "
+                                    "state (keeps confined flows in compression).", "Pa")
 
 
 @dataclass(frozen=True)
@@ -139,6 +141,10 @@ class Particles:
                        "symmetric conserves momentum.", choices=_gradient_names)
     h_over_dx: float = _f(2.0, "Kernel support radius H in units of dx (kappa).", "-",
                           min=1.0, max=4.0)
+    jitter: float = _f(0.0, "Random displacement of the initial lattice sites, as a fraction "
+                       "of dx (uniform in each component, seeded: runs are repeatable).", "-",
+                       min=0.0, max=0.4)
+    seed: int = _f(0, "Seed of the jitter.", "-", min=0)
     search: str = _f("half", "Neighbour visitation: the article's half stencil with even/odd "
                      "phases, or a full-stencil gather.", choices=_search_names)
 
@@ -188,6 +194,14 @@ class NearPressure:
     k_near: float = _f(0.0, "Stiffness k_near of P_near = k_near D_near.", "m/s^2", min=0.0)
     d0: float | None = _f(None, "Rest value D0 of D = sum (1 - q)^2 (default: the lattice "
                           "value).", "-", min=0.0)
+
+
+@dataclass(frozen=True)
+class Shifting:
+    enabled: bool = _f(False, "Shift particles along -grad C each step (Skillen et al. 2013), "
+                       "which keeps them evenly spread in strongly strained flows. For "
+                       "confined flows: there is no free-surface treatment.")
+    coefficient: float = _f(2.0, "A in the shift -A h |v| dt grad C.", "-", gt=0.0, max=10.0)
 
 
 @dataclass(frozen=True)
@@ -241,6 +255,7 @@ class Case:
     fluid: Fluid = _f(Fluid(), "Fluid properties and equation of state.")
     viscosity: Viscosity = _f(Viscosity(), "Viscous terms; any combination.")
     near_pressure: NearPressure = _f(NearPressure(), "Clustering relief (spec 5.1).")
+    shifting: Shifting = _f(Shifting(), "Particle shifting.")
     forces: Forces = _f(Forces(), "Body forces.")
     container: Container = _f(Container(), "The box the fluid is in.")
     output: Output = _f(Output(), "What is written and how often.")

@@ -1,9 +1,11 @@
 """Equations of state (spec section 4), registered by name.
 
 Each model is a numba function ``p = f(rho, params)`` with params a float64 array
-[rho0, stiffness, gamma, clamp]: stiffness is B = rho0 c0^2 / gamma for Tait and
-k = c0^2 for the linear pseudo-pressure; clamp = 1 zeroes negative pressure (tensile
-instability at free surfaces).
+[rho0, stiffness, gamma, clamp, p_background]: stiffness is B = rho0 c0^2 / gamma for Tait
+and k = c0^2 for the linear pseudo-pressure; clamp = 1 zeroes negative pressure (tensile
+instability at free surfaces); p_background is added last (a uniform pressure changes
+nothing in the symmetric gradient's continuum limit but keeps the pressure positive, which
+suppresses the tensile instability in confined flows; Adami et al. 2012).
 """
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ def tait(rho, params):
     p = params[1] * ((rho / params[0]) ** params[2] - 1.0)
     if params[3] != 0.0 and p < 0.0:
         p = 0.0
-    return p
+    return p + params[4]
 
 
 @_inline
@@ -34,7 +36,7 @@ def tait7(rho, params):
     p = params[1] * (x3 * x3 * x - 1.0)
     if params[3] != 0.0 and p < 0.0:
         p = 0.0
-    return p
+    return p + params[4]
 
 
 @_inline
@@ -43,7 +45,7 @@ def linear(rho, params):
     p = params[1] * (rho - params[0])
     if params[3] != 0.0 and p < 0.0:
         p = 0.0
-    return p
+    return p + params[4]
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,7 @@ def eos_function(name: str, gamma: float):
     return model.func
 
 
-def eos_params(name: str, rho0: float, c0: float, gamma: float, clamp: bool) -> np.ndarray:
+def eos_params(name: str, rho0: float, c0: float, gamma: float, clamp: bool,
+               background: float = 0.0) -> np.ndarray:
     k = EOS_MODELS[name].stiffness(rho0, c0, gamma)
-    return np.array([rho0, k, gamma, 1.0 if clamp else 0.0], dtype=np.float64)
+    return np.array([rho0, k, gamma, 1.0 if clamp else 0.0, background], dtype=np.float64)

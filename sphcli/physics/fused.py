@@ -11,7 +11,8 @@ One step's passes (spec sections 2-5):
   density  visits the cell grid (half or full stencil), sums rho_i = m sum_j W_ij
            (mass density; number density n_i = sum_j W_ij gives rho_i = m n_i, the same
            with equal masses), the near-pressure sums D_i, D_near_i when enabled, and
-           records each particle's neighbours (r < H) in a list;
+           records each particle's neighbours (r < H) in a list; with CONTINUITY the
+           density is state instead, integrated from d rho/dt of the force pass;
   eos      p_i and the per-particle factors the gradient forms need;
   forces   walks the neighbour lists: pressure gradient (symmetric, difference or
            canonical form), near-pressure, viscosities, body force;
@@ -38,6 +39,7 @@ LAMINAR = False
 PSE = False
 NEAR = False
 BUOYANCY = False
+CONTINUITY = False
 PX = False
 PY = False
 PZ = False
@@ -55,8 +57,8 @@ _par = nb.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
 N_PARAMS = 14
 
 # Rows of the per-particle aux array filled by eos_pass.
-AUX_PR2, AUX_P, AUX_INV_RHO, AUX_PNEAR, AUX_PNN = range(5)
-N_AUX = 5
+AUX_PR2, AUX_P, AUX_INV_RHO, AUX_PNEAR, AUX_PNN, AUX_DRHO = range(6)
+N_AUX = 6
 
 
 @_inline
@@ -111,10 +113,11 @@ def _density_i(pos, i, cnt, nl, box, params, rho, near, scatter):
         j = nl[i, t]
         dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
         q = np.sqrt(dx * dx + dy * dy + dz * dz) * invH
-        w = W_F(q)
-        s += w
-        if scatter:
-            rho[j] += w
+        if not CONTINUITY:
+            w = W_F(q)
+            s += w
+            if scatter:
+                rho[j] += w
         if NEAR:
             u = 1.0 - q
             u2 = u * u
@@ -123,7 +126,8 @@ def _density_i(pos, i, cnt, nl, box, params, rho, near, scatter):
             if scatter:
                 near[0, j] += u2
                 near[1, j] += u2 * u
-    rho[i] += s
+    if not CONTINUITY:
+        rho[i] += s
     if NEAR:
         near[0, i] += d1
         near[1, i] += d2
@@ -141,7 +145,8 @@ def density_half(pos, cell_start, dims, per, box, groups, params, rho, near, nl,
     per_slab = nx * ny if DIM == 3 else nx
     nthreads = groups.shape[1] - 1
     cap = nl.shape[1]
-    rho[:] = 0.0
+    if not CONTINUITY:
+        rho[:] = 0.0
     if NEAR:
         near[:] = 0.0
     spans = np.empty((nthreads, MAX_HALF_SPANS, 2), dtype=np.int64)
@@ -164,10 +169,11 @@ def density_half(pos, cell_start, dims, per, box, groups, params, rho, near, nl,
                         longest[g] = max(longest[g], m)
                         cnt[i] = min(m, cap)
                         _density_i(pos, i, cnt, nl, box, params, rho, near, True)
-    w0 = W_F(0.0)  # the self term
-    wm = params[P_WNORM] * params[P_MASS]
-    for i in nb.prange(rho.size):
-        rho[i] = (rho[i] + w0) * wm
+    if not CONTINUITY:
+        w0 = W_F(0.0)  # the self term
+        wm = params[P_WNORM] * params[P_MASS]
+        for i in nb.prange(rho.size):
+            rho[i] = (rho[i] + w0) * wm
     return longest.max()
 
 
@@ -201,15 +207,17 @@ def density_full(pos, cell_start, dims, per, box, groups, params, rho, near, nl,
                         m = _collect(pos, xi, yi, zi, a, b, box, H2, nl, i, m, cap)
                 longest[g] = max(longest[g], m)
                 cnt[i] = min(m, cap)
-                rho[i] = 0.0
+                if not CONTINUITY:
+                    rho[i] = 0.0
                 if NEAR:
                     near[0, i] = 0.0
                     near[1, i] = 0.0
                 _density_i(pos, i, cnt, nl, box, params, rho, near, False)
-    w0 = W_F(0.0)  # the self term
-    wm = params[P_WNORM] * params[P_MASS]
-    for i in nb.prange(rho.size):
-        rho[i] = (rho[i] + w0) * wm
+    if not CONTINUITY:
+        w0 = W_F(0.0)  # the self term
+        wm = params[P_WNORM] * params[P_MASS]
+        for i in nb.prange(rho.size):
+            rho[i] = (rho[i] + w0) * wm
     return longest.max()
 
 
@@ -233,8 +241,8 @@ def eos_pass(rho, near, eos_params, params, aux):
 # ---- forces --------------------------------------------------------------------------------
 @_inline
 def _pair_coeffs(r2, xv, aux, i, j, params):
-    """(a_i, a_j, b): the pair's acceleration is a_i x_ij + b v_ij on i and
-    -(a_j x_ij + b v_ij) on j."""
+    """(a_i, a_j, b, gw): the pair's acceleration is a_i x_ij + b v_ij on i and
+    -(a_j x_ij + b v_ij) on j; grad_i W_ij = gw x_ij."""
     m = params[P_MASS]
     r = np.sqrt(r2)
     q = r * params[P_INV_H]
@@ -275,7 +283,7 @@ def _pair_coeffs(r2, xv, aux, i, j, params):
         c = mag / r if r2 > 0.0 else 0.0
         ai += c
         aj += c
-    return ai, aj, b
+    return ai, aj, b, gw
 
 
 @_inline
@@ -286,6 +294,8 @@ def _body_force(acc, i, gravity, aux, params):
         f = 1.0 - params[P_RHO_AMB] * aux[AUX_INV_RHO, i]
     for k in range(DIM):
         acc[k, i] = gravity[k] * f
+    if CONTINUITY:
+        aux[AUX_DRHO, i] = 0.0
 
 
 @_inline
@@ -295,6 +305,7 @@ def _forces_i(pos, vel, aux, i, cnt, nl, box, params, acc, scatter):
     ax = 0.0
     ay = 0.0
     az = 0.0
+    drho = 0.0
     for t in range(cnt[i]):
         j = nl[i, t]
         dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
@@ -303,7 +314,13 @@ def _forces_i(pos, vel, aux, i, cnt, nl, box, params, acc, scatter):
         dw = (wi - vel[2, j]) if DIM == 3 else 0.0
         r2 = dx * dx + dy * dy + dz * dz
         xv = dx * du + dy * dv + dz * dw
-        ai, aj, b = _pair_coeffs(r2, xv, aux, i, j, params)
+        ai, aj, b, gw = _pair_coeffs(r2, xv, aux, i, j, params)
+        if CONTINUITY:
+            # d rho_i / dt = sum_j m v_ij . grad_i W_ij, the same for j (Monaghan 1992)
+            dr = params[P_MASS] * gw * xv
+            drho += dr
+            if scatter:
+                aux[AUX_DRHO, j] += dr
         ax += ai * dx + b * du
         ay += ai * dy + b * dv
         if scatter:
@@ -317,6 +334,8 @@ def _forces_i(pos, vel, aux, i, cnt, nl, box, params, acc, scatter):
     acc[1, i] += ay
     if DIM == 3:
         acc[2, i] += az
+    if CONTINUITY:
+        aux[AUX_DRHO, i] += drho
 
 
 @_par
@@ -403,3 +422,119 @@ def radial_full(pos, vel, cell_start, dims, per, box, groups, params, nl, cnt, d
             for k in range(DIM):
                 dvel[k, i] = 0.0
             _radial_i(pos, vel, i, cnt, nl, box, params, dvel, False)
+
+
+# ---- no-slip walls of boundary particles (Adami, Hu & Adams 2012) -----------------------------
+@_inline
+def _wall_velocity_i(pos, vel, kind, i, cnt, nl, box, params, vsum, wsum, scatter):
+    """Kernel-weighted sums of fluid velocities seen by boundary particles."""
+    xi, yi, zi = _xyz(pos, i)
+    for t in range(cnt[i]):
+        j = nl[i, t]
+        if kind[i] == kind[j]:
+            continue
+        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
+        w = W_F(np.sqrt(dx * dx + dy * dy + dz * dz) * params[P_INV_H])
+        if kind[i] != 0:  # i boundary, j fluid
+            wsum[i] += w
+            for k in range(DIM):
+                vsum[k, i] += w * vel[k, j]
+        elif scatter:  # i fluid, j boundary
+            wsum[j] += w
+            for k in range(DIM):
+                vsum[k, j] += w * vel[k, i]
+
+
+@_inline
+def _ghost(vel, kind, vsum, wsum, vv, i):
+    """The velocity a particle shows in the viscous terms: its own for fluid; for a wall
+    particle 2 v_wall - <v_fluid>, which puts the no-slip condition on the wall surface
+    rather than half a spacing inside the wall."""
+    for k in range(DIM):
+        if kind[i] != 0 and wsum[i] > 0.0:
+            vv[k, i] = 2.0 * vel[k, i] - vsum[k, i] / wsum[i]
+        else:
+            vv[k, i] = vel[k, i]
+
+
+@_par
+def wall_velocity_half(pos, vel, kind, cell_start, dims, per, box, groups, params, nl, cnt,
+                       vsum, wsum, vv):
+    nx = dims[0]
+    ny = dims[1]
+    per_slab = nx * ny if DIM == 3 else nx
+    nthreads = groups.shape[1] - 1
+    vsum[:] = 0.0
+    wsum[:] = 0.0
+    for phase in range(2):
+        for g in nb.prange(nthreads):
+            for k in range(groups[phase, g], groups[phase, g + 1]):
+                c0 = (phase + 2 * k) * per_slab
+                for i in range(cell_start[c0], cell_start[c0 + per_slab]):
+                    _wall_velocity_i(pos, vel, kind, i, cnt, nl, box, params, vsum, wsum,
+                                     True)
+    for i in nb.prange(cnt.size):
+        _ghost(vel, kind, vsum, wsum, vv, i)
+
+
+@_par
+def wall_velocity_full(pos, vel, kind, cell_start, dims, per, box, groups, params, nl, cnt,
+                       vsum, wsum, vv):
+    nthreads = groups.size - 1
+    for g in nb.prange(nthreads):
+        for i in range(cell_start[groups[g]], cell_start[groups[g + 1]]):
+            wsum[i] = 0.0
+            for k in range(DIM):
+                vsum[k, i] = 0.0
+            _wall_velocity_i(pos, vel, kind, i, cnt, nl, box, params, vsum, wsum, False)
+            _ghost(vel, kind, vsum, wsum, vv, i)
+
+
+# ---- particle shifting (Skillen et al. 2013), for confined flows ------------------------------
+@_inline
+def _concentration_gradient_i(pos, aux, i, cnt, nl, box, params, grad, scatter):
+    """grad C_i = sum_j (m / rho_j) grad_i W_ij, the gradient of the particle concentration:
+    it points to where particles are crowded, so shifting along -grad C evens them out."""
+    xi, yi, zi = _xyz(pos, i)
+    m = params[P_MASS]
+    for t in range(cnt[i]):
+        j = nl[i, t]
+        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
+        q = np.sqrt(dx * dx + dy * dy + dz * dz) * params[P_INV_H]
+        gw = params[P_GNORM] * G_F(q)
+        ci = m * aux[AUX_INV_RHO, j] * gw
+        grad[0, i] += ci * dx
+        grad[1, i] += ci * dy
+        if DIM == 3:
+            grad[2, i] += ci * dz
+        if scatter:
+            cj = m * aux[AUX_INV_RHO, i] * gw  # grad_j W_ji = -gw x_ij
+            grad[0, j] -= cj * dx
+            grad[1, j] -= cj * dy
+            if DIM == 3:
+                grad[2, j] -= cj * dz
+
+
+@_par
+def shift_half(pos, aux, cell_start, dims, per, box, groups, params, nl, cnt, grad):
+    nx = dims[0]
+    ny = dims[1]
+    per_slab = nx * ny if DIM == 3 else nx
+    nthreads = groups.shape[1] - 1
+    grad[:] = 0.0
+    for phase in range(2):
+        for g in nb.prange(nthreads):
+            for k in range(groups[phase, g], groups[phase, g + 1]):
+                c0 = (phase + 2 * k) * per_slab
+                for i in range(cell_start[c0], cell_start[c0 + per_slab]):
+                    _concentration_gradient_i(pos, aux, i, cnt, nl, box, params, grad, True)
+
+
+@_par
+def shift_full(pos, aux, cell_start, dims, per, box, groups, params, nl, cnt, grad):
+    nthreads = groups.size - 1
+    for g in nb.prange(nthreads):
+        for i in range(cell_start[groups[g]], cell_start[groups[g + 1]]):
+            for k in range(DIM):
+                grad[k, i] = 0.0
+            _concentration_gradient_i(pos, aux, i, cnt, nl, box, params, grad, False)
