@@ -87,6 +87,7 @@ def symplectic_euler(s, dt: float) -> None:
     """Kick-drift (symplectic Euler): v_{n+1} = v_n + dt a_n, x_{n+1} = x_n + dt v_{n+1}."""
     s.kick(dt)
     s.velocity_corrections(dt)
+    s.advance_density(dt)
     drift(s.pos, s.vel, dt)
     s.shift(dt)
     s.constrain()
@@ -96,6 +97,7 @@ def velocity_verlet(s, dt: float) -> None:
     """Kick-drift-kick leapfrog (velocity Verlet): half kick, drift, new accelerations at
     the new positions (with the half-step velocities), half kick."""
     s.kick(0.5 * dt)
+    s.advance_density(dt)  # with the half-step velocities, like the positions
     drift(s.pos, s.vel, dt)
     s.shift(dt)
     s.constrain()

@@ -41,6 +41,7 @@ class Solver:
         self._radial = getattr(self.mod, f"radial_{mode}")
         self._wall_velocity = getattr(self.mod, f"wall_velocity_{mode}")
         self._shift = getattr(self.mod, f"shift_{mode}")
+        self._divergence = getattr(self.mod, f"divergence_{mode}")
         self._integrator = INTEGRATORS[integrator]
         self.coeffs = (cfl, force, viscous)
         self.dt_fixed = dt_fixed
@@ -117,7 +118,7 @@ class Solver:
                 break
             # More neighbours than the lists hold (strong compression, clustering): grow
             # them and repeat; nothing was lost but the time of one pass.
-            self.nl = np.zeros((self.n, int(longest * 1.25) + 4), dtype=np.uint32)
+            self.nl = np.zeros((self.n, int(longest * 1.25) + 8), dtype=np.uint32)
         self.mod.eos_pass(self.rho, self.near, m.eos_params, self.params, self.aux)
 
     def _accelerations(self):
@@ -150,8 +151,18 @@ class Solver:
     # -- pieces the integrators call --------------------------------------------------------
     def kick(self, dt: float) -> None:
         kick(self.vel, self.acc, self.kind, dt)
-        if self._continuity:
-            kick_density(self.rho, self.aux[fused.AUX_DRHO], dt)
+
+    def advance_density(self, dt: float) -> None:
+        """Continuity density: rho += dt d rho/dt, d rho/dt from the current velocities at
+        the current positions (after the kick, before the drift: integrating it with the
+        old velocities, as a plain Euler step, makes sound waves grow)."""
+        if not self._continuity:
+            return
+        m = self.model
+        drho = self.aux[fused.AUX_DRHO]
+        self._divergence(self.pos, self.vel, self.grid.cell_start, m.grid.dims, self._per,
+                         self._box, self._groups, self.params, self.nl, self.cnt, drho)
+        kick_density(self.rho, drho, dt)
 
     def velocity_corrections(self, dt: float) -> None:
         """Radial-velocity averaging and dissipation (spec 5.2), after a kick."""

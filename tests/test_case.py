@@ -67,7 +67,7 @@ def test_syntax_error_reports_line():
 def test_unknown_key_lists_allowed_keys():
     err = error_of(MINIMAL.replace("dx = 0.02", "dx = 0.02\nkernal = 'x'"))
     assert str(err) == ("case.toml:7: particles.kernal: unknown key "
-                        "(allowed: dx, kernel, h_over_dx, search)")
+                        "(allowed: dx, kernel, density_kernel, gradient_kernel, density, gradient, h_over_dx, jitter, seed, search)")
     assert err.key == "particles.kernal" and err.line == 7
 
 
@@ -218,7 +218,7 @@ def test_override_errors_name_set():
 
 def test_override_unknown_key():
     err = error_of(MINIMAL, ["particles.kernal=x"])
-    assert str(err) == "--set: particles.kernal: unknown key (allowed: dx, kernel, h_over_dx, search)"
+    assert str(err) == "--set: particles.kernal: unknown key (allowed: dx, kernel, density_kernel, gradient_kernel, density, gradient, h_over_dx, jitter, seed, search)"
 
 
 def test_override_dimension_blames_set_for_vector_lengths():

@@ -180,7 +180,7 @@ def _bad_case(tmp_path: Path, old: str, new: str) -> tuple[Path, int]:
 BAD_FILES = {
     "syntax": ('dx = 0.02 ', 'dx = 0.02 = 3 ', None, "TOML syntax error"),
     "unknown key": ('h_over_dx = 2.0', 'h_over_dx = 2.0\n!smoothing = 1', "particles.smoothing",
-                    "unknown key (allowed: dx, kernel, h_over_dx, search)"),
+                    "unknown key (allowed: dx, kernel, density_kernel, gradient_kernel, density, gradient, h_over_dx, jitter, seed, search)"),
     "wrong type": ('dx = 0.02 ', 'dx = "fine" ', "particles.dx", "expected a number"),
     "out of range": ('h_over_dx = 2.0', 'h_over_dx = 9.0', "particles.h_over_dx",
                      "(allowed: 1 <= value <= 4)"),
@@ -296,7 +296,7 @@ def test_info(tiny_run):
     r = json.loads(proc.stdout)
     assert r["vtkhdf"]["frames"] == 5
     assert r["vtkhdf"]["times"] == pytest.approx([0.0, 0.025, 0.05, 0.075, 0.1])
-    assert set(r["vtkhdf"]["fields"]) == {"density", "id", "pressure", "velocity"}
+    assert set(r["vtkhdf"]["fields"]) == {"density", "id", "kind", "pressure", "velocity"}
     assert r["vtkhdf"]["particles_last_frame"] == 200
     assert r["provenance"]["versions"]["sphcli"] == __version__
 

@@ -288,11 +288,7 @@ def test_neighbour_lists(kind, dim):
             assert np.all(np.isin((slab[a[:, 1]] - slab[a[:, 0]]) % max(nslab, 1), [0, 1]))
 
 
-@pytest.mark.xfail(strict=True, reason="sphcli bug: fused._collect writes every candidate "
-                   "to slot min(k, cap - 1), so when a list holds exactly cap neighbours the "
-                   "later non-neighbour candidates overwrite its last entry, while the pass "
-                   "returns longest == cap, which the documented contract (and the solver's "
-                   "`longest <= nl.shape[1]`) takes as no overflow")
+# Regression: a list holding exactly its capacity once lost its last entry silently.
 @pytest.mark.parametrize("search", ["full", "half"])
 @pytest.mark.parametrize("dim", [2, 3])
 def test_list_exactly_at_capacity(dim, search):
@@ -304,9 +300,10 @@ def test_list_exactly_at_capacity(dim, search):
     longest = run_density(mod, search, ps, cs, spec, gr, params)[4]
     rho, _, nl, cnt, got, passes = run_density(mod, search, ps, cs, spec, gr, params,
                                                cap=longest)
-    assert passes == 1 and got == longest  # the pass reports: no overflow
+    # A list exactly at capacity is reported as overflow, so the lists are grown once.
+    assert passes == 2 and got == longest
     ref = run_density(mod, search, ps, cs, spec, gr, params, cap=longest + 1)
-    np.testing.assert_array_equal(nl, ref[2][:, :longest])
+    np.testing.assert_array_equal(nl[:, :longest], ref[2][:, :longest])
     np.testing.assert_allclose(rho, brute_density(ps, H, 0.37), rtol=1e-12, atol=0)
 
 

@@ -101,6 +101,13 @@ def _collect(pos, xi, yi, zi, a, b, box, H2, nl, i, k, cap):
 
 
 @_inline
+def _reported(m, cap):
+    """The list length a pass reports: a list that reached the capacity may have had its
+    last slot overwritten by later candidates (see _collect), so it counts as overflow."""
+    return m if m < cap else m + 1
+
+
+@_inline
 def _density_i(pos, i, cnt, nl, box, params, rho, near, scatter):
     """Kernel sums over i's listed neighbours; with scatter (half lists) each pair's share
     is also added to j."""
@@ -166,7 +173,7 @@ def density_half(pos, cell_start, dims, per, box, groups, params, rho, near, nl,
                         for q in range(ns):
                             m = _collect(pos, xi, yi, zi, sp[q, 0], sp[q, 1], box, H2, nl, i,
                                          m, cap)
-                        longest[g] = max(longest[g], m)
+                        longest[g] = max(longest[g], _reported(m, cap))
                         cnt[i] = min(m, cap)
                         _density_i(pos, i, cnt, nl, box, params, rho, near, True)
     if not CONTINUITY:
@@ -205,7 +212,7 @@ def density_full(pos, cell_start, dims, per, box, groups, params, rho, near, nl,
                         m = _collect(pos, xi, yi, zi, i + 1, b, box, H2, nl, i, m, cap)
                     else:
                         m = _collect(pos, xi, yi, zi, a, b, box, H2, nl, i, m, cap)
-                longest[g] = max(longest[g], m)
+                longest[g] = max(longest[g], _reported(m, cap))
                 cnt[i] = min(m, cap)
                 if not CONTINUITY:
                     rho[i] = 0.0
@@ -294,8 +301,6 @@ def _body_force(acc, i, gravity, aux, params):
         f = 1.0 - params[P_RHO_AMB] * aux[AUX_INV_RHO, i]
     for k in range(DIM):
         acc[k, i] = gravity[k] * f
-    if CONTINUITY:
-        aux[AUX_DRHO, i] = 0.0
 
 
 @_inline
@@ -305,7 +310,6 @@ def _forces_i(pos, vel, aux, i, cnt, nl, box, params, acc, scatter):
     ax = 0.0
     ay = 0.0
     az = 0.0
-    drho = 0.0
     for t in range(cnt[i]):
         j = nl[i, t]
         dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
@@ -315,12 +319,6 @@ def _forces_i(pos, vel, aux, i, cnt, nl, box, params, acc, scatter):
         r2 = dx * dx + dy * dy + dz * dz
         xv = dx * du + dy * dv + dz * dw
         ai, aj, b, gw = _pair_coeffs(r2, xv, aux, i, j, params)
-        if CONTINUITY:
-            # d rho_i / dt = sum_j m v_ij . grad_i W_ij, the same for j (Monaghan 1992)
-            dr = params[P_MASS] * gw * xv
-            drho += dr
-            if scatter:
-                aux[AUX_DRHO, j] += dr
         ax += ai * dx + b * du
         ay += ai * dy + b * dv
         if scatter:
@@ -334,8 +332,6 @@ def _forces_i(pos, vel, aux, i, cnt, nl, box, params, acc, scatter):
     acc[1, i] += ay
     if DIM == 3:
         acc[2, i] += az
-    if CONTINUITY:
-        aux[AUX_DRHO, i] += drho
 
 
 @_par
@@ -538,3 +534,50 @@ def shift_full(pos, aux, cell_start, dims, per, box, groups, params, nl, cnt, gr
             for k in range(DIM):
                 grad[k, i] = 0.0
             _concentration_gradient_i(pos, aux, i, cnt, nl, box, params, grad, False)
+
+
+# ---- continuity density (Monaghan 1992) ------------------------------------------------------
+@_inline
+def _divergence_i(pos, vel, i, cnt, nl, box, params, drho, scatter):
+    """d rho_i / dt = sum_j m v_ij . grad_i W_ij; each pair adds the same to j."""
+    xi, yi, zi = _xyz(pos, i)
+    ui, vi, wi = _xyz(vel, i)
+    s = 0.0
+    for t in range(cnt[i]):
+        j = nl[i, t]
+        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
+        xv = dx * (ui - vel[0, j]) + dy * (vi - vel[1, j])
+        if DIM == 3:
+            xv += dz * (wi - vel[2, j])
+        q = np.sqrt(dx * dx + dy * dy + dz * dz) * params[P_INV_H]
+        d = params[P_MASS] * params[P_GNORM] * G_F(q) * xv
+        s += d
+        if scatter:
+            drho[j] += d
+    drho[i] += s
+
+
+@_par
+def divergence_half(pos, vel, cell_start, dims, per, box, groups, params, nl, cnt, drho):
+    """Continuity d rho/dt over the half lists (the caller integrates it with the velocities
+    of the new step, which keeps the density-velocity pair symplectic)."""
+    nx = dims[0]
+    ny = dims[1]
+    per_slab = nx * ny if DIM == 3 else nx
+    nthreads = groups.shape[1] - 1
+    drho[:] = 0.0
+    for phase in range(2):
+        for g in nb.prange(nthreads):
+            for k in range(groups[phase, g], groups[phase, g + 1]):
+                c0 = (phase + 2 * k) * per_slab
+                for i in range(cell_start[c0], cell_start[c0 + per_slab]):
+                    _divergence_i(pos, vel, i, cnt, nl, box, params, drho, True)
+
+
+@_par
+def divergence_full(pos, vel, cell_start, dims, per, box, groups, params, nl, cnt, drho):
+    nthreads = groups.size - 1
+    for g in nb.prange(nthreads):
+        for i in range(cell_start[groups[g]], cell_start[groups[g + 1]]):
+            drho[i] = 0.0
+            _divergence_i(pos, vel, i, cnt, nl, box, params, drho, False)

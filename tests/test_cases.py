@@ -1,0 +1,28 @@
+"""Every shipped case file validates (`sphcli check`) and runs a few steps."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+CASES = sorted((Path(__file__).resolve().parents[1] / "cases").glob("*.toml"))
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.stem for c in CASES])
+def test_case_checks_and_runs_a_few_steps(tmp_path, case):
+    chk = subprocess.run([sys.executable, "-m", "sphcli.cli", "check", str(case), "--json"],
+                         capture_output=True, text=True, timeout=300)
+    assert chk.returncode == 0, chk.stderr
+    models = json.loads(chk.stdout)["models"]
+    assert models["density kernel"] and models["integrator"]
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "run", str(case), "-o", str(out),
+                           "--set", "time.max_steps=3", "--threads", "2", "-q"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "stopped at time.max_steps" and info["steps"] == 3
+    assert info["frames"] == 2  # t = 0 and where it stopped
