@@ -26,3 +26,19 @@ def test_case_checks_and_runs_a_few_steps(tmp_path, case):
     info = json.loads((out / "run.json").read_text())
     assert info["status"] == "stopped at time.max_steps" and info["steps"] == 3
     assert info["frames"] == 2  # t = 0 and where it stopped
+
+
+@pytest.mark.parametrize("key,value", [("viscosity.pse.nu_d", "1e5"),
+                                       ("viscosity.dissipation.rate", "1e5")])
+@pytest.mark.parametrize("command", ["check", "run"])
+def test_article_constraints_rejected(tmp_path, key, value, command):
+    """nu_d dt <= 1 and kappa dt <= 1 (so that diffusion never reverses a velocity)."""
+    case = CASES[0].parent / "dam_break_2d.toml"
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "sphcli.cli", command, str(case), "--set", f"{key}={value}"]
+    if command == "run":
+        cmd += ["-o", str(out), "-q"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    assert f"{key}:" in proc.stderr and "dt <= 1" in proc.stderr and "allowed: <=" in proc.stderr
+    assert not out.exists()
