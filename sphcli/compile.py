@@ -47,7 +47,8 @@ class Combination:
         return (
             f"from sphcli.kernels import {self.density_kernel}_f as W_F, "
             f"{self.gradient_kernel}_dfq as G_F  # noqa: E402\n"
-            f"from sphcli.physics.eos import {self.eos_func} as EOS  # noqa: E402\n"
+            f"from sphcli.physics.eos import {self.eos_func} as EOS, "
+            f"{self.eos_func}_inv as EOS_INV  # noqa: E402\n"
             f"DIM = {int(self.dim)}\n"
             f"GRADIENT = {int(self.gradient)}\n"
             f"MONAGHAN = {bool(self.monaghan)}\n"

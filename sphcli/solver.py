@@ -39,7 +39,7 @@ class Solver:
         self._density = getattr(self.mod, f"density_{mode}")
         self._forces = getattr(self.mod, f"forces_{mode}")
         self._radial = getattr(self.mod, f"radial_{mode}")
-        self._wall_velocity = getattr(self.mod, f"wall_velocity_{mode}")
+        self._walls_pass = getattr(self.mod, f"walls_{mode}")
         self._shift = getattr(self.mod, f"shift_{mode}")
         self._divergence = getattr(self.mod, f"divergence_{mode}")
         self._integrator = INTEGRATORS[integrator]
@@ -65,6 +65,7 @@ class Solver:
         if self._walls:
             self.vv = np.zeros_like(self.pos)
             self._vsum = np.zeros_like(self.pos)
+            self._psum = np.zeros(n)
             self._wsum = np.zeros(n)
         self.near = np.zeros((2, n))
         self.aux = np.zeros((fused.N_AUX, n))
@@ -126,9 +127,10 @@ class Solver:
         g = self.grid
         vel = self.vel
         if self._walls:
-            self._wall_velocity(self.pos, self.vel, self.kind, g.cell_start, m.grid.dims,
-                                self._per, self._box, self._groups, self.params, self.nl,
-                                self.cnt, self._vsum, self._wsum, self.vv)
+            self._walls_pass(self.pos, self.vel, self.kind, self.aux, self.rho, m.gravity,
+                             m.eos_params, g.cell_start, m.grid.dims, self._per, self._box,
+                             self._groups, self.params, self.nl, self.cnt, self._vsum,
+                             self._psum, self._wsum, self.vv)
             vel = self.vv
         self._forces(self.pos, vel, self.aux, g.cell_start, m.grid.dims, self._per,
                      self._box, self._groups, self.params, m.gravity, self.nl, self.cnt,

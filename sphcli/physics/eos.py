@@ -48,6 +48,23 @@ def linear(rho, params):
     return p + params[4]
 
 
+@_inline
+def tait_inv(p, params):
+    """The density of pressure p under tait (for wall pressures set from the fluid)."""
+    x = 1.0 + (p - params[4]) / params[1]
+    return params[0] * (x if x > 0.0 else 0.0) ** (1.0 / params[2])
+
+
+@_inline
+def tait7_inv(p, params):
+    return tait_inv(p, params)
+
+
+@_inline
+def linear_inv(p, params):
+    return params[0] + (p - params[4]) / params[1]
+
+
 @dataclass(frozen=True)
 class EOSModel:
     name: str

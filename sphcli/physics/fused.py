@@ -31,7 +31,7 @@ from sphcli.grid import MAX_FULL_SPANS, MAX_HALF_SPANS, full_spans, half_spans, 
 
 # --- bindings ---
 from sphcli.kernels import wendland_c2_f as W_F, wendland_c2_dfq as G_F  # noqa: E402
-from sphcli.physics.eos import tait7 as EOS  # noqa: E402
+from sphcli.physics.eos import tait7 as EOS, tait7_inv as EOS_INV  # noqa: E402
 DIM = 2
 GRADIENT = 0  # 0 symmetric, 1 difference, 2 canonical (sphcli.physics.pressure)
 MONAGHAN = True
@@ -420,10 +420,12 @@ def radial_full(pos, vel, cell_start, dims, per, box, groups, params, nl, cnt, d
             _radial_i(pos, vel, i, cnt, nl, box, params, dvel, False)
 
 
-# ---- no-slip walls of boundary particles (Adami, Hu & Adams 2012) -----------------------------
+# ---- walls of boundary particles (Adami, Hu & Adams 2012) ------------------------------------
 @_inline
-def _wall_velocity_i(pos, vel, kind, i, cnt, nl, box, params, vsum, wsum, scatter):
-    """Kernel-weighted sums of fluid velocities seen by boundary particles."""
+def _wall_sums_i(pos, vel, kind, aux, rho, gravity, i, cnt, nl, box, params, vsum, psum, wsum,
+                 scatter):
+    """Kernel-weighted sums over the fluid neighbours of boundary particles: velocity, and
+    pressure extrapolated hydrostatically to the wall particle, p_f + rho_f g . (x_w - x_f)."""
     xi, yi, zi = _xyz(pos, i)
     for t in range(cnt[i]):
         j = nl[i, t]
@@ -431,59 +433,77 @@ def _wall_velocity_i(pos, vel, kind, i, cnt, nl, box, params, vsum, wsum, scatte
             continue
         dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
         w = W_F(np.sqrt(dx * dx + dy * dy + dz * dz) * params[P_INV_H])
-        if kind[i] != 0:  # i boundary, j fluid
+        gr = gravity[0] * dx + gravity[1] * dy  # g . (x_i - x_j)
+        if DIM == 3:
+            gr += gravity[2] * dz
+        if kind[i] != 0:  # i wall, j fluid: r_wf = x_i - x_j
             wsum[i] += w
+            psum[i] += w * (aux[AUX_P, j] + rho[j] * gr)
             for k in range(DIM):
                 vsum[k, i] += w * vel[k, j]
-        elif scatter:  # i fluid, j boundary
+        elif scatter:  # i fluid, j wall: r_wf = x_j - x_i
             wsum[j] += w
+            psum[j] += w * (aux[AUX_P, i] - rho[i] * gr)
             for k in range(DIM):
                 vsum[k, j] += w * vel[k, i]
 
 
 @_inline
-def _ghost(vel, kind, vsum, wsum, vv, i):
-    """The velocity a particle shows in the viscous terms: its own for fluid; for a wall
-    particle 2 v_wall - <v_fluid>, which puts the no-slip condition on the wall surface
-    rather than half a spacing inside the wall."""
+def _wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, vv, i):
+    """What a particle shows the fluid: its own velocity if fluid; for a wall particle next
+    to fluid, the ghost velocity 2 v_wall - <v_fluid>, which puts the no-slip condition on
+    the wall surface rather than half a spacing inside it, and the pressure of the fluid
+    extrapolated to it (with the density of that pressure), which holds the fluid up
+    without the summation deficit of the outer wall layers."""
+    wall = kind[i] != 0 and wsum[i] > 0.0
     for k in range(DIM):
-        if kind[i] != 0 and wsum[i] > 0.0:
-            vv[k, i] = 2.0 * vel[k, i] - vsum[k, i] / wsum[i]
-        else:
-            vv[k, i] = vel[k, i]
+        vv[k, i] = 2.0 * vel[k, i] - vsum[k, i] / wsum[i] if wall else vel[k, i]
+    if wall:
+        p = psum[i] / wsum[i]
+        r = EOS_INV(p, eos_params)
+        inv = 1.0 / r
+        aux[AUX_P, i] = p
+        aux[AUX_INV_RHO, i] = inv
+        aux[AUX_PR2, i] = p * inv * inv
 
 
 @_par
-def wall_velocity_half(pos, vel, kind, cell_start, dims, per, box, groups, params, nl, cnt,
-                       vsum, wsum, vv):
+def walls_half(pos, vel, kind, aux, rho, gravity, eos_params, cell_start, dims, per, box,
+               groups, params, nl, cnt, vsum, psum, wsum, vv):
     nx = dims[0]
     ny = dims[1]
     per_slab = nx * ny if DIM == 3 else nx
     nthreads = groups.shape[1] - 1
     vsum[:] = 0.0
+    psum[:] = 0.0
     wsum[:] = 0.0
     for phase in range(2):
         for g in nb.prange(nthreads):
             for k in range(groups[phase, g], groups[phase, g + 1]):
                 c0 = (phase + 2 * k) * per_slab
                 for i in range(cell_start[c0], cell_start[c0 + per_slab]):
-                    _wall_velocity_i(pos, vel, kind, i, cnt, nl, box, params, vsum, wsum,
-                                     True)
+                    _wall_sums_i(pos, vel, kind, aux, rho, gravity, i, cnt, nl, box, params,
+                                 vsum, psum, wsum, True)
     for i in nb.prange(cnt.size):
-        _ghost(vel, kind, vsum, wsum, vv, i)
+        _wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, vv, i)
 
 
 @_par
-def wall_velocity_full(pos, vel, kind, cell_start, dims, per, box, groups, params, nl, cnt,
-                       vsum, wsum, vv):
+def walls_full(pos, vel, kind, aux, rho, gravity, eos_params, cell_start, dims, per, box,
+               groups, params, nl, cnt, vsum, psum, wsum, vv):
     nthreads = groups.size - 1
     for g in nb.prange(nthreads):
         for i in range(cell_start[groups[g]], cell_start[groups[g + 1]]):
             wsum[i] = 0.0
+            psum[i] = 0.0
             for k in range(DIM):
                 vsum[k, i] = 0.0
-            _wall_velocity_i(pos, vel, kind, i, cnt, nl, box, params, vsum, wsum, False)
-            _ghost(vel, kind, vsum, wsum, vv, i)
+            _wall_sums_i(pos, vel, kind, aux, rho, gravity, i, cnt, nl, box, params, vsum,
+                         psum, wsum, False)
+    # Set only after every particle's sums: the sums read the fluid's pressures alone, but
+    # a gather must not see a wall state half-updated by another thread.
+    for i in nb.prange(cnt.size):
+        _wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, vv, i)
 
 
 # ---- particle shifting (Skillen et al. 2013), for confined flows ------------------------------
