@@ -21,11 +21,7 @@ WARMUP_STEPS = 3
 
 def _output_ms(case: Case, solver: Solver) -> float:
     """Wall time of writing one frame in the case's formats (to a scratch folder)."""
-    n = solver.n
-    points = solver.by_id(solver.pos).T
-    fields = {"velocity": solver.by_id(solver.vel).T, "density": solver.by_id(solver.rho),
-              "pressure": solver.by_id(solver.p), "id": np.arange(n, dtype=np.int64),
-              "kind": solver.by_id(solver.kind)}
+    points, fields = solver.frame()
     with tempfile.TemporaryDirectory(prefix="sphcli-bench-") as tmp:
         writers = [WRITERS[f](Path(tmp), solver.model.dim, {}, compression=case.output.compression)
                    for f in case.output.formats]

@@ -11,12 +11,9 @@ import numpy as np
 from sphcli.case import Case
 from sphcli.integrate import dt_limits
 from sphcli.model import derive
+from sphcli.solver import state_bytes
 from sphcli.state import count_particles
 
-# Bytes of solver state per particle: pos, vel, acc (+2 swap buffers) x dim doubles,
-# rho, p, p/rho^2, ids (+ swap), cell, order.
-def _state_bytes(dim: int) -> int:
-    return 8 * (5 * dim + 3 + 2 + 2)
 
 
 def _frame_bytes(dim: int) -> int:
@@ -91,7 +88,7 @@ def check_report(case: Case) -> dict:
         "eos": case.fluid.eos, "monaghan_alpha": m.alpha,
         "dt_limits": lim, "dt": dt, "dt_fixed": t.dt is not None,
         "estimated_steps": steps, "estimated_particle_steps": steps * n,
-        "frames": frames, "memory_bytes": n * _state_bytes(m.dim),
+        "frames": frames, "memory_bytes": n * state_bytes(m.dim, m.lattice_neighbours),
         "output_bytes_uncompressed": frames * per_frame,
         "models": selected_models(case),
     }

@@ -221,12 +221,8 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
         nonlocal frames, last_frame_t
         t0 = time.perf_counter()
         d = frame_diagnostics(solver.pos, solver.vel, solver.rho, solver.kind, model.mass,
-                              model.gravity,
-                              model.rho0)
-        points = solver.by_id(solver.pos).T
-        fields = {"velocity": solver.by_id(solver.vel).T, "density": solver.by_id(solver.rho),
-                  "pressure": solver.by_id(solver.p), "id": np.arange(n, dtype=np.int64),
-                  "kind": solver.by_id(solver.kind)}
+                              model.gravity, model.rho0)
+        points, fields = solver.frame()
         for w in writers:
             w.write(solver.t, solver.steps, points, fields)
         diag.write({"time": solver.t, "step": solver.steps, "dt": solver.dt, **d,

@@ -19,6 +19,19 @@ from sphcli.physics import fused
 PHASES = ("neighbours", "density", "forces", "integrate")
 
 
+def list_capacity(lattice_neighbours: float) -> int:
+    """Initial neighbour-list capacity: twice the lattice's neighbours (grown on overflow)."""
+    return max(16, int(2 * lattice_neighbours) + 8)
+
+
+def state_bytes(dim: int, lattice_neighbours: float) -> int:
+    """Memory per particle of a Solver's arrays (for `sphcli check`): pos, vel (each with a
+    swap buffer), acc, dvel; rho (and swap), near (2), aux; ids (and swap), cnt, the grid's
+    cells and order; kind (and swap); the neighbour list (uint32)."""
+    return (8 * (6 * dim + 2 + 2 + fused.N_AUX) + 8 * (2 + 1 + 2) + 2
+            + 4 * list_capacity(lattice_neighbours))
+
+
 class BlowUp(RuntimeError):
     """The state stopped being finite: the run cannot go on."""
 
@@ -46,7 +59,6 @@ class Solver:
         self.coeffs = (cfl, force, viscous)
         self.dt_fixed = dt_fixed
         n = pos.shape[1]
-        dim = model.dim
         self.n = n
         self.pos = np.ascontiguousarray(pos, dtype=np.float64)
         self.vel = np.ascontiguousarray(vel, dtype=np.float64)
@@ -70,8 +82,7 @@ class Solver:
         self.near = np.zeros((2, n))
         self.aux = np.zeros((fused.N_AUX, n))
         self.cnt = np.zeros(n, dtype=np.int64)
-        # Neighbour-list capacity: twice the lattice's neighbours; grown on overflow.
-        self.nl = np.zeros((n, max(16, int(2 * model.lattice_neighbours) + 8)), dtype=np.uint32)
+        self.nl = np.zeros((n, list_capacity(model.lattice_neighbours)), dtype=np.uint32)
         self.grid = NeighbourGrid(model.grid, n)
         g = model.grid
         self._per = g.periodic
@@ -232,3 +243,10 @@ class Solver:
         out = np.empty_like(a)
         out[..., self.ids] = a
         return out
+
+    def frame(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Points (n, dim) and the output fields, in particle-id order."""
+        fields = {"velocity": self.by_id(self.vel).T, "density": self.by_id(self.rho),
+                  "pressure": self.by_id(self.p), "id": np.arange(self.n, dtype=np.int64),
+                  "kind": self.by_id(self.kind)}
+        return self.by_id(self.pos).T, fields

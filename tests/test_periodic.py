@@ -452,7 +452,6 @@ def test_periodic_run_conserves_momentum(dim, search, integrator):
     model = derive(case)
     pos, vel, kind = initial_particles(case)
     rng = np.random.default_rng(dim)
-    n = pos.shape[1]
     # Lattice shifted to the upper faces (particles 0.01 dx inside), jittered, random
     # velocities: pressures vary, pairs approach (Monaghan acts), particles cross faces.
     pos = pos + 0.49 * dx + 0.05 * dx * rng.uniform(-1, 1, pos.shape)
