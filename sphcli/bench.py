@@ -14,7 +14,7 @@ from sphcli.grid import count_neighbours
 from sphcli.io import WRITERS
 from sphcli.model import derive
 from sphcli.solver import PHASES, Solver
-from sphcli.state import initial_particles
+from sphcli.state import initial_state
 
 WARMUP_STEPS = 3
 
@@ -37,7 +37,8 @@ def _output_ms(case: Case, solver: Solver) -> float:
 
 def run_bench(case: Case, thread_counts: list[int], steps: int) -> dict:
     model = derive(case)
-    pos0, vel0, kind0 = initial_particles(case)
+    init = initial_state(case, model.bodies)
+    pos0, vel0, kind0 = init.pos, init.vel, init.kind
     n = pos0.shape[1]
     maxt = numba.config.NUMBA_NUM_THREADS
     results = []
@@ -47,7 +48,7 @@ def run_bench(case: Case, thread_counts: list[int], steps: int) -> dict:
             raise ValueError(f"--threads {threads}: more than the {maxt} this machine offers")
         s = Solver(model, pos0.copy(), vel0.copy(), kind0, threads=threads,
                    integrator=case.time.integrator, cfl=case.time.cfl, force=case.time.force,
-                   viscous=case.time.viscous, dt_fixed=case.time.dt)
+                   viscous=case.time.viscous, dt_fixed=case.time.dt, body_of=init.body_of)
         for _ in range(WARMUP_STEPS):  # compile / load from cache, settle the caches
             s.step()
         s.timers = dict.fromkeys(PHASES, 0.0)

@@ -41,6 +41,16 @@ def drift(pos, vel, dt):
 
 
 @_par
+def transport_kick(dvt, accb, kind, dt):
+    """dvt <- dt a_b for the fluid (the transport velocity is v + dvt), 0 elsewhere."""
+    dim = dvt.shape[0]
+    for i in nb.prange(dvt.shape[1]):
+        f = dt if kind[i] == 0 else 0.0
+        for k in range(dim):
+            dvt[k, i] = f * accb[k, i]
+
+
+@_par
 def correct(vel, dvel, kind, factor):
     """v <- (v + dv) factor for the fluid: radial averaging (dv) and dissipation (factor)."""
     dim = vel.shape[0]
@@ -88,9 +98,9 @@ def symplectic_euler(s, dt: float) -> None:
     s.kick(dt)
     s.velocity_corrections(dt)
     s.advance_density(dt)
-    drift(s.pos, s.vel, dt)
+    s.drift(dt, dt)
     s.shift(dt)
-    s.constrain()
+    s.constrain(dt)
 
 
 def velocity_verlet(s, dt: float) -> None:
@@ -98,9 +108,9 @@ def velocity_verlet(s, dt: float) -> None:
     the new positions (with the half-step velocities), half kick."""
     s.kick(0.5 * dt)
     s.advance_density(dt)  # with the half-step velocities, like the positions
-    drift(s.pos, s.vel, dt)
+    s.drift(dt, 0.5 * dt)
     s.shift(dt)
-    s.constrain()
+    s.constrain(dt)
     s.compute()
     s.kick(0.5 * dt)
     s.velocity_corrections(dt)

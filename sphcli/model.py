@@ -8,7 +8,7 @@ import numpy as np
 
 from sphcli.case.schema import Case
 from sphcli.compile import Combination
-from sphcli.containers import box_planes
+from sphcli.bodies import resolve_bodies
 from sphcli.grid import GridSpec, make_grid
 from sphcli.kernels import get_kernel
 from sphcli.physics import fused
@@ -44,13 +44,21 @@ class Model:
     dissipation: float  # kappa of v <- v (1 - kappa dt)
     radial_gain: float
     shifting: float  # Skillen's A (0: off)
-    planes: np.ndarray
-    elasticity: float
+    transport: bool  # transport-velocity formulation; its p_b is params[P_PB]
+    bodies: tuple  # sphcli.bodies.BodySpec: the [container] box first, then [[bodies]]
     grid: GridSpec
     search: str
     combination: Combination
     lattice_neighbours: float  # neighbours per particle (r < H) in the initial lattice
     dt_max: float  # the largest step the run can take (fixed dt, or the CFL limit at rest)
+
+    @property
+    def planes(self) -> np.ndarray:
+        """The [container] box's planes (none if it is disabled)."""
+        for b in self.bodies:
+            if b.name == "container":
+                return b.planes
+        return np.zeros((0, self.dim + 1))
 
     @property
     def mach(self) -> float:
@@ -153,19 +161,19 @@ def derive(case: Case) -> Model:
     params[fused.P_D0] = d0 or 0.0
     params[fused.P_RHO_AMB] = case.forces.ambient_density
     params[fused.P_GAIN] = v.radial_averaging.gain
+    tv = case.transport
+    params[fused.P_PB] = (tv.background_pressure if tv.background_pressure is not None
+                          else f.rho0 * c0 * c0) if tv.enabled else 0.0
 
     periodic = tuple(case.domain.periodic or (False,) * dim)
     try:
         grid = make_grid(case.domain.lower, case.domain.upper, H, periodic)
     except ValueError as e:
         raise ModelError("domain.periodic", str(e)) from None
-    c = case.container
-    lower = c.lower if c.lower is not None else case.domain.lower
-    upper = c.upper if c.upper is not None else case.domain.upper
-    planes = box_planes(lower, upper)
-    # A periodic axis has no walls.
-    keep = [i for i in range(planes.shape[0]) if not periodic[i // 2]]
-    planes = np.ascontiguousarray(planes[keep]) if keep else np.zeros((0, dim + 1))
+    try:
+        bodies = resolve_bodies(case, periodic)  # a periodic axis has no container walls
+    except ValueError as e:
+        raise ModelError("bodies", str(e)) from None
 
     combo = Combination(
         dim=dim, density_kernel=dens_kernel, gradient_kernel=grad_kernel,
@@ -184,6 +192,7 @@ def derive(case: Case) -> Model:
                               f.background_pressure),
         params=params, nu_eff=nu_eff, dissipation=v.dissipation.rate,
         radial_gain=v.radial_averaging.gain,
-        shifting=case.shifting.coefficient if case.shifting.enabled else 0.0, planes=planes, elasticity=c.elasticity,
+        shifting=case.shifting.coefficient if case.shifting.enabled else 0.0,
+        transport=tv.enabled, bodies=bodies,
         grid=grid, search=p.search, combination=combo,
         lattice_neighbours=float(nb_lattice), dt_max=dt_max)

@@ -57,6 +57,9 @@ def selected_models(case: Case) -> dict[str, str]:
         "body force": "gravity" + (f" with buoyancy (rho_amb={case.forces.ambient_density:g})"
                                    if case.forces.ambient_density > 0 else ""),
         "shifting": f"A={case.shifting.coefficient:g}" if case.shifting.enabled else "off",
+        "transport velocity": ("off" if not case.transport.enabled else
+                               "p_b=rho0 c0^2" if case.transport.background_pressure is None
+                               else f"p_b={case.transport.background_pressure:g} Pa"),
         "integrator": case.time.integrator,
         "neighbour search": p.search,
         "periodic axes": ", ".join("xyz"[k] for k, on in enumerate(case.domain.periodic or ())
@@ -88,7 +91,7 @@ def check_report(case: Case) -> dict:
         "eos": case.fluid.eos, "monaghan_alpha": m.alpha,
         "dt_limits": lim, "dt": dt, "dt_fixed": t.dt is not None,
         "estimated_steps": steps, "estimated_particle_steps": steps * n,
-        "frames": frames, "memory_bytes": n * state_bytes(m.dim, m.lattice_neighbours),
+        "frames": frames, "memory_bytes": n * state_bytes(m.dim, m.lattice_neighbours, m.transport),
         "output_bytes_uncompressed": frames * per_frame,
         "models": selected_models(case),
     }

@@ -30,11 +30,12 @@ from sphcli.diagnostics import frame_diagnostics
 from sphcli.io import WRITERS, DiagnosticsCSV
 from sphcli.model import Model, derive
 from sphcli.solver import PHASES, BlowUp, Solver
-from sphcli.state import initial_particles
+from sphcli.io.bodies import BodiesWriter
+from sphcli.state import initial_state
 
 # What sphcli writes into a run directory: only these are removed by --overwrite.
 RUN_FILES = ("case.toml", "run.json", "diagnostics.csv", "particles.vtkhdf", "particles.pvd",
-             "vtu")
+             "vtu", "bodies.csv", "bodies.h5", "bodies")
 
 
 class OutputExists(Exception):
@@ -174,7 +175,8 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
                          f"on this machine")
     prepare_run_dir(run_dir, overwrite)
     (run_dir / "case.toml").write_text(case_to_toml(case))
-    pos, vel, kind = initial_particles(case)
+    init = initial_state(case, model.bodies)
+    pos, vel, kind = init.pos, init.vel, init.kind
     n = pos.shape[1]
     info = {
         "case": case.meta.name, "case_file": source, "description": case.meta.description,
@@ -196,6 +198,9 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     diag = DiagnosticsCSV(run_dir / "diagnostics.csv", diag_cols)
     log(f"sphcli {__version__}: {case.meta.name}: {n} particles ({model.dim}D), "
         f"dx = {model.dx:g} m, H = {model.H:g} m, c0 = {model.c0:.4g} m/s, threads = {threads}")
+    for name, count in init.removed.items():
+        log(f"body {name}: {count} fluid particles in or within dx/2 of its solid were left out")
+    body_writer = None
 
     t_end = case.time.end
     every = case.output.every
@@ -225,6 +230,8 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
         points, fields = solver.frame()
         for w in writers:
             w.write(solver.t, solver.steps, points, fields)
+        if body_writer is not None:
+            body_writer.write(solver.t, solver.steps)
         diag.write({"time": solver.t, "step": solver.steps, "dt": solver.dt, **d,
                     "penetrations": solver.penetrations,
                     "wall_time": time.perf_counter() - wall0})
@@ -237,7 +244,10 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
         try:
             solver = Solver(model, pos, vel, kind, threads=threads, integrator=case.time.integrator,
                             cfl=case.time.cfl, force=case.time.force,
-                            viscous=case.time.viscous, dt_fixed=case.time.dt)
+                            viscous=case.time.viscous, dt_fixed=case.time.dt,
+                            body_of=init.body_of)
+            if solver.bodies is not None and case.bodies:
+                body_writer = BodiesWriter(run_dir, solver.bodies, model.dim, attrs)
             solver.compute()
             write_frame()
             # Everything up to the first frame (compiling or loading the kernels) is setup.
@@ -279,6 +289,8 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
             diag.close()
             for w in writers:
                 w.close()
+            if body_writer is not None:
+                body_writer.close()
             wall = time.perf_counter() - wall0
             stepping = wall - setup_s if math.isfinite(setup_s) else wall
             psps = n * n_steps / stepping if stepping > 0 else 0.0

@@ -9,10 +9,10 @@ import numba
 import numpy as np
 
 from sphcli import compile as compiler
-from sphcli.containers import collide
+from sphcli.bodies import BodySet, attached_particle_loads, place_attached
 from sphcli.grid import SEARCH_MODES, NeighbourGrid, permute, permute_columns, wrap_positions
-from sphcli.integrate import (INTEGRATORS, correct, dt_limits, kick, kick_density, max_speeds,
-                              shift)
+from sphcli.integrate import (INTEGRATORS, correct, drift, dt_limits, kick, kick_density,
+                              max_speeds, shift, transport_kick)
 from sphcli.model import Model
 from sphcli.physics import fused
 
@@ -24,11 +24,12 @@ def list_capacity(lattice_neighbours: float) -> int:
     return max(16, int(2 * lattice_neighbours) + 8)
 
 
-def state_bytes(dim: int, lattice_neighbours: float) -> int:
+def state_bytes(dim: int, lattice_neighbours: float, transport: bool = False) -> int:
     """Memory per particle of a Solver's arrays (for `sphcli check`): pos, vel (each with a
     swap buffer), acc, dvel; rho (and swap), near (2), aux; ids (and swap), cnt, the grid's
-    cells and order; kind (and swap); the neighbour list (uint32)."""
-    return (8 * (6 * dim + 2 + 2 + fused.N_AUX) + 8 * (2 + 1 + 2) + 2
+    cells and order; kind (and swap); the neighbour list (uint32); with the transport
+    velocity, dvt (and swap) and the background push."""
+    return (8 * ((9 if transport else 6) * dim + 2 + 2 + fused.N_AUX) + 8 * (2 + 1 + 2) + 2
             + 4 * list_capacity(lattice_neighbours))
 
 
@@ -42,7 +43,8 @@ class Solver:
     def __init__(self, model: Model, pos: np.ndarray, vel: np.ndarray,
                  kind: np.ndarray | None = None, *, threads: int,
                  integrator: str = "symplectic_euler", cfl: float = 0.25, force: float = 0.25,
-                 viscous: float = 0.125, dt_fixed: float | None = None):
+                 viscous: float = 0.125, dt_fixed: float | None = None,
+                 body_of: np.ndarray | None = None):
         self.model = model
         self.threads = threads
         numba.set_num_threads(threads)
@@ -55,6 +57,7 @@ class Solver:
         self._walls_pass = getattr(self.mod, f"walls_{mode}")
         self._shift = getattr(self.mod, f"shift_{mode}")
         self._divergence = getattr(self.mod, f"divergence_{mode}")
+        self._transport = getattr(self.mod, f"transport_{mode}")
         self._integrator = INTEGRATORS[integrator]
         self.coeffs = (cfl, force, viscous)
         self.dt_fixed = dt_fixed
@@ -72,6 +75,12 @@ class Solver:
                       for name in ("pos", "vel", "kind", "ids", "rho")}
         self.acc = np.zeros_like(self.pos)
         self.dvel = np.zeros_like(self.pos)
+        # Transport velocity: v + dvt carries the particles; dvt is state (the next force
+        # evaluation's correction term needs it), the background push accb is not.
+        if model.transport:
+            self.dvt = np.zeros_like(self.pos)
+            self._swap["dvt"] = np.empty_like(self.pos)
+            self._accb = np.zeros_like(self.pos)
         # Walls of boundary particles: the velocities the viscous terms see (no slip).
         self._walls = bool((self.kind != 0).any())
         if self._walls:
@@ -79,6 +88,20 @@ class Solver:
             self._vsum = np.zeros_like(self.pos)
             self._psum = np.zeros(n)
             self._wsum = np.zeros(n)
+        # Bodies: collisions for all; boundary particles that belong to one (body_of >= 0,
+        # by particle id) are placed from its pose every step, ref their offset from its
+        # pivot at t = 0.
+        self.bodies = (BodySet(model.bodies, model.dim, model.gravity, model.mass)
+                       if any(b.planes.shape[0] for b in model.bodies) else None)
+        self.body_of = (np.full(n, -1, dtype=np.int64) if body_of is None
+                        else np.ascontiguousarray(body_of, dtype=np.int64))
+        self._attached = bool((self.body_of >= 0).any())
+        if self._attached:
+            pivots = np.array([b.motion.pivot for b in model.bodies])
+            self._ref = np.ascontiguousarray(
+                self.pos - pivots[np.maximum(self.body_of, 0)].T)
+        if self.bodies is not None:
+            self._dv = np.zeros_like(self.pos)
         self.near = np.zeros((2, n))
         self.aux = np.zeros((fused.N_AUX, n))
         self.cnt = np.zeros(n, dtype=np.int64)
@@ -106,7 +129,7 @@ class Solver:
     # -- phases ---------------------------------------------------------------------------
     def _sort(self):
         order = self.grid.sort(self.pos)
-        for name in ("pos", "vel"):
+        for name in ("pos", "vel", "dvt") if self.model.transport else ("pos", "vel"):
             a, out = getattr(self, name), self._swap[name]
             permute_columns(a, order, out)
             setattr(self, name, out)
@@ -146,6 +169,10 @@ class Solver:
         self._forces(self.pos, vel, self.aux, g.cell_start, m.grid.dims, self._per,
                      self._box, self._groups, self.params, m.gravity, self.nl, self.cnt,
                      self.acc)
+        if m.transport:
+            self._transport(self.pos, self.vel, self.dvt, self.aux, g.cell_start, m.grid.dims,
+                            self._per, self._box, self._groups, self.params, self.nl,
+                            self.cnt, self.acc, self._accb)
 
     def compute(self):
         """Neighbours, density, pressure and accelerations at the current positions."""
@@ -189,6 +216,14 @@ class Solver:
             self.dvel[:] = 0.0
         correct(self.vel, self.dvel, self.kind, 1.0 - m.dissipation * dt)
 
+    def drift(self, dt: float, kick_dt: float) -> None:
+        """x <- x + dt v; with the transport velocity, also + dt dvt, dvt = kick_dt a_b
+        (the background pressure's kick over the integrator's last velocity kick)."""
+        drift(self.pos, self.vel, dt)
+        if self.model.transport:
+            transport_kick(self.dvt, self._accb, self.kind, kick_dt)
+            drift(self.pos, self.dvt, dt)
+
     def shift(self, dt: float) -> None:
         """Particle shifting along -grad C (off unless the case asks for it). Uses the
         lists and densities of the last force evaluation."""
@@ -200,13 +235,24 @@ class Solver:
                     self._groups, self.params, self.nl, self.cnt, self.dvel)
         shift(self.pos, self.vel, self.dvel, self.kind, m.shifting * m.h * dt)
 
-    def constrain(self) -> None:
-        """Periodic wrap and container collisions, after a drift."""
+    def constrain(self, dt: float) -> None:
+        """After a drift to t + dt: periodic wrap; bodies to their poses at t + dt (free
+        ones kicked by the loads of the last force evaluation), their boundary particles
+        placed, and the fluid's collisions with them."""
         if self._per.any():
             wrap_positions(self.pos, self._lower, self.model.grid.length, self._per)
-        m = self.model
-        if m.planes.shape[0]:
-            self.penetrations = collide(self.pos, self.vel, self.kind, m.planes, m.elasticity)
+        b = self.bodies
+        if b is None:
+            return
+        loads = None
+        if self._attached:
+            loads = attached_particle_loads(b, self.pos, self.acc, self.ids, self.body_of,
+                                            self.model.gravity)
+        b.advance(self.t + dt, dt, loads)
+        if self._attached:
+            place_attached(self.pos, self.vel, self.ids, self.body_of, self._ref, b.Xs, b.Rs,
+                           b.Vs, b.Ws)
+        self.penetrations = b.collide(self.pos, self.vel, self.kind, self._dv)
 
     # -- the step ---------------------------------------------------------------------------
     def next_dt(self) -> float:

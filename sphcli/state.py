@@ -55,7 +55,60 @@ def block_lattice(lower, upper, dx: float) -> np.ndarray:
     return np.stack([g.ravel() for g in grids])
 
 
+@dataclass(frozen=True)
+class InitialState:
+    pos: np.ndarray  # (dim, n)
+    vel: np.ndarray
+    kind: np.ndarray  # FLUID, BOUNDARY
+    body_of: np.ndarray  # index into the model's bodies of each boundary particle that
+    #                      belongs to one, else -1
+    removed: dict  # body name -> fluid particles dropped because they lay in its solid
+
+
+def initial_state(case: Case, bodies=()) -> InitialState:
+    """The blocks' particles, minus fluid lying in a body's solid (or closer than dx/2 to
+    it), plus each body's layers of boundary particles."""
+    from sphcli.bodies import boundary_layer_sites, depth
+
+    pos, vel, kind = _block_particles(case)
+    dx = case.particles.dx
+    keep = np.ones(pos.shape[1], dtype=bool)
+    removed = {}
+    fluid = kind == FLUID
+    for b in bodies:
+        if b.planes.shape[0] == 0:
+            continue
+        inside = fluid & keep & (depth(b, pos) > -0.499 * dx)
+        if inside.any():
+            removed[b.name] = int(inside.sum())
+            keep &= ~inside
+    pos, vel, kind = pos[:, keep], vel[:, keep], kind[keep]
+    body_of = [np.full(pos.shape[1], -1, dtype=np.int64)]
+    extra_pos = [pos]
+    for k, b in enumerate(bodies):
+        if b.layers <= 0:
+            continue
+        sites = boundary_layer_sites(b, case.domain.lower, dx)
+        extra_pos.append(sites)
+        body_of.append(np.full(sites.shape[1], k, dtype=np.int64))
+    n_new = sum(p.shape[1] for p in extra_pos[1:])
+    pos = np.concatenate(extra_pos, axis=1)
+    vel = np.concatenate([vel, np.zeros((vel.shape[0], n_new))], axis=1)
+    kind = np.concatenate([kind, np.full(n_new, BOUNDARY, dtype=np.int8)])
+    return InitialState(np.ascontiguousarray(pos), np.ascontiguousarray(vel), kind,
+                        np.concatenate(body_of), removed)
+
+
 def initial_particles(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, velocities and kinds of every particle (blocks and bodies)."""
+    from sphcli.bodies import resolve_bodies
+
+    per = tuple(case.domain.periodic or (False,) * case.domain.dimension)
+    s = initial_state(case, resolve_bodies(case, per))
+    return s.pos, s.vel, s.kind
+
+
+def _block_particles(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Positions, velocities and kinds (FLUID, BOUNDARY) of all blocks, in block order."""
     dx = case.particles.dx
     rng = np.random.default_rng(case.particles.seed)
@@ -76,9 +129,4 @@ def initial_particles(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def count_particles(case: Case) -> int:
-    dx = case.particles.dx
-    total = 0
-    for b in case.blocks:
-        counts = np.maximum(np.round((np.asarray(b.upper) - np.asarray(b.lower)) / dx), 0)
-        total += int(np.prod(counts))
-    return total
+    return int(initial_particles(case)[2].size)

@@ -71,6 +71,7 @@ def load_case_text(text: str, file: str = "<string>", overrides: Sequence[str] =
     ctx = _Context(file, _locate_keys(text), overridden)
     case = _convert_table(Case, data, "", ctx)
     _check_geometry(case, ctx)
+    case = _check_bodies(case, ctx, Path(file).parent if not file.startswith("<") else Path.cwd())
     if not case.meta.name and not file.startswith("<"):
         case = dataclasses.replace(case, meta=dataclasses.replace(case.meta, name=Path(file).stem))
     return case
@@ -310,6 +311,12 @@ def _convert(tp, meta, value, key: str, ctx: _Context):
             return _convert_table_array(item, meta, value, key, ctx)
         if item is float:
             return _convert_vector(meta, value, key, ctx)
+        if typing.get_origin(item) is tuple:  # an array of vectors
+            if not isinstance(value, list) or not value:
+                raise ctx.error(key, f"expected an array of arrays of numbers, got "
+                                f"{_toml_type(value)}")
+            return tuple(_convert_vector(meta, v, f"{key}[{i}]", ctx)
+                         for i, v in enumerate(value))
         if item is str:
             return _convert_strings(meta, value, key, ctx)
         if item is bool:
@@ -428,6 +435,81 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
         raise ctx.error(key, f"container.upper must exceed container.lower in every component "
                         f"(lower = {_show(c_lo)}, upper = {_show(c_hi)})",
                         related=["container.lower", "container.upper"])
+
+
+def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
+    """Each body's shape must be a proper convex polytope with the keys its shape needs,
+    names unique, motion keys consistent; schedule files are resolved against the case
+    file's folder and read here, so a bad one fails before any run."""
+    from sphcli.bodies import SHAPES, body_polytope
+    from sphcli.bodies.geometry import GeometryError
+    from sphcli.bodies.motion import Schedule
+
+    dim = case.domain.dimension
+    seen: dict[str, int] = {}
+    bodies = []
+    for i, b in enumerate(case.bodies):
+        key = f"bodies[{i}]"
+        if b.name == "container":
+            raise ctx.error(f"{key}.name", "the name \"container\" is the [container] "
+                            "table's box: choose another")
+        if b.name in seen:
+            raise ctx.error(f"{key}.name", f"duplicate body name {_show(b.name)} (also "
+                            f"bodies[{seen[b.name]}])")
+        seen[b.name] = i
+        needs = SHAPES[b.shape].keys
+        for k in needs:
+            if getattr(b, k) is None:
+                raise ctx.error(f"{key}.{k}", f"missing: shape {_show(b.shape)} needs "
+                                f"{' and '.join(needs)}", related=[f"{key}.shape"])
+        for k in ("lower", "upper", "vertices", "planes"):
+            if k not in needs and getattr(b, k) is not None:
+                raise ctx.error(f"{key}.{k}", f"not used by shape {_show(b.shape)} (it "
+                                f"takes {' and '.join(needs)})", related=[f"{key}.shape"])
+        try:
+            poly = body_polytope(b, dim)
+        except GeometryError as e:
+            raise ctx.error(f"{key}.{needs[0]}", str(e)) from None
+        m = b.motion
+        mk = f"{key}.motion"
+        if dim == 3 and m.axis is not None and (len(m.axis) != 3 or not any(m.axis)):
+            raise ctx.error(f"{mk}.axis", "expected a non-zero vector of 3 components")
+        if m.kind == "oscillation" and m.angle_amplitude == 0.0 and (
+                m.translation_amplitude is None or not any(m.translation_amplitude)):
+            raise ctx.error(f"{mk}.angle_amplitude", "oscillation needs angle_amplitude "
+                            "and/or translation_amplitude", related=[f"{mk}.kind"])
+        if m.kind == "rotation" and m.omega == 0.0:
+            raise ctx.error(f"{mk}.omega", "rotation needs a non-zero omega",
+                            related=[f"{mk}.kind"])
+        if m.kind == "free":
+            if (m.density is None) == (m.mass is None):
+                raise ctx.error(f"{mk}.density", "a free body needs density or mass (one "
+                                "of them)", related=[f"{mk}.kind"])
+            want = 1 if dim == 2 else 9
+            if m.inertia is not None and len(m.inertia) != want:
+                raise ctx.error(f"{mk}.inertia", f"expected {want} component(s) in {dim}D, "
+                                f"got {len(m.inertia)}")
+            w = 1 if dim == 2 else 3
+            if m.angular_velocity is not None and len(m.angular_velocity) != w:
+                raise ctx.error(f"{mk}.angular_velocity", f"expected {w} component(s) in "
+                                f"{dim}D, got {len(m.angular_velocity)}")
+        if m.kind == "schedule":
+            if m.file is None:
+                raise ctx.error(f"{mk}.file", "schedule needs a CSV file",
+                                related=[f"{mk}.kind"])
+            path = Path(m.file)
+            if not path.is_absolute():
+                path = (base / path).resolve()
+            try:
+                Schedule.read(path, dim)
+            except OSError as e:
+                raise ctx.error(f"{mk}.file", f"cannot read {path}: {e.strerror}") from None
+            except ValueError as e:
+                raise ctx.error(f"{mk}.file", str(e)) from None
+            b = dataclasses.replace(b, motion=dataclasses.replace(m, file=str(path)))
+        del poly
+        bodies.append(b)
+    return dataclasses.replace(case, bodies=tuple(bodies))
 
 
 # --- line locator -----------------------------------------------------------------------

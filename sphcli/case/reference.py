@@ -51,7 +51,11 @@ def _section(cls, header: str, owner: dataclasses.Field, out: list[str]) -> None
 def _type_name(tp, f) -> str:
     names = {float: "float", int: "integer", bool: "boolean", str: "string"}
     if typing.get_origin(tp) is tuple:
-        item = names[typing.get_args(tp)[0]]
+        inner = typing.get_args(tp)[0]
+        if typing.get_origin(inner) is tuple:  # array of vectors
+            each = " (`dimension` items each)" if f.metadata.get("length") == "dim" else ""
+            return f"array of arrays of {names[typing.get_args(inner)[0]]}{each}"
+        item = names[inner]
         size = " (`dimension` items)" if f.metadata.get("length") == "dim" else ""
         return f"array of {item}{size}"
     return names[tp]

@@ -68,6 +68,18 @@ def _integrator_names():
     return sorted(INTEGRATORS)
 
 
+def _motion_names():
+    from sphcli.bodies.motion import MOTIONS
+
+    return sorted(MOTIONS)
+
+
+def _shape_names():
+    from sphcli.bodies import SHAPES
+
+    return sorted(SHAPES)
+
+
 def _format_names():
     from sphcli.io import WRITERS
 
@@ -205,6 +217,18 @@ class Shifting:
 
 
 @dataclass(frozen=True)
+class Transport:
+    enabled: bool = _f(False, "Advect particles with the transport velocity of Adami, Hu & "
+                       "Adams (2013): v plus the kick of a constant background pressure, "
+                       "which keeps them evenly spread in strongly strained flows, with the "
+                       "momentum equation's correction for the difference. For flows "
+                       "without a free surface (periodic boxes, closed tanks full of liquid): "
+                       "at a free surface the background pressure pulls particles inwards.")
+    background_pressure: float | None = _f(
+        None, "p_b of the transport kick (default: rho0 c0^2).", "Pa", gt=0.0)
+
+
+@dataclass(frozen=True)
 class Forces:
     gravity: tuple[float, ...] | None = _f(
         None, "Gravitational acceleration (default: -9.81 along the last axis).", "m/s^2",
@@ -215,12 +239,67 @@ class Forces:
 
 @dataclass(frozen=True)
 class Container:
+    enabled: bool = _f(True, "Keep the fluid in this box (collisions). Off when [[bodies]] "
+                       "provide the container.")
     lower: tuple[float, ...] | None = _f(
         None, "Lower corner of the box container (default: domain.lower).", "m", length="dim")
     upper: tuple[float, ...] | None = _f(
         None, "Upper corner of the box container (default: domain.upper).", "m", length="dim")
     elasticity: float = _f(0.01, "Collision elasticity e: normal speed -v_n becomes e v_n.",
                            "-", min=0.0, max=1.0)
+
+
+@dataclass(frozen=True)
+class Motion:
+    kind: str = _f("fixed", "How the body moves.", choices=_motion_names)
+    pivot: tuple[float, ...] | None = _f(
+        None, "Point the body rotates about, and whose displacement is scheduled "
+        "(default: the shape's centroid).", "m", length="dim")
+    axis: tuple[float, ...] | None = _f(None, "Rotation axis in 3D (default: z).", "-")
+    omega: float = _f(0.0, "rotation: angular velocity.", "rad/s")
+    angle_amplitude: float = _f(0.0, "oscillation: angle amplitude A of A sin(2 pi t / T + "
+                                "phase) (relative to the start).", "rad")
+    translation_amplitude: tuple[float, ...] | None = _f(
+        None, "oscillation: displacement amplitude of the pivot.", "m", length="dim")
+    period: float = _f(1.0, "oscillation: period T.", "s", gt=0.0)
+    phase: float = _f(0.0, "oscillation: phase; rotation: initial angle.", "rad")
+    file: str | None = _f(None, "schedule: CSV with columns time, angle (rad) and optionally "
+                          "x, y, z (displacement of the pivot), linear in between (path "
+                          "relative to the case file).")
+    density: float | None = _f(None, "free: density of the body (2D: mass per unit depth "
+                               "= density x area).", "kg/m^3", gt=0.0)
+    mass: float | None = _f(None, "free: mass, instead of density.", "kg", gt=0.0)
+    inertia: tuple[float, ...] | None = _f(
+        None, "free: moment of inertia about the centroid (2D: one number; 3D: the 9 "
+        "components of the tensor) (default: from the shape and density).", "kg m^2")
+    velocity: tuple[float, ...] | None = _f(None, "free: initial velocity.", "m/s",
+                                            length="dim")
+    angular_velocity: tuple[float, ...] | None = _f(
+        None, "free: initial angular velocity (2D: one number, about z; 3D: a vector).",
+        "rad/s")
+
+
+@dataclass(frozen=True)
+class Body:
+    name: str = _req("Name (in logs and output files).")
+    role: str = _f("container", "container: the fluid stays inside; obstacle: outside.",
+                   choices=lambda: ["container", "obstacle"])
+    shape: str = _f("box", "box (lower, upper); polygon (2D vertices in order); polyhedron "
+                    "(3D vertices, their convex hull); planes (rows n_1 .. n_d, d, inside "
+                    "n . x >= d).", choices=_shape_names)
+    lower: tuple[float, ...] | None = _f(None, "box: lower corner.", "m", length="dim")
+    upper: tuple[float, ...] | None = _f(None, "box: upper corner.", "m", length="dim")
+    vertices: tuple[tuple[float, ...], ...] | None = _f(
+        None, "polygon / polyhedron: the corners, one [x, y(, z)] each.", "m", length="dim")
+    planes: tuple[tuple[float, ...], ...] | None = _f(
+        None, "planes: one [n_1, .., n_d, d] row per face.", "m")
+    elasticity: float = _f(0.01, "Collision elasticity e: normal speed -v_n becomes e v_n.",
+                           "-", min=0.0, max=1.0)
+    boundary_layers: int = _f(0, "Layers of boundary particles (spacing dx) filling the "
+                              "body's solid side along its faces; they move with the body "
+                              "and take part in the density, pressure and viscous sums "
+                              "(no slip). 0: collisions only.", "-", min=0, max=8)
+    motion: Motion = _f(Motion(), "How the body moves.")
 
 
 @dataclass(frozen=True)
@@ -256,6 +335,9 @@ class Case:
     viscosity: Viscosity = _f(Viscosity(), "Viscous terms; any combination.")
     near_pressure: NearPressure = _f(NearPressure(), "Clustering relief (spec 5.1).")
     shifting: Shifting = _f(Shifting(), "Particle shifting.")
+    transport: Transport = _f(Transport(), "Transport-velocity formulation.")
     forces: Forces = _f(Forces(), "Body forces.")
     container: Container = _f(Container(), "The box the fluid is in.")
     output: Output = _f(Output(), "What is written and how often.")
+    bodies: tuple[Body, ...] = _f((), "Rigid convex bodies ([[bodies]] tables): containers "
+                                  "and obstacles, fixed, moving or free.")

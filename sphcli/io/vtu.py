@@ -68,7 +68,7 @@ def write_vtu(path: pathlib.Path, points: np.ndarray, fields: dict[str, np.ndarr
     ]
     for name, a in field_data.items():
         lines.append(array_tag(a, name, f' NumberOfTuples="{a.shape[0]}"'))
-    lines += ["</FieldData>", f'<Piece NumberOfPoints="{n}" NumberOfCells="{n}">', "<PointData>"]
+    lines += ["</FieldData>", f'<Piece NumberOfPoints="{n}" NumberOfCells="{cells[2].shape[0]}">', "<PointData>"]
     for name, a in fields.items():
         lines.append(array_tag(a, name, comps(a)))
     lines += ["</PointData>", "<Points>", array_tag(points, None, ' NumberOfComponents="3"'),
@@ -131,20 +131,7 @@ class VTUWriter:
         self._write_pvd()
 
     def _write_pvd(self) -> None:
-        # Provenance goes into a comment: ParaView's PVD reader ignores comments.
-        prov = "; ".join(f"{k}={v}" for k, v in self.attrs.items())
-        while "--" in prov:  # not allowed inside an XML comment
-            prov = prov.replace("--", "- -")
-        lines = [
-            '<?xml version="1.0"?>',
-            f"<!-- sphcli run: {prov} -->",
-            '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
-            "<Collection>",
-        ]
-        for t, rel in self._entries:
-            lines.append(f'<DataSet timestep="{t!r}" group="" part="0" file={quoteattr(rel)}/>')
-        lines += ["</Collection>", "</VTKFile>", ""]
-        _replace_write(self.pvd_path, ["\n".join(lines).encode()])
+        write_pvd(self.pvd_path, self._entries, self.attrs)
 
     def close(self) -> None:
         """Nothing to do: every file is complete once write() returns."""
@@ -154,3 +141,21 @@ class VTUWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def write_pvd(path: pathlib.Path, entries: list[tuple[float, str]], attrs: dict[str, str]) -> None:
+    """A ParaView .pvd time-series index of (time, relative file) entries."""
+    # Provenance goes into a comment: ParaView's PVD reader ignores comments.
+    prov = "; ".join(f"{k}={v}" for k, v in attrs.items())
+    while "--" in prov:  # not allowed inside an XML comment
+        prov = prov.replace("--", "- -")
+    lines = [
+        '<?xml version="1.0"?>',
+        f"<!-- sphcli run: {prov} -->",
+        '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+        "<Collection>",
+    ]
+    for t, rel in entries:
+        lines.append(f'<DataSet timestep="{t!r}" group="" part="0" file={quoteattr(rel)}/>')
+    lines += ["</Collection>", "</VTKFile>", ""]
+    _replace_write(path, ["\n".join(lines).encode()])

@@ -53,8 +53,8 @@ _par = nb.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
 
 # The params array (built by sphcli.solver.pass_params).
 (P_MASS, P_INV_H, P_H2, P_WNORM, P_GNORM, P_ALPHA_C0_H, P_ETA2, P_NU2, P_NUD, P_KNEAR,
- P_KNN, P_D0, P_RHO_AMB, P_GAIN) = range(14)
-N_PARAMS = 14
+ P_KNN, P_D0, P_RHO_AMB, P_GAIN, P_PB) = range(15)
+N_PARAMS = 15
 
 # Rows of the per-particle aux array filled by eos_pass.
 AUX_PR2, AUX_P, AUX_INV_RHO, AUX_PNEAR, AUX_PNN, AUX_DRHO = range(6)
@@ -554,6 +554,95 @@ def shift_full(pos, aux, cell_start, dims, per, box, groups, params, nl, cnt, gr
             for k in range(DIM):
                 grad[k, i] = 0.0
             _concentration_gradient_i(pos, aux, i, cnt, nl, box, params, grad, False)
+
+
+# ---- transport velocity (Adami, Hu & Adams 2013) ---------------------------------------------
+@_inline
+def _transport_i(pos, vel, dvt, aux, i, cnt, nl, box, params, acc, accb, scatter):
+    """Two sums over the pair gradients grad_i W_ij = gw x_ij, in the symmetric form:
+    accb, the background pressure's push -p_b sum m (1/rho_i^2 + 1/rho_j^2) grad W, which
+    makes the transport velocity v + dvt carry particles towards an even spread; and on
+    acc the correction for moving with it, (1/rho) div A, A = rho v (x) dvt, as
+    sum m (A_i/rho_i^2 + A_j/rho_j^2) . grad W, where (A . grad W) = rho v (dvt . grad W)."""
+    xi, yi, zi = _xyz(pos, i)
+    ui, vi, wi = _xyz(vel, i)
+    ti, si, ri = _xyz(dvt, i)
+    m = params[P_MASS]
+    pb = params[P_PB]
+    inv_i = aux[AUX_INV_RHO, i]
+    bx = 0.0
+    by = 0.0
+    bz = 0.0
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    for t in range(cnt[i]):
+        j = nl[i, t]
+        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
+        q = np.sqrt(dx * dx + dy * dy + dz * dz) * params[P_INV_H]
+        gw = params[P_GNORM] * G_F(q)
+        inv_j = aux[AUX_INV_RHO, j]
+        cb = -pb * m * (inv_i * inv_i + inv_j * inv_j) * gw
+        # (dvt . x_ij) / rho for both ends
+        di = (ti * dx + si * dy) * inv_i
+        dj = (dvt[0, j] * dx + dvt[1, j] * dy) * inv_j
+        if DIM == 3:
+            di += ri * dz * inv_i
+            dj += dvt[2, j] * dz * inv_j
+        di *= m * gw
+        dj *= m * gw
+        fx = ui * di + vel[0, j] * dj
+        fy = vi * di + vel[1, j] * dj
+        bx += cb * dx
+        by += cb * dy
+        ax += fx
+        ay += fy
+        if scatter:
+            accb[0, j] -= cb * dx
+            accb[1, j] -= cb * dy
+            acc[0, j] -= fx
+            acc[1, j] -= fy
+        if DIM == 3:
+            fz = wi * di + vel[2, j] * dj
+            bz += cb * dz
+            az += fz
+            if scatter:
+                accb[2, j] -= cb * dz
+                acc[2, j] -= fz
+    accb[0, i] += bx
+    accb[1, i] += by
+    acc[0, i] += ax
+    acc[1, i] += ay
+    if DIM == 3:
+        accb[2, i] += bz
+        acc[2, i] += az
+
+
+@_par
+def transport_half(pos, vel, dvt, aux, cell_start, dims, per, box, groups, params, nl, cnt,
+                   acc, accb):
+    nx = dims[0]
+    ny = dims[1]
+    per_slab = nx * ny if DIM == 3 else nx
+    nthreads = groups.shape[1] - 1
+    accb[:] = 0.0
+    for phase in range(2):
+        for g in nb.prange(nthreads):
+            for k in range(groups[phase, g], groups[phase, g + 1]):
+                c0 = (phase + 2 * k) * per_slab
+                for i in range(cell_start[c0], cell_start[c0 + per_slab]):
+                    _transport_i(pos, vel, dvt, aux, i, cnt, nl, box, params, acc, accb, True)
+
+
+@_par
+def transport_full(pos, vel, dvt, aux, cell_start, dims, per, box, groups, params, nl, cnt,
+                   acc, accb):
+    nthreads = groups.size - 1
+    for g in nb.prange(nthreads):
+        for i in range(cell_start[groups[g]], cell_start[groups[g + 1]]):
+            for k in range(DIM):
+                accb[k, i] = 0.0
+            _transport_i(pos, vel, dvt, aux, i, cnt, nl, box, params, acc, accb, False)
 
 
 # ---- continuity density (Monaghan 1992) ------------------------------------------------------

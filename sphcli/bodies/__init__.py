@@ -1,0 +1,364 @@
+"""Rigid bodies (spec section 7): containers and obstacles as convex polytopes, fixed, on a
+prescribed motion or free, colliding with the fluid and, through layers of boundary
+particles, taking part in its sums.
+
+`resolve_bodies` turns the case's [container] and [[bodies]] into frozen BodySpecs;
+`BodySet` is their state during a run."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from sphcli.bodies import geometry
+from sphcli.bodies.collide import attached_loads, collide_body, depth_into_solid, place_attached
+from sphcli.bodies.geometry import Polytope, rotation_matrix
+from sphcli.bodies.motion import MOTIONS, MotionSpec, Pose, Schedule, cross, moment
+from sphcli.containers import box_planes
+
+
+@dataclass(frozen=True)
+class Shape:
+    name: str
+    keys: tuple[str, ...]  # the Body keys it is built from
+    build: Callable[..., Polytope]
+
+
+SHAPES = {
+    s.name: s
+    for s in (
+        Shape("box", ("lower", "upper"), lambda b, dim: geometry.box(b.lower, b.upper)),
+        Shape("polygon", ("vertices",), lambda b, dim: _dim_only(2, b, geometry.polygon)),
+        Shape("polyhedron", ("vertices",), lambda b, dim: _dim_only(3, b, geometry.polyhedron)),
+        Shape("planes", ("planes",), lambda b, dim: geometry.from_planes(b.planes, dim)),
+    )
+}
+
+
+def _dim_only(dim, b, build):
+    if len(b.vertices[0]) != dim:
+        raise geometry.GeometryError(f"shape {b.shape!r} is for {dim}D")
+    return build(b.vertices)
+
+
+def body_polytope(b, dim: int) -> Polytope:
+    return SHAPES[b.shape].build(b, dim)
+
+
+@dataclass(frozen=True)
+class BodySpec:
+    name: str
+    container: bool  # True: fluid inside; False: obstacle
+    planes: np.ndarray  # reference planes (inward normals), world frame at t = 0
+    polytope: Polytope | None  # None for the [container] box with periodic axes dropped
+    elasticity: float
+    layers: int
+    motion: MotionSpec
+
+    @property
+    def free(self) -> bool:
+        return self.motion.kind == "free"
+
+    @property
+    def moving(self) -> bool:
+        return self.motion.kind != "fixed"
+
+
+def _motion_spec(m, dim: int, poly: Polytope, rho_ref: float) -> MotionSpec:
+    pivot = np.asarray(m.pivot if m.pivot is not None else poly.centroid, dtype=np.float64)
+    axis = np.array([0.0, 0.0, 1.0]) if (dim == 2 or m.axis is None) else np.asarray(m.axis, float)
+    axis = axis / np.linalg.norm(axis)
+    kw = {}
+    if m.kind == "free":
+        if m.pivot is not None:
+            raise ValueError("a free body moves about its centroid: motion.pivot is not used")
+        rho = m.density if m.density is not None else m.mass / poly.measure
+        mass = rho * poly.measure
+        if m.inertia is not None:
+            inertia = np.asarray(m.inertia, dtype=np.float64).reshape((1, 1) if dim == 2 else (3, 3))
+        else:
+            inertia = rho * poly.inertia
+        w = np.zeros(3)
+        if m.angular_velocity is not None:
+            if dim == 2:
+                w[2] = m.angular_velocity[0]
+            else:
+                w[:] = m.angular_velocity
+        kw = dict(mass=mass, inertia=inertia,
+                  velocity=np.asarray(m.velocity if m.velocity is not None else [0.0] * dim,
+                                      dtype=np.float64),
+                  angular_velocity=w)
+    return MotionSpec(
+        kind=m.kind, dim=dim, pivot=pivot, axis=axis, omega=m.omega,
+        angle_amplitude=m.angle_amplitude,
+        translation_amplitude=(np.asarray(m.translation_amplitude, dtype=np.float64)
+                               if m.translation_amplitude is not None else None),
+        period=m.period, phase=m.phase,
+        schedule=Schedule.read(m.file, dim) if m.kind == "schedule" else None, **kw)
+
+
+def resolve_bodies(case, periodic) -> tuple[BodySpec, ...]:
+    """The [container] box (planes along periodic axes dropped) and the [[bodies]]."""
+    dim = case.domain.dimension
+    out = []
+    c = case.container
+    if c.enabled:
+        lower = c.lower if c.lower is not None else case.domain.lower
+        upper = c.upper if c.upper is not None else case.domain.upper
+        poly = geometry.box(lower, upper)
+        planes = box_planes(lower, upper)  # rows: lower x, upper x, lower y, ...
+        keep = [i for i in range(planes.shape[0]) if not periodic[i // 2]]
+        planes = np.ascontiguousarray(planes[keep]) if keep else np.zeros((0, dim + 1))
+        fixed = MotionSpec("fixed", dim, poly.centroid, np.array([0.0, 0.0, 1.0]))
+        out.append(BodySpec("container", True, planes, poly if len(keep) == 2 * dim
+                            else None, c.elasticity, 0, fixed))
+    for b in case.bodies:
+        poly = body_polytope(b, dim)
+        out.append(BodySpec(b.name, b.role == "container", poly.planes, poly, b.elasticity,
+                            b.boundary_layers, _motion_spec(b.motion, dim, poly,
+                                                            case.fluid.rho0)))
+    return tuple(out)
+
+
+# ---- particles that belong to bodies ----------------------------------------------------
+def depth(spec: BodySpec, pts: np.ndarray) -> np.ndarray:
+    """Depth of points (dim, n) into the body's solid side at t = 0 (> 0: solid)."""
+    return depth_into_solid(np.ascontiguousarray(pts), spec.planes, spec.container)
+
+
+def boundary_layer_sites(spec: BodySpec, lower, dx: float) -> np.ndarray:
+    """Sites of the domain's particle lattice (lower + (k + 1/2) dx) on the body's solid
+    side within layers * dx of its faces: the body's boundary particles."""
+    poly = spec.polytope
+    dim = poly.dim
+    pad = (spec.layers + 1) * dx
+    lo = poly.vertices.min(axis=0) - pad
+    hi = poly.vertices.max(axis=0) + pad
+    lower = np.asarray(lower, dtype=np.float64)
+    k0 = np.floor((lo - lower) / dx - 0.5)
+    k1 = np.ceil((hi - lower) / dx - 0.5)
+    axes = [lower[k] + (np.arange(k0[k], k1[k] + 1) + 0.5) * dx for k in range(dim)]
+    pts = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")])
+    d = depth(spec, pts)
+    keep = (d > 0.0) & (d < spec.layers * dx)
+    return np.ascontiguousarray(pts[:, keep])
+
+
+# ---- the bodies during a run -------------------------------------------------------------
+class BodySet:
+    """Poses, velocities and the loads the fluid puts on each body. Free bodies integrate
+    Newton-Euler: gravity, the forces on their boundary particles, and the opposite of
+    every collision impulse (spec 7), so fluid + body momentum is exchanged exactly."""
+
+    def __init__(self, specs: tuple[BodySpec, ...], dim: int, gravity: np.ndarray,
+                 particle_mass: float):
+        self.specs = specs
+        self.dim = dim
+        self.g = np.asarray(gravity, dtype=np.float64)
+        self.m = particle_mass
+        B = len(specs)
+        self.poses = [self._prescribed(s, 0.0) if not s.free else self._initial_free(s)
+                      for s in specs]
+        self.L = [None] * B  # 3D free bodies: angular momentum
+        for b, s in enumerate(specs):
+            if s.free and dim == 3:
+                self.L[b] = self._inertia_world(b) @ self.poses[b].omega
+        self.Xs = np.zeros((B, dim))
+        self.Rs = np.zeros((B, dim, dim))
+        self.Vs = np.zeros((B, dim))
+        self.Ws = np.zeros((B, 3))
+        self._pack()
+        # Loads since the last frame (impulses: N s; boundary-particle forces: N, summed
+        # per step times dt), for the output's mean force and torque over the interval.
+        self.impulse = np.zeros((B, dim))
+        self.angular_impulse = np.zeros((B, 3))
+        self.elapsed = 0.0
+        self.last_force = np.zeros((B, dim))
+        self.last_torque = np.zeros((B, 3))
+        self.penetrations = 0
+
+    # poses
+    @staticmethod
+    def _prescribed(spec: BodySpec, t: float) -> Pose:
+        return MOTIONS[spec.motion.kind].pose(spec.motion, t)
+
+    def _initial_free(self, spec: BodySpec) -> Pose:
+        m = spec.motion
+        return Pose(m.pivot.copy(), np.eye(self.dim), m.velocity.copy(),
+                    m.angular_velocity.copy(), 0.0)
+
+    def _inertia_world(self, b: int) -> np.ndarray:
+        p = self.poses[b]
+        I0 = self.specs[b].motion.inertia
+        return p.R @ I0 @ p.R.T if self.dim == 3 else I0
+
+    def _pack(self):
+        for b, p in enumerate(self.poses):
+            self.Xs[b] = p.X
+            self.Rs[b] = p.R
+            self.Vs[b] = p.V
+            self.Ws[b] = p.omega
+
+    def world_planes(self, b: int) -> np.ndarray:
+        """n_w = R n, d_w = d - n . pivot + n_w . X (the inside test n . r >= d - n . pivot
+        in body coordinates r = x_ref - pivot)."""
+        s = self.specs[b]
+        p = self.poses[b]
+        dim = self.dim
+        n = s.planes[:, :dim] @ p.R.T
+        d = s.planes[:, dim] - s.planes[:, :dim] @ s.motion.pivot + n @ p.X
+        return np.ascontiguousarray(np.concatenate([n, d[:, None]], axis=1))
+
+    # one step
+    def advance(self, t_new: float, dt: float, loads: tuple[np.ndarray, np.ndarray] | None):
+        """Poses at t_new: prescribed ones exactly; free ones kicked by gravity and the
+        boundary-particle loads (force, torque about X) of the last force evaluation."""
+        dim = self.dim
+        self.elapsed += dt
+        for b, s in enumerate(self.specs):
+            tq = np.zeros(3)
+            fl = np.zeros(dim)
+            if loads is not None:
+                fl, tq = loads[0][b], loads[1][b]
+                self.impulse[b] += dt * fl
+                self.angular_impulse[b] += dt * tq
+            if not s.free:
+                if s.moving:
+                    self.poses[b] = self._prescribed(s, t_new)
+                continue
+            p = self.poses[b]
+            M = s.motion.mass
+            f = M * self.g + fl
+            p.V = p.V + dt * f / M
+            self._spin(b, dt * tq)
+            p.X = p.X + dt * p.V
+            w = p.omega
+            if dim == 2:
+                p.angle += dt * w[2]
+                p.R = rotation_matrix(2, p.angle)
+            else:
+                wn = float(np.linalg.norm(w))
+                if wn > 0.0:
+                    p.R = rotation_matrix(3, wn * dt, w / wn) @ p.R
+                p.omega = np.linalg.solve(self._inertia_world(b), self.L[b])
+        self._pack()
+
+    def _spin(self, b: int, dL: np.ndarray):
+        """Add an angular impulse dL (about X) to free body b."""
+        p = self.poses[b]
+        if self.dim == 2:
+            p.omega = p.omega + np.array([0.0, 0.0, dL[2] / self.specs[b].motion.inertia[0, 0]])
+        else:
+            self.L[b] = self.L[b] + dL
+            p.omega = np.linalg.solve(self._inertia_world(b), self.L[b])
+
+    def collide(self, pos, vel, kind, dv) -> int:
+        """Every body's collision pass; the opposite of the impulses goes to free bodies and
+        into every body's load record. Then free bodies against containers."""
+        bad = 0
+        m = self.m
+        for b, s in enumerate(self.specs):
+            if s.planes.shape[0] == 0:
+                continue
+            p = self.poses[b]
+            X3 = np.zeros(3)
+            X3[:self.dim] = p.X
+            bad += collide_body(pos, vel, kind, self.world_planes(b), s.container,
+                                s.elasticity, X3, p.V, p.omega, dv)
+            J = -m * dv.sum(axis=1)
+            if not np.any(J):
+                continue
+            r = (pos - p.X[:, None]).T
+            dL = -m * moment(self.dim, r, dv.T)
+            self.impulse[b] += J
+            self.angular_impulse[b] += dL
+            if s.free:
+                p.V = p.V + J / s.motion.mass
+                self._spin(b, dL)
+        self._contacts()
+        self._pack()
+        self.penetrations = bad
+        return bad
+
+    def _contacts(self):
+        """Free bodies against containers: a vertex found behind a container face moves the
+        body back onto it and an impulse along the face normal turns the vertex's approach
+        speed v_n into -e v_n (up to 3 rounds). Free bodies do not collide with each other
+        or with obstacles."""
+        dim = self.dim
+        for b, s in enumerate(self.specs):
+            if not s.free:
+                continue
+            p = self.poses[b]
+            M = s.motion.mass
+            ref = s.polytope.vertices - s.motion.pivot
+            for _ in range(3):
+                verts = p.X + ref @ p.R.T
+                worst = None
+                for c, cs in enumerate(self.specs):
+                    if c == b or not cs.container or cs.planes.shape[0] == 0:
+                        continue
+                    wp = self.world_planes(c)
+                    sd = verts @ wp[:, :dim].T - wp[:, dim]
+                    k, q = np.unravel_index(np.argmin(sd), sd.shape)
+                    if sd[k, q] < 0 and (worst is None or sd[k, q] < worst[0]):
+                        worst = (sd[k, q], k, wp[q, :dim], c)
+                if worst is None:
+                    break
+                depth_, k, n, c = worst
+                p.X = p.X - depth_ * n
+                cp = self.poses[c]
+                x = p.X + ref[k] @ p.R.T
+                r = x - p.X
+                vrel = (p.V + cross(dim, p.omega, r)) - (cp.V + cross(dim, cp.omega, x - cp.X))
+                vn = float(vrel @ n)
+                if vn >= 0.0:
+                    continue
+                rn = moment(dim, r, n)
+                Iw = self._inertia_world(b)
+                if dim == 2:
+                    k_rot = rn[2] ** 2 / Iw[0, 0]
+                else:
+                    k_rot = float(np.cross(np.linalg.solve(Iw, rn), r) @ n)
+                j = -(1.0 + cs_e(self.specs[c], s)) * vn / (1.0 / M + k_rot)
+                p.V = p.V + j * n / M
+                self._spin(b, j * rn)
+                self.impulse[c] -= j * n
+                self.angular_impulse[c] -= moment(dim, x - cp.X, j * n)
+
+    # output
+    def frame_loads(self):
+        """Mean force and torque the fluid (and contacts) put on each body since the last
+        call: impulses over the elapsed time."""
+        if self.elapsed > 0:
+            self.last_force = self.impulse / self.elapsed
+            self.last_torque = self.angular_impulse / self.elapsed
+        self.impulse[:] = 0.0
+        self.angular_impulse[:] = 0.0
+        self.elapsed = 0.0
+        return self.last_force, self.last_torque
+
+    def world_vertices(self, b: int) -> np.ndarray | None:
+        s = self.specs[b]
+        if s.polytope is None:
+            return None
+        p = self.poses[b]
+        return p.X + (s.polytope.vertices - s.motion.pivot) @ p.R.T
+
+
+def cs_e(container: BodySpec, body: BodySpec) -> float:
+    """Elasticity of a body-container contact: the smaller of the two."""
+    return min(container.elasticity, body.elasticity)
+
+
+def attached_particle_loads(bodies: BodySet, pos, acc, ids, body_of, gravity):
+    """Force and torque (about X) of the fluid on each body's boundary particles:
+    m (a_i - g) summed over them (a_i from the last force evaluation)."""
+    B = len(bodies.specs)
+    f = np.zeros((B, bodies.dim))
+    t = np.zeros((B, 3))
+    attached_loads(pos, acc, ids, body_of, bodies.Xs, np.asarray(gravity, dtype=np.float64),
+                   bodies.m, f, t)
+    return f, t

@@ -1,0 +1,159 @@
+"""How a body moves: prescribed motions, exact functions of time (pose and velocity), and
+free rigid-body dynamics under gravity and the impulses the fluid gives it.
+
+A body's pose maps its reference (t = 0) points to x = X(t) + R(t) (x_ref - pivot), X(0) the
+pivot; its velocity field is v(x) = V + omega x (x - X). omega is a 3-vector (in 2D only
+its z component is used)."""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from sphcli.bodies.geometry import rotation_matrix
+
+
+@dataclass
+class Pose:
+    X: np.ndarray  # (dim,) position of the reference point (the pivot at t = 0)
+    R: np.ndarray  # (dim, dim) rotation from the reference orientation
+    V: np.ndarray  # (dim,) velocity of X
+    omega: np.ndarray  # (3,) angular velocity
+    angle: float = 0.0  # 2D: rotation angle about z (rad); 3D: about the motion's axis
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Piecewise-linear angle and displacement of the pivot against time (CSV columns
+    time, angle and optionally x, y[, z]); held at the last row after its end."""
+    t: np.ndarray
+    angle: np.ndarray
+    shift: np.ndarray  # (rows, dim)
+
+    @staticmethod
+    def read(path: Path, dim: int) -> "Schedule":
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        if not rows:
+            raise ValueError(f"{path}: no rows")
+        cols = rows[0].keys()
+        for c in ("time", "angle"):
+            if c not in cols:
+                raise ValueError(f"{path}: missing column {c!r} (columns: time, angle, "
+                                 f"optional {', '.join('xyz'[:dim])})")
+        try:
+            t = np.array([float(r["time"]) for r in rows])
+            a = np.array([float(r["angle"]) for r in rows])
+            s = np.zeros((len(rows), dim))
+            for k, c in enumerate("xyz"[:dim]):
+                if c in cols:
+                    s[:, k] = [float(r[c]) for r in rows]
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{path}: a value is not a number ({e})") from None
+        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise ValueError(f"{path}: times must increase strictly")
+        return Schedule(t, a, s)
+
+    def at(self, t: float):
+        """(angle, displacement, angular rate, velocity) at time t: linear interpolation
+        between rows, the segment's slope as the rate (the rate just after t at a row)."""
+        tt = self.t
+        if t <= tt[0]:
+            return float(self.angle[0]), self.shift[0].copy(), 0.0, np.zeros(self.shift.shape[1])
+        if t >= tt[-1]:
+            return float(self.angle[-1]), self.shift[-1].copy(), 0.0, np.zeros(self.shift.shape[1])
+        k = int(np.searchsorted(tt, t, side="right")) - 1
+        w = (t - tt[k]) / (tt[k + 1] - tt[k])
+        da = (self.angle[k + 1] - self.angle[k]) / (tt[k + 1] - tt[k])
+        ds = (self.shift[k + 1] - self.shift[k]) / (tt[k + 1] - tt[k])
+        return (float(self.angle[k] + w * (self.angle[k + 1] - self.angle[k])),
+                self.shift[k] + w * (self.shift[k + 1] - self.shift[k]), float(da), ds)
+
+
+@dataclass(frozen=True)
+class MotionSpec:
+    """A body's motion, resolved from the case file (sphcli.case.schema.Motion)."""
+    kind: str
+    dim: int
+    pivot: np.ndarray
+    axis: np.ndarray  # (3,) unit rotation axis (z in 2D)
+    omega: float = 0.0
+    angle_amplitude: float = 0.0
+    translation_amplitude: np.ndarray | None = None
+    period: float = 1.0
+    phase: float = 0.0
+    schedule: Schedule | None = None
+    mass: float = 0.0  # free bodies
+    inertia: np.ndarray | None = None  # (1, 1) in 2D, (3, 3) in 3D, about the centroid
+    velocity: np.ndarray | None = None
+    angular_velocity: np.ndarray | None = None  # (3,)
+    extra: dict = field(default_factory=dict)
+
+
+def _pose(spec: MotionSpec, angle, shift, rate, vel) -> Pose:
+    R = rotation_matrix(spec.dim, angle, spec.axis)
+    return Pose(spec.pivot + shift, R, np.asarray(vel, dtype=np.float64),
+                rate * spec.axis, float(angle))
+
+
+def _fixed(spec: MotionSpec, t: float) -> Pose:
+    return _pose(spec, 0.0, np.zeros(spec.dim), 0.0, np.zeros(spec.dim))
+
+
+def _rotation(spec: MotionSpec, t: float) -> Pose:
+    return _pose(spec, spec.omega * t + spec.phase, np.zeros(spec.dim), spec.omega,
+                 np.zeros(spec.dim))
+
+
+def _oscillation(spec: MotionSpec, t: float) -> Pose:
+    w = 2.0 * math.pi / spec.period
+    s, c = math.sin(w * t + spec.phase), math.cos(w * t + spec.phase)
+    a = spec.translation_amplitude if spec.translation_amplitude is not None else np.zeros(spec.dim)
+    s0 = math.sin(spec.phase)  # the body starts where the case puts it
+    return _pose(spec, spec.angle_amplitude * (s - s0), a * (s - s0),
+                 spec.angle_amplitude * w * c, a * w * c)
+
+
+def _schedule(spec: MotionSpec, t: float) -> Pose:
+    angle, shift, rate, vel = spec.schedule.at(t)
+    return _pose(spec, angle, shift, rate, vel)
+
+
+@dataclass(frozen=True)
+class Motion:
+    name: str
+    doc: str
+    pose: Callable[[MotionSpec, float], Pose] | None  # None: integrated (free)
+
+
+MOTIONS = {
+    m.name: m
+    for m in (
+        Motion("fixed", "at rest", _fixed),
+        Motion("rotation", "constant angular velocity omega about axis through pivot",
+               _rotation),
+        Motion("oscillation", "angle A sin(2 pi t / T + phase) and/or displacement "
+               "a sin(2 pi t / T + phase), both relative to the start", _oscillation),
+        Motion("schedule", "piecewise-linear angle and displacement from a CSV file",
+               _schedule),
+        Motion("free", "rigid-body dynamics: gravity and the fluid's impulses", None),
+    )
+}
+
+
+def cross(dim: int, omega: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """omega x r for r of shape (dim,) or (n, dim)."""
+    if dim == 2:
+        return omega[2] * np.stack([-r[..., 1], r[..., 0]], axis=-1)
+    return np.cross(omega, r)
+
+
+def moment(dim: int, r: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Sum of r x f as a 3-vector (2D: z only)."""
+    if dim == 2:
+        return np.array([0.0, 0.0, float((r[..., 0] * f[..., 1] - r[..., 1] * f[..., 0]).sum())])
+    return np.cross(r, f).reshape(-1, 3).sum(axis=0)

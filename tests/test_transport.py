@@ -1,0 +1,121 @@
+"""Transport-velocity formulation (Adami, Hu & Adams 2013): the pass against its formula in
+numpy, its momentum balance, and the Taylor-Green vortex it makes accurate
+(../shared/reference/analytic.md)."""
+from __future__ import annotations
+
+import csv
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sphcli.compile import Combination
+from sphcli.grid import SEARCH_MODES
+from sphcli.io import read_vtkhdf
+from test_conservation import THREADS, random_cloud
+
+REPO = Path(__file__).resolve().parents[1]
+COMBO = Combination(2, "wendland_c2", "wendland_c2", "linear", monaghan=False, laminar=True)
+
+
+def transport_reference(mod, pos, vel, dvt, aux, params, H):
+    """accb_i = -p_b m sum_j (1/rho_i^2 + 1/rho_j^2) grad_i W_ij and the correction
+    m sum_j (v_i (dvt_i . grad W)/rho_i + v_j (dvt_j . grad W)/rho_j), by brute force."""
+    from sphcli.kernels import KERNELS
+    x = pos.T
+    d = x[:, None, :] - x[None, :, :]
+    r2 = (d**2).sum(-1)
+    i, j = np.nonzero((r2 < H * H) & (r2 > 0))
+    q = np.sqrt(r2[i, j]) / H
+    k = KERNELS[COMBO.gradient_kernel]
+    gw = params[mod.P_GNORM] * np.array([k.dfq(float(s)) for s in q])
+    grad = gw[:, None] * d[i, j]
+    inv = aux[mod.AUX_INV_RHO]
+    m = params[mod.P_MASS]
+    accb = np.zeros_like(x)
+    np.add.at(accb, i, (-params[mod.P_PB] * m * (inv[i] ** 2 + inv[j] ** 2))[:, None] * grad)
+    di = (dvt.T[i] * grad).sum(-1) * inv[i]
+    dj = (dvt.T[j] * grad).sum(-1) * inv[j]
+    corr = np.zeros_like(x)
+    np.add.at(corr, i, m * (vel.T[i] * di[:, None] + vel.T[j] * dj[:, None]))
+    return accb.T, corr.T
+
+
+@pytest.mark.parametrize("search", ["half", "full"])
+def test_transport_pass_matches_formula_and_balances(search):
+    mod, spec, cs, pos, vel, aux, params, g, m = random_cloud(COMBO, seed=5)
+    n = pos.shape[1]
+    params[mod.P_PB] = 1.0e5
+    rng = np.random.default_rng(3)
+    dvt = np.ascontiguousarray(0.01 * rng.standard_normal(pos.shape))
+    gr = SEARCH_MODES[search].groups(cs, spec.dims, THREADS, pos.shape[0])
+    nl = np.zeros((n, 256), dtype=np.uint32)
+    cnt = np.zeros(n, dtype=np.int64)
+    getattr(mod, f"density_{search}")(pos, cs, spec.dims, spec.periodic, spec.box, gr, params,
+                                      np.zeros(n), np.zeros((2, n)), nl, cnt)
+    acc = np.zeros_like(pos)
+    accb = np.full_like(pos, np.nan)
+    getattr(mod, f"transport_{search}")(pos, vel, dvt, aux, cs, spec.dims, spec.periodic,
+                                        spec.box, gr, params, nl, cnt, acc, accb)
+    H = 1.0 / params[mod.P_INV_H]
+    ref_b, ref_c = transport_reference(mod, pos, vel, dvt, aux, params, H)
+    # Same sums in another order: agreement to round-off of the largest terms.
+    for got, ref in ((accb, ref_b), (acc, ref_c)):
+        scale = np.abs(ref).max()
+        assert scale > 0
+        assert np.abs(got - ref).max() < 1e-10 * scale
+        # Both sums are antisymmetric in i, j: their totals vanish (momentum is kept).
+        total = np.array([math.fsum(row) for row in got])
+        assert np.abs(total).max() < 1e-11 * np.abs(got).sum()
+
+
+def kinetic_energy_rate(run_dir: Path, t_end: float) -> float:
+    """Least-squares slope of -ln(KE/KE0) over 0 < t <= t_end (diagnostics rows)."""
+    with open(run_dir / "diagnostics.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r["time"]) for r in rows])
+    ke = np.array([float(r["kinetic_energy"]) for r in rows])
+    sel = (t > 0) & (t <= t_end + 1e-9)
+    return float(-np.polyfit(t[sel], np.log(ke[sel] / ke[0]), 1)[0])
+
+
+@pytest.fixture(scope="module")
+def taylor_green(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tg") / "run"
+    cmd = [sys.executable, "-m", "sphcli.cli", "run", str(REPO / "cases/taylor_green_2d.toml"),
+           "-o", str(out), "--threads", "2", "-q", "--set", "output.every=0.25"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+NU = 0.01
+RATE = 16 * math.pi**2 * NU  # KE ~ exp(-16 pi^2 nu t), U = L = 1
+
+
+def test_taylor_green_decay_rate(taylor_green):
+    # The issue's bound: decay rate within 10 % over 0 < t < 1 at Re = 100 (50^2 particles).
+    # Measured: +2 % at 50^2 (README); plain WCSPH (transport off) is +48 % and fails.
+    rate = kinetic_energy_rate(taylor_green, 1.0)
+    assert abs(rate / RATE - 1.0) < 0.10
+
+
+def test_taylor_green_velocity_field(taylor_green):
+    # Velocity against the analytic field at the particles at t = 1: L1 (PySPH's metric,
+    # mean | |v| - |v_exact| | / mean |v_exact|) measured 4 % at 50^2; 10 % is the bound a
+    # noisy but right flow passes and plain WCSPH (KE at 0.46 of exact by t = 1, speeds
+    # ~30 % low) fails.
+    r = read_vtkhdf(taylor_green / "particles.vtkhdf")
+    k = int(np.argmin(abs(r.times - 1.0)))
+    assert abs(r.times[k] - 1.0) < 1e-9
+    pts, f = r.frame(k)
+    x, y = pts[:, 0], pts[:, 1]
+    b = math.exp(-8 * math.pi**2 * NU * 1.0)
+    exact = np.hypot(b * np.cos(2 * np.pi * x) * np.sin(2 * np.pi * y),
+                     b * np.sin(2 * np.pi * x) * np.cos(2 * np.pi * y))
+    speed = np.linalg.norm(f["velocity"], axis=1)
+    l1 = np.abs(speed - exact).mean() / exact.mean()
+    assert l1 < 0.10
