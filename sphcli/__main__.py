@@ -1,0 +1,4 @@
+"""`python -m sphcli ...`: the same as the `sphcli` command (the sweep runs members so)."""
+from sphcli.cli import main
+
+main()
