@@ -38,6 +38,13 @@ def _sums(pos, vel, rho, kind, gravity, rho0):
     return ke, pe, px, py, pz, v2max, drho, comp
 
 
+def diagnostics_columns(dim: int) -> list[str]:
+    """The columns of a run's diagnostics.csv, in order (momentum_z in 3D only)."""
+    return (["time", "step", "dt", "kinetic_energy", "potential_energy", "momentum_x",
+             "momentum_y"] + (["momentum_z"] if dim == 3 else [])
+            + ["max_speed", "max_density_error", "max_compression", "penetrations", "wall_time"])
+
+
 def frame_diagnostics(pos, vel, rho, kind, mass: float, gravity: np.ndarray,
                       rho0: float) -> dict:
     """Kinetic and potential energy (relative to the origin), total momentum, max speed,

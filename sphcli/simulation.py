@@ -26,7 +26,7 @@ import numpy as np
 
 from sphcli import __version__
 from sphcli.case import Case, case_to_toml
-from sphcli.diagnostics import frame_diagnostics
+from sphcli.diagnostics import diagnostics_columns, frame_diagnostics
 from sphcli.io import WRITERS, DiagnosticsCSV
 from sphcli.model import Model, derive
 from sphcli.solver import PHASES, BlowUp, Solver
@@ -190,10 +190,7 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
              "numba_version": numba.__version__}
     writers = [WRITERS[f](run_dir, model.dim, attrs, compression=case.output.compression)
                for f in case.output.formats]
-    diag_cols = ["time", "step", "dt", "kinetic_energy", "potential_energy", "momentum_x",
-                 "momentum_y"] + (["momentum_z"] if model.dim == 3 else []) + [
-                 "max_speed", "max_density_error", "max_compression", "penetrations", "wall_time"]
-    diag = DiagnosticsCSV(run_dir / "diagnostics.csv", diag_cols)
+    diag = DiagnosticsCSV(run_dir / "diagnostics.csv", diagnostics_columns(model.dim))
     log(f"sphcli {__version__}: {case.meta.name}: {n} particles ({model.dim}D), "
         f"dx = {model.dx:g} m, H = {model.H:g} m, c0 = {model.c0:.4g} m/s, threads = {threads}")
 
