@@ -186,6 +186,76 @@ def bench(case_file, threads, steps, overrides, as_json):
     click.echo(_dumps(res) if as_json else format_bench(res))
 
 
+@cli.command()
+@click.argument("study_file", type=click.Path(dir_okay=False))
+@click.option("-o", "--out", "out", type=click.Path(file_okay=False),
+              help="Sweep directory (default: runs/<study name>/).")
+@click.option("--executor", help="Where members run: local (default; a process pool here) "
+                                 "or dask (Dask distributed).")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="With dask: an existing scheduler, e.g. tcp://host:8786 (default: start a "
+                   "LocalCluster).")
+@click.option("--workers", type=click.IntRange(min=1),
+              help="Members at once here (local pool or LocalCluster; default: cores / threads).")
+@click.option("--slurm", is_flag=True,
+              help="With dask: start workers as SLURM jobs from the study's [cluster] table.")
+@click.option("--slurm-script", is_flag=True,
+              help="Print the SLURM job script of the [cluster] table and exit (submits nothing).")
+@click.option("--resume", is_flag=True,
+              help="Continue a sweep in --out: keep the members that completed, rerun the rest.")
+@click.option("--overwrite", is_flag=True, help="Run every member again, replacing results.")
+@click.option("--dry-run", is_flag=True,
+              help="List the members, parameters, run dirs and estimated cost; run nothing.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
+def sweep(study_file, out, executor, scheduler, workers, slurm, slurm_script, resume,
+          overwrite, dry_run, quiet):
+    """Run a parameter study: every member of STUDY_FILE as its own `sphcli run`.
+
+    Exit codes: 0 every member completed, 1 some member failed, 2 bad study or options,
+    130 interrupted (--resume continues it)."""
+    from sphcli.case import CaseError
+    from sphcli.sweep import load_study
+    from sphcli.sweep.driver import SweepError, SweepInterrupted, make_plan, run_sweep
+
+    dask_only = [f for f, on in (("--scheduler", scheduler), ("--slurm", slurm),
+                                 ("--slurm-script", slurm_script)) if on]
+    executor = executor or ("dask" if dask_only else "local")
+    if dask_only and executor != "dask":
+        _fail(f"{dask_only[0]}: needs --executor dask")
+    if scheduler and slurm:
+        _fail("--scheduler and --slurm: give one (an existing cluster, or SLURM jobs)")
+    if resume and overwrite:
+        _fail("--resume and --overwrite: give one")
+    try:
+        study = load_study(study_file)
+        if slurm_script:
+            from sphcli.sweep.slurm import job_script
+
+            click.echo(job_script(study))
+            return
+        plan = make_plan(study, out)
+        if dry_run:
+            from sphcli.sweep.driver import format_plan
+
+            click.echo(format_plan(plan, resume=resume))
+            return
+        summary = run_sweep(plan, executor=executor, workers=workers, scheduler=scheduler,
+                            slurm=slurm, resume=resume, overwrite=overwrite, quiet=quiet,
+                            warn=lambda s: click.echo(f"sphcli: warning: {s}", err=True))
+    except (CaseError, SweepError) as e:
+        _fail(str(e))
+    except SweepInterrupted as e:
+        click.echo(f"sphcli: sweep interrupted; sphcli sweep {study_file} --resume "
+                   f"{'-o ' + out + ' ' if out else ''}continues it ({e})", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    counts = ", ".join(f"{n} {k}" for k, n in summary.counts().items() if n)
+    if not quiet:
+        click.echo(f"sweep {study.name}: {len(summary.rows)} members: {counts} -> "
+                   f"{summary.out / 'sweep.csv'}", err=True)
+    if not summary.all_ok():
+        sys.exit(EXIT_FAILED)
+
+
 def main():
     """Entry point. Usage errors are one line on stderr (exit 2), like bad case input;
     Ctrl-C outside a run exits 130 without a traceback."""
