@@ -344,3 +344,27 @@ def test_members_names_and_values(tmp_path):
     long = member_name((("a.b", "x" * 300),), 0, {"a.b": "b"})
     assert len(long) == NAME_MAX and long == member_name((("a.b", "x" * 300),), 0, {"a.b": "b"})
     assert member_name((("k", "a/b c*"),), 1, {"k": "k"}) == "k=a-b-c-_r1"
+
+
+def test_plot_sweep_script(dask_sweep, tmp_path):
+    script = REPO / "postprocess" / "plot_sweep.py"
+    help_ = subprocess.run([sys.executable, script, "--help"], capture_output=True, text=True)
+    assert help_.returncode == 0 and "--group" in help_.stdout
+    png = tmp_path / "sweep.png"
+    proc = subprocess.run([sys.executable, script, dask_sweep[0] / "sweep.csv", "--x", "dx",
+                           "--y", "kinetic_energy_end", "--y", "max_compression_max",
+                           "--group", "alpha", "--logx", "-o", png],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    proc = subprocess.run([sys.executable, script, dask_sweep[0], "--x", "nope", "--y", "steps"],
+                          capture_output=True, text=True)
+    assert proc.returncode != 0 and "no column 'nope'" in proc.stderr
+
+
+def test_shipped_study_is_valid(tmp_path):
+    proc = sweep(REPO / "cases" / "studies" / "dam_break_resolution.toml", "--dry-run",
+                 cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("_r0 ") == 6 and "invalid" not in proc.stdout
+    assert "dx=0.01_kernel=cubic_spline_r0" in proc.stdout
