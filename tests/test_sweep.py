@@ -368,3 +368,16 @@ def test_shipped_study_is_valid(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.count("_r0 ") == 6 and "invalid" not in proc.stdout
     assert "dx=0.01_kernel=cubic_spline_r0" in proc.stdout
+
+
+def test_workers_times_threads_capped_at_the_cores(monkeypatch):
+    from sphcli.sweep import driver
+
+    monkeypatch.setattr(driver, "available_cores", lambda: 8)
+    warnings = []
+    assert driver.budget(None, 2, False, warnings.append) == 4
+    assert driver.budget(3, 2, False, warnings.append) == 3 and not warnings
+    assert driver.budget(5, 2, False, warnings.append) == 4
+    assert "5 workers x 2 threads" in warnings[-1] and "using 4 workers" in warnings[-1]
+    assert driver.budget(1, 16, False, warnings.append) == 1 and "more than" in warnings[-1]
+    assert driver.budget(64, 2, True, warnings.append) is None  # a remote cluster decides

@@ -168,10 +168,10 @@ class DaskExecutor:
             h[1] = max(h[1], cores.get(addr, 0))
         for host, (nthreads, ncores) in hosts.items():
             if ncores and nthreads * self.threads > ncores:
-                self.warn(f"{host}: {nthreads} worker threads x {self.threads} threads per "
-                          f"member = {nthreads * self.threads} > its {ncores} cores: runs will "
-                          f"slow each other down (start workers with --nthreads 1 "
-                          f"--nworkers {max(1, ncores // self.threads)})")
+                self.warn(f"{host}: {nthreads} worker threads, each running a member of "
+                          f"{self.threads} thread(s), need {nthreads * self.threads} cores and "
+                          f"it has {ncores}: runs will slow each other down (start workers "
+                          f"with --nthreads 1 --nworkers {max(1, ncores // self.threads)})")
 
     def run(self, tasks: list[Task], events: Events) -> None:
         from distributed import as_completed
