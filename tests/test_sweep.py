@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -289,7 +290,9 @@ def test_missing_case_and_bad_options_exit_2(tmp_path):
     for args, text in ((["--executor", "spark"], "allowed: local, dask"),
                        (["--scheduler", "tcp://127.0.0.1:1", "--executor", "local"],
                         "needs --executor dask"),
-                       (["--resume", "--overwrite"], "give one")):
+                       (["--resume", "--overwrite"], "give one"),
+                       (["--slurm"], "sbatch not found") if not shutil.which("sbatch")
+                       else (["--resume", "--overwrite"], "give one")):
         proc = sweep(study, *args, cwd=tmp_path)
         assert proc.returncode == 2 and text in proc.stderr, proc.stderr
 

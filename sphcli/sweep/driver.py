@@ -2,6 +2,7 @@
 executor, keep the summary current, report progress; or only list the plan (--dry-run)."""
 from __future__ import annotations
 
+import shutil
 import signal
 import threading
 from dataclasses import dataclass
@@ -9,7 +10,7 @@ from pathlib import Path
 from typing import Callable
 
 from sphcli.case import CaseError, case_to_toml, load_case
-from sphcli.sweep.executors import EXECUTORS, available_cores
+from sphcli.sweep.executors import EXECUTORS, SweepError, available_cores
 from sphcli.sweep.members import Member, expand
 from sphcli.sweep.metrics import collect, read_run_json
 from sphcli.sweep.progress import Progress
@@ -18,10 +19,6 @@ from sphcli.sweep.study import Study
 from sphcli.sweep.summary import JSON, Summary
 
 FINISHED_RUNS = ("completed", "stopped at time.max_steps")  # run.json statuses kept by resume
-
-
-class SweepError(Exception):
-    """Bad sweep input other than the study file (options, an existing sweep folder)."""
 
 
 class SweepInterrupted(Exception):
@@ -180,7 +177,14 @@ def run_sweep(plan: Plan, *, executor: str = "local", workers: int | None = None
         raise SweepError(f"{out}: holds an earlier sweep (use --resume to finish it, or "
                          f"--overwrite to run every member again)")
     slots = budget(workers, study.threads, bool(scheduler or slurm), warn)
-    out.mkdir(parents=True, exist_ok=True)
+    slurm_factory = None
+    if slurm:
+        if shutil.which("sbatch") is None:
+            raise SweepError("--slurm: sbatch not found: run the sweep where SLURM jobs can "
+                             "be submitted (--slurm-script prints the job script)")
+        from sphcli.sweep.slurm import start_slurm
+
+        slurm_factory = lambda: start_slurm(study)  # noqa: E731
 
     tasks, reused = [], {}
     for m in plan.members:
@@ -190,33 +194,28 @@ def run_sweep(plan: Plan, *, executor: str = "local", workers: int | None = None
             continue
         tasks.append(Task(m.name, str(study.case), str(run_dir.resolve()), m.overrides,
                           study.threads, overwrite=resume or overwrite, metrics=study.metrics))
-
-    slurm_factory = None
-    if slurm:
-        from sphcli.sweep.slurm import start_slurm
-
-        slurm_factory = lambda: start_slurm(study)  # noqa: E731
     costs = {n: e.get("estimated_particle_steps", 0) for n, e in plan.estimates.items()}
     progress = Progress(costs, enabled=not quiet)
-    runner = EXECUTORS[executor](workers=slots, scheduler=scheduler, slurm=slurm_factory,
-                                 warn=warn, threads=study.threads)
     summary = Summary(study, plan.members, out, {"executor": executor})
     for name, row in reused.items():
         summary.set(name, **row)
         progress.reuse(name)
-    summary.write()
-    if reused:
-        progress.message(f"{len(reused)} finished member(s) reused, {len(tasks)} to run")
+    runner = EXECUTORS[executor](workers=slots, scheduler=scheduler, slurm=slurm_factory,
+                                 warn=warn, threads=study.threads)
     try:
-        with _SigtermAsInterrupt(), runner:
+        with _SigtermAsInterrupt(), runner:  # connected (or the cluster up): now write
+            out.mkdir(parents=True, exist_ok=True)
             summary.info.update(runner.describe())
+            summary.write()
+            if reused:
+                progress.message(f"{len(reused)} finished member(s) reused, {len(tasks)} to run")
             runner.run(tasks, _Events(summary, progress))
     except KeyboardInterrupt:
         for name, row in summary.rows.items():
-            if row["status"] in ("running", "pending") and name not in reused:
-                if row["status"] == "running":
-                    summary.set(name, **collect(out / name, study.metrics), status="interrupted")
-        summary.write(finished=False)
+            if row["status"] == "running":
+                summary.set(name, **collect(out / name, study.metrics), status="interrupted")
+        if out.is_dir():
+            summary.write(finished=False)
         progress.close()
         raise SweepInterrupted(str(out)) from None
     progress.close()

@@ -32,6 +32,11 @@ GRACE_S = 1.0  # after Ctrl-C, how long members get to see the terminal's SIGINT
 STOP_S = 60.0  # then how long they get after SIGTERM before SIGKILL
 
 
+class SweepError(Exception):
+    """Bad sweep input other than the study file: options, an unreachable scheduler, an
+    earlier sweep in the folder."""
+
+
 class Events(Protocol):
     def started(self, task: Task) -> None: ...
     def finished(self, task: Task, row: dict) -> None: ...
@@ -66,8 +71,11 @@ class LocalExecutor:
             while pending or running:
                 while pending and len(running) < self.workers:
                     task = pending.popleft()
-                    running[start(task)] = (task, time.perf_counter())
                     events.started(task)
+                    try:
+                        running[start(task)] = (task, time.perf_counter())
+                    except OSError as e:  # its directory, say: this member fails alone
+                        events.finished(task, failed_row(f"cannot start: {e}"))
                 for proc in [p for p in running if p.poll() is not None]:
                     task, t0 = running.pop(proc)
                     events.finished(task, finish(task, proc.returncode, time.perf_counter() - t0))
@@ -106,7 +114,8 @@ def _dask_member(task: Task, topic: str) -> dict:
 
 
 def failed_row(error: str) -> dict:
-    return {"status": "failed", "exit_code": None, "error": error}
+    """The row of a member that did not get to run (no exit code of its own)."""
+    return {"status": "failed", "exit_code": None, "wall_time_s": 0.0, "error": error}
 
 
 class DaskExecutor:
@@ -125,11 +134,14 @@ class DaskExecutor:
     def __enter__(self):
         try:
             from distributed import Client, LocalCluster
-        except ImportError as e:
-            raise RuntimeError("the dask executor needs Dask distributed: "
-                               "pip install 'sphcli[sweep]'") from e
+        except ImportError:
+            raise SweepError("--executor dask: needs Dask distributed: "
+                             "pip install 'sphcli[sweep]'") from None
         if self.scheduler:
-            self.client = Client(self.scheduler, timeout="30s")
+            try:
+                self.client = Client(self.scheduler, timeout="20s")
+            except (OSError, ValueError) as e:  # TimeoutError is an OSError
+                raise SweepError(f"--scheduler {self.scheduler}: cannot connect: {e}") from None
             self._check_budget()
         else:
             if self.slurm is not None:

@@ -11,6 +11,8 @@ import datetime as _dt
 import sys
 import time
 
+from sphcli.sweep.summary import OK
+
 
 def _clock(seconds: float) -> str:
     return str(_dt.timedelta(seconds=int(max(seconds, 0))))
@@ -72,7 +74,7 @@ class Progress:
         self.interrupted += status == "interrupted"
         cost = self.costs.get(name, 0.0)
         self.cost_left -= cost
-        if status in ("completed", "stopped"):  # the rate: of work done, not given up
+        if status in OK:  # the rate: of work done, not given up
             self.cost_done += cost
         text = f"sweep: [{self.done}/{self.total}] {name}: {status} in {wall_s:.1f} s"
         if error:

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from sphcli.sweep.metrics import collect
 from sphcli.sweep.study import Metric
+from sphcli.sweep.summary import write_atomic
 
 LOG = "sweep.log"
 RECORD = "member.json"
@@ -118,9 +119,7 @@ def finish(task: Task, code: int, wall_s: float) -> dict:
     row = {"status": status_of(code, metrics["run_status"]), "exit_code": code,
            "wall_time_s": wall_s, **metrics, "error": _error(task, code)}
     record = {"task": asdict(task), "result": row, "command": task.command()}
-    tmp = Path(task.run_dir) / (RECORD + ".tmp")
-    tmp.write_text(json.dumps(record, indent=2, default=str) + "\n")
-    os.replace(tmp, Path(task.run_dir) / RECORD)
+    write_atomic(Path(task.run_dir) / RECORD, json.dumps(record, indent=2, default=str) + "\n")
     return row
 
 

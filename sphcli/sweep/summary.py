@@ -39,7 +39,8 @@ def _cell(value) -> str:
     return str(value)
 
 
-def _write(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str) -> None:
+    """Write via a temporary file and a rename: a reader never sees half a file."""
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
@@ -86,7 +87,7 @@ class Summary:
         w.writerow(self.columns)
         for row in self.rows.values():
             w.writerow([_cell(row[c]) for c in self.columns])
-        _write(self.out / CSV, buf.getvalue())
+        write_atomic(self.out / CSV, buf.getvalue())
         doc = {
             "study": str(self.study.path), "name": self.study.name,
             "description": self.study.description, "case": str(self.study.case),
@@ -99,5 +100,5 @@ class Summary:
                          "parameters": self.params_of[name]}
                         for name, row in self.rows.items()],
         }
-        _write(self.out / JSON, json.dumps(doc, indent=2, default=str,
+        write_atomic(self.out / JSON, json.dumps(doc, indent=2, default=str,
                                            allow_nan=False) + "\n")
