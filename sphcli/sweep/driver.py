@@ -144,6 +144,9 @@ class _Events:
         self.progress.finished(task.name, row["status"], row.get("wall_time_s") or 0.0,
                                row.get("error"))
 
+    def tick(self) -> None:
+        self.progress.tick()
+
 
 class _SigtermAsInterrupt:
     """SIGTERM stops a sweep like Ctrl-C does (main thread only, where Python allows it)."""

@@ -40,6 +40,7 @@ class SweepError(Exception):
 class Events(Protocol):
     def started(self, task: Task) -> None: ...
     def finished(self, task: Task, row: dict) -> None: ...
+    def tick(self) -> None: ...  # called while waiting (redraws the progress line)
 
 
 def available_cores() -> int:
@@ -79,6 +80,7 @@ class LocalExecutor:
                 for proc in [p for p in running if p.poll() is not None]:
                     task, t0 = running.pop(proc)
                     events.finished(task, finish(task, proc.returncode, time.perf_counter() - t0))
+                events.tick()
                 time.sleep(POLL_S)
         except KeyboardInterrupt:
             self._stop(running, events)
@@ -220,6 +222,7 @@ class DaskExecutor:
                         row = failed_row(f"dask: {type(e).__name__}: {e}")
                     events.finished(task, row)
                 if not batch:
+                    events.tick()
                     time.sleep(POLL_S * 2)
         except KeyboardInterrupt:
             self.client.cancel(list(futures))

@@ -29,6 +29,7 @@ class Progress:
         self.done = self.reused = 0
         self.failed = self.interrupted = 0
         self.running: set[str] = set()
+        self.drawn = 0.0  # when the line was last drawn
         self.cost_done = 0.0  # of members run by this sweep (not reused ones)
         self.cost_left = sum(self.costs.values())
 
@@ -56,7 +57,13 @@ class Progress:
     def _bar(self) -> None:
         if self.tty:
             self.stream.write(f"\r\033[Ksweep: {self._status()}")
+            self.drawn = time.perf_counter()
         self.stream.flush()
+
+    def tick(self) -> None:
+        """Redraw the line (elapsed time, ETA) about once a second while members run."""
+        if self.tty and time.perf_counter() - self.drawn >= 1.0:
+            self._bar()
 
     def reuse(self, name: str) -> None:
         self.done += 1
