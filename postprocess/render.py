@@ -5,13 +5,13 @@ animated GIF and/or MP4.
     python postprocess/render.py RUN_DIR -o frames/ --field velocity --fluid-only --gif
     python postprocess/render.py RUN_DIR -o frames/ --field pressure --mp4 --size 1280x720
 
-Particles are drawn as point sprites shaded as spheres, one particle spacing dx across,
-coloured by the field (velocity: the speed |v|; kind: 0 fluid, 1 boundary) with one colour
-range for the whole run (from the lowest frame's 0.5th to the highest frame's 99.5th
-percentile of the field, or --clim), inside the outline of the domain. 2D runs are seen
-from the front with a parallel projection; 3D runs in perspective from the front, the
-right and above. The camera
-is fixed over the run.
+Particles are drawn as points the size of their spacing dx (in 3D as sprites shaded as
+spheres, 1.2 dx across, so that round sprites leave no gaps), coloured by the field
+(velocity: the speed |v|; kind: 0 fluid, 1 boundary) with one colour range for the whole
+run (from the lowest frame's 0.5th to the highest frame's 99.5th percentile of the field,
+or --clim), inside the outline of the domain. 2D runs are seen from the front with a
+parallel projection; 3D runs in perspective from the front, the right and above. The
+camera is fixed over the run.
 
 Writes DIR/frame_NNNN.png, DIR/FIELD.gif (--gif, with Pillow) and DIR/FIELD.mp4 (--mp4,
 H.264 through the ffmpeg binary of the imageio-ffmpeg package).
@@ -25,6 +25,7 @@ only that).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import subprocess
@@ -41,6 +42,8 @@ FIELDS = {  # --field -> colour-bar title
     "density": "density [kg/m^3]",
     "kind": "kind (0 fluid, 1 boundary)",
 }
+SPRITE_DX = {2: 1.0, 3: 1.2}  # particle size in spacings dx: 2D squares tile at 1 dx; 3D
+# sprites are shaded as spheres, and round ones of one dx leave gaps between them
 RIGHT_MARGIN = 0.16  # share of the window width kept for the colour bar
 CLIP_PERCENT = 0.5  # of each frame's values left out at either end of the colour range
 TOP_MARGIN = 0.08  # share of the domain's height added above it for the time label (2D)
@@ -150,7 +153,7 @@ class Renderer:
             cam = self.pl.camera
             dist = np.linalg.norm(np.subtract(cam.position, cam.focal_point))
             px_per_m = h / (2.0 * dist * np.tan(np.radians(cam.view_angle) / 2.0))
-        self.point_size = point_size or max(2.0, run.dx * px_per_m)
+        self.point_size = point_size or max(2.0, math.ceil(SPRITE_DX[run.dim] * run.dx * px_per_m))
 
     def _camera_2d(self, lo, hi, w, h):
         """Front view, parallel projection, the domain left of the colour bar."""
@@ -194,13 +197,15 @@ class Renderer:
         if self.field == "kind":
             kw = dict(n_colors=2, annotations={0.0: "fluid", 1.0: "boundary"})
         self.pl.add_mesh(cloud, scalars=self.field, clim=self.clim, cmap=self.cmap,
-                         render_points_as_spheres=True, point_size=self.point_size,
+                         render_points_as_spheres=self.run.dim == 3,
+                         point_size=self.point_size,
                          name="particles", show_scalar_bar=False, **kw)
         if not getattr(self, "_bar", False):
-            self.pl.add_scalar_bar(title=FIELDS[self.field], vertical=True, color="black",
-                                   position_x=1.0 - RIGHT_MARGIN + 0.04, position_y=0.1,
-                                   width=0.05, height=0.8, title_font_size=14,
-                                   label_font_size=12, fmt="%.3g")
+            bar = self.pl.add_scalar_bar(title=FIELDS[self.field], vertical=True,
+                                         color="black", position_x=1.0 - RIGHT_MARGIN + 0.04,
+                                         position_y=0.08, width=0.05, height=0.78,
+                                         title_font_size=14, label_font_size=12, fmt="%.3g")
+            bar.SetVerticalTitleSeparation(12)
             self._bar = True
         self.pl.add_text(f"{self.run.name}   t = {fr.time:.3f} s", position="upper_left",
                          font_size=10, color="black", name="time")
@@ -262,7 +267,7 @@ def main(argv=None) -> int:
                          "widened over the frames)")
     ap.add_argument("--cmap", default="viridis", help="matplotlib colour map (default viridis)")
     ap.add_argument("--point-size", type=float,
-                    help="particle size in pixels (default: dx at the view's scale)")
+                    help="particle size in pixels (default: dx at the view's scale, 1.2 dx in 3D)")
     ap.add_argument("--fps", type=float, default=10.0, help="animation frame rate (default 10)")
     ap.add_argument("--check-backend", action="store_true",
                     help="only check that off-screen rendering works here, and say how")
