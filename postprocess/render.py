@@ -40,7 +40,7 @@ FIELDS = {  # --field -> colour-bar title
     "pressure": "pressure [Pa]",
     "velocity": "speed [m/s]",
     "density": "density [kg/m^3]",
-    "kind": "kind (0 fluid, 1 boundary)",
+    "kind": "kind",  # annotated fluid (0) and boundary (1)
 }
 SPRITE_DX = {2: 1.0, 3: 1.2}  # particle size in spacings dx: 2D squares tile at 1 dx; 3D
 # sprites are shaded as spheres, and round ones of one dx leave gaps between them
@@ -204,7 +204,8 @@ class Renderer:
             bar = self.pl.add_scalar_bar(title=FIELDS[self.field], vertical=True,
                                          color="black", position_x=1.0 - RIGHT_MARGIN + 0.04,
                                          position_y=0.08, width=0.05, height=0.78,
-                                         title_font_size=14, label_font_size=12, fmt="%.3g")
+                                         title_font_size=14, label_font_size=12, fmt="%.3g",
+                                         n_labels=0 if self.field == "kind" else 5)
             bar.SetVerticalTitleSeparation(12)
             self._bar = True
         self.pl.add_text(f"{self.run.name}   t = {fr.time:.3f} s", position="upper_left",
