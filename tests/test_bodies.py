@@ -281,9 +281,10 @@ def floating(tmp_path_factory):
                "particles.dx=0.02", "time.end=3.0")
 
 
-def submerged_fraction(run_dir: Path, t_from: float) -> float:
-    """Mean over frames t >= t_from of (water level - box bottom) / box height; the level
-    is the top fluid particle away from the box plus dx/2."""
+def submerged_fraction(run_dir: Path, t_from: float, dx: float) -> float:
+    """Mean over frames t >= t_from of (water level - box bottom) / box height. The level
+    is the median over dx-wide columns away from the box of the top fluid particle, plus
+    dx/2 (the highest particle alone would follow the splashes)."""
     r = read_vtkhdf(run_dir / "particles.vtkhdf")
     rows = body_rows(run_dir, "box")
     out = []
@@ -294,15 +295,19 @@ def submerged_fraction(run_dir: Path, t_from: float) -> float:
         fluid = f["kind"] == 0
         x, y = pts[fluid, 0], pts[fluid, 1]
         far = (x < 0.45) | (x > 1.05)
-        level = y[far].max() + 0.01
+        col = np.floor(x[far] / dx).astype(int)
+        tops = [y[far][col == c].max() for c in np.unique(col)]
+        level = float(np.median(tops)) + 0.5 * dx
         bottom = float(rows[k]["y"]) - 0.15
         out.append((level - bottom) / 0.3)
     return float(np.mean(out))
 
 
 def test_floating_box_half_submerged(floating):
-    frac = submerged_fraction(floating, 1.5)
-    assert abs(frac - 0.5) < 0.05  # the issue's 10 % of the half
+    # Measured 0.494 at dx = 0.02 (0.522 at dx = 0.01); collisions alone (no boundary
+    # layers) give 0.63. The issue's bound: within 10 % of one half.
+    frac = submerged_fraction(floating, 1.5, 0.02)
+    assert abs(frac - 0.5) < 0.05
     d = diagnostics(floating)
     assert d["penetrations"].max() == 0
 

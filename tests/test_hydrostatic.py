@@ -1,0 +1,76 @@
+"""Hydrostatic tank with walls of boundary particles (../shared/reference/analytic.md,
+Adami, Hu & Adams 2012): after the damped start, p = rho0 g (H - y) below the top layer of
+particles, the water at rest, nothing through the walls."""
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sphcli.io import read_vtkhdf
+from sphcli.kernels import get_kernel
+
+REPO = Path(__file__).resolve().parents[1]
+RHO0, G, DEPTH, DX, H = 1000.0, 1.0, 0.9, 0.02, 0.06
+P_SCALE = RHO0 * G * DEPTH
+
+
+@pytest.fixture(scope="module")
+def tank(tmp_path_factory):
+    out = tmp_path_factory.mktemp("hydro") / "run"
+    cmd = [sys.executable, "-m", "sphcli.cli", "run", str(REPO / "cases/hydrostatic_2d.toml"),
+           "-o", str(out), "--threads", "2", "-q", "--set", "time.end=4.0",
+           "--set", "output.every=1.0"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def last_frame(run_dir):
+    r = read_vtkhdf(run_dir / "particles.vtkhdf")
+    assert r.times[-1] == pytest.approx(4.0)
+    pts, f = r.frame(r.n_frames - 1)
+    fluid = f["kind"] == 0
+    return pts[fluid, :2], f["pressure"][fluid], f["velocity"][fluid, :2]
+
+
+def test_pressure_profile_in_depth_bands(tank):
+    # Measured at t = 4 s: every band's mean within 0.8 % of rho0 g H (README); the bound
+    # is the issue's 2 %. At H = 2 dx the floor band drifts to +5 % and fails.
+    x, p, v = last_frame(tank)
+    y = x[:, 1]
+    below = y < y.max() - 1.01 * DX  # below the top layer
+    err = (p - RHO0 * G * (DEPTH - y)) / P_SCALE
+    for a, b in [(0, 0.05), (0.05, 0.15), (0.15, 0.3), (0.3, 0.6), (0.6, 0.85)]:
+        band = below & (y >= a) & (y < b)
+        assert band.sum() > 50
+        assert abs(err[band].mean()) < 0.02, (a, b, err[band].mean())
+
+
+def test_pressure_at_probes(tank):
+    # Kernel (Shepard) interpolation of p at points on three verticals, as a pressure gauge
+    # reads it: within 2 % of rho0 g H from 0.1 m above the floor to 0.1 m below the top.
+    x, p, v = last_frame(tank)
+    k = get_kernel("wendland_c2")
+    top = x[:, 1].max()
+    for xp in (0.5, 1.0, 1.5):
+        for yp in np.arange(0.1, top - 0.1, 0.05):
+            r = np.hypot(x[:, 0] - xp, x[:, 1] - yp) / H
+            w = np.array([k.f(float(q)) for q in r[r < 1]])
+            value = (w * p[r < 1]).sum() / w.sum()
+            assert abs(value - RHO0 * G * (DEPTH - yp)) / P_SCALE < 0.02, (xp, yp, value)
+
+
+def test_water_at_rest_and_inside(tank):
+    x, p, v = last_frame(tank)
+    # "At rest": speeds below 1 % of sqrt(g H), the scale of the start-up waves.
+    assert np.linalg.norm(v, axis=1).max() < 0.01 * np.sqrt(G * DEPTH)
+    with open(tank / "diagnostics.csv") as fh:
+        pen = [int(float(r["penetrations"])) for r in csv.DictReader(fh)]
+    assert max(pen) == 0
+    # no particle in a wall: inside the tank's inner faces
+    assert x[:, 0].min() > 0 and x[:, 0].max() < 2.0 and x[:, 1].min() > 0
