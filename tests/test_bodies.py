@@ -211,7 +211,7 @@ upper = [1.0, 0.5]
     ('name = "b"\nlower = [0, 0]\nupper = [1, 1]\n[bodies.motion]\nkind = "schedule"\n'
      'file = "nope.csv"', "bodies[0].motion.file", "cannot read"),
     ('name = "b"\nlower = [0, 0]\nupper = [1, 1]\n[bodies.motion]\nkind = "spin"',
-     "bodies[0].motion.kind", "allowed: fixed, free, oscillation, rotation, schedule"),
+     "bodies[0].motion.kind", "allowed: fixed, free, oscillation, rotation, schedule, translation"),
 ])
 def test_bad_bodies_are_rejected_with_the_key(body, key, text):
     with pytest.raises(CaseError) as e:

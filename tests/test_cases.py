@@ -26,6 +26,10 @@ def test_case_checks_and_runs_a_few_steps(tmp_path, case):
     info = json.loads((out / "run.json").read_text())
     assert info["status"] == "stopped at time.max_steps" and info["steps"] == 3
     assert info["frames"] == 2  # t = 0 and where it stopped
+    # No fluid particle outside a container or inside an obstacle after the collisions.
+    rows = (out / "diagnostics.csv").read_text().splitlines()
+    col = rows[0].split(",").index("penetrations")
+    assert all(int(float(r.split(",")[col])) == 0 for r in rows[1:])
 
 
 @pytest.mark.parametrize("key,value", [("viscosity.pse.nu_d", "1e5"),

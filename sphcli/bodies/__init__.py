@@ -71,6 +71,8 @@ def _motion_spec(m, dim: int, poly: Polytope, rho_ref: float) -> MotionSpec:
     axis = np.array([0.0, 0.0, 1.0]) if (dim == 2 or m.axis is None) else np.asarray(m.axis, float)
     axis = axis / np.linalg.norm(axis)
     kw = {}
+    if m.kind == "translation":
+        kw = dict(velocity=np.asarray(m.velocity, dtype=np.float64))
     if m.kind == "free":
         if m.pivot is not None:
             raise ValueError("a free body moves about its centroid: motion.pivot is not used")

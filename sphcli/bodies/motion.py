@@ -118,6 +118,11 @@ def _oscillation(spec: MotionSpec, t: float) -> Pose:
                  spec.angle_amplitude * w * c, a * w * c)
 
 
+def _translation(spec: MotionSpec, t: float) -> Pose:
+    v = spec.velocity
+    return _pose(spec, 0.0, v * t, 0.0, v)
+
+
 def _schedule(spec: MotionSpec, t: float) -> Pose:
     angle, shift, rate, vel = spec.schedule.at(t)
     return _pose(spec, angle, shift, rate, vel)
@@ -138,6 +143,8 @@ MOTIONS = {
                _rotation),
         Motion("oscillation", "angle A sin(2 pi t / T + phase) and/or displacement "
                "a sin(2 pi t / T + phase), both relative to the start", _oscillation),
+        Motion("translation", "constant velocity (e.g. a gate lifted at a given speed)",
+               _translation),
         Motion("schedule", "piecewise-linear angle and displacement from a CSV file",
                _schedule),
         Motion("free", "rigid-body dynamics: gravity and the fluid's impulses", None),

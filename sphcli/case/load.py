@@ -478,6 +478,9 @@ def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
                 m.translation_amplitude is None or not any(m.translation_amplitude)):
             raise ctx.error(f"{mk}.angle_amplitude", "oscillation needs angle_amplitude "
                             "and/or translation_amplitude", related=[f"{mk}.kind"])
+        if m.kind == "translation" and (m.velocity is None or not any(m.velocity)):
+            raise ctx.error(f"{mk}.velocity", "translation needs a non-zero velocity",
+                            related=[f"{mk}.kind"])
         if m.kind == "rotation" and m.omega == 0.0:
             raise ctx.error(f"{mk}.omega", "rotation needs a non-zero omega",
                             related=[f"{mk}.kind"])

@@ -272,8 +272,8 @@ class Motion:
     inertia: tuple[float, ...] | None = _f(
         None, "free: moment of inertia about the centroid (2D: one number; 3D: the 9 "
         "components of the tensor) (default: from the shape and density).", "kg m^2")
-    velocity: tuple[float, ...] | None = _f(None, "free: initial velocity.", "m/s",
-                                            length="dim")
+    velocity: tuple[float, ...] | None = _f(None, "translation: the velocity; free: the "
+                                            "initial velocity.", "m/s", length="dim")
     angular_velocity: tuple[float, ...] | None = _f(
         None, "free: initial angular velocity (2D: one number, about z; 3D: a vector).",
         "rad/s")
