@@ -154,6 +154,11 @@ class Renderer:
             dist = np.linalg.norm(np.subtract(cam.position, cam.focal_point))
             px_per_m = h / (2.0 * dist * np.tan(np.radians(cam.view_angle) / 2.0))
         self.point_size = point_size or max(2.0, math.ceil(SPRITE_DX[run.dim] * run.dx * px_per_m))
+        # Bodies (containers, obstacles) of the run: their surface per frame, bodies/*.pvd.
+        from sphcli.io import read_pvd
+
+        self.bodies = {f.stem: [path for _, path in read_pvd(f)]
+                       for f in sorted((run.path / "bodies").glob("*.pvd"))}
 
     def _camera_2d(self, lo, hi, w, h):
         """Front view, parallel projection, the domain left of the colour bar."""
@@ -208,6 +213,15 @@ class Renderer:
                                          n_labels=0 if self.field == "kind" else 5)
             bar.SetVerticalTitleSeparation(12)
             self._bar = True
+        for name, files in self.bodies.items():
+            if k < len(files):
+                surface = self.pv.read(files[k])
+                if self.run.dim == 2:
+                    self.pl.add_mesh(surface.extract_all_edges(), color="black", line_width=2,
+                                     name=f"body_{name}")
+                else:
+                    self.pl.add_mesh(surface, color="grey", opacity=0.2, show_edges=True,
+                                     edge_color="black", name=f"body_{name}")
         self.pl.add_text(f"{self.run.name}   t = {fr.time:.3f} s", position="upper_left",
                          font_size=10, color="black", name="time")
         return self.pl.screenshot(return_img=True)

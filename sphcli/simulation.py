@@ -31,11 +31,12 @@ from sphcli.io import WRITERS, DiagnosticsCSV
 from sphcli.model import Model, derive
 from sphcli.solver import PHASES, BlowUp, Solver
 from sphcli.io.bodies import BodiesWriter
+from sphcli.probes import ProbeSampler
 from sphcli.state import initial_state
 
 # What sphcli writes into a run directory: only these are removed by --overwrite.
 RUN_FILES = ("case.toml", "run.json", "diagnostics.csv", "particles.vtkhdf", "particles.pvd",
-             "vtu", "bodies.csv", "bodies.h5", "bodies")
+             "vtu", "bodies.csv", "bodies.h5", "bodies", "probes.csv")
 
 
 class OutputExists(Exception):
@@ -198,6 +199,8 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     for name, count in init.removed.items():
         log(f"body {name}: {count} fluid particles in or within dx/2 of its solid were left out")
     body_writer = None
+    probes = None
+    probe_every = case.output.probe_every or case.output.every
 
     t_end = case.time.end
     every = case.output.every
@@ -245,8 +248,27 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
                             body_of=init.body_of)
             if solver.bodies is not None and case.bodies:
                 body_writer = BodiesWriter(run_dir, solver.bodies, model.dim, attrs)
+            if case.probes:
+                probes = ProbeSampler(case, model, run_dir)
             solver.compute()
             write_frame()
+            k_probe = 0  # the next probe sample is at k_probe * probe_every (hit exactly)
+
+            def sample_probes():
+                # compute() is what the next step would do first: it reuses it, so the probe
+                # reads the pressures of the positions it samples at no extra cost.
+                nonlocal k_probe
+                if probes is None or solver.t < k_probe * probe_every:
+                    return
+                t0 = time.perf_counter()
+                solver.compute()
+                probes.sample(solver.t, solver.steps, solver.pos, solver.vel, solver.rho,
+                              solver.p, solver.kind)
+                while k_probe * probe_every <= solver.t:
+                    k_probe += 1
+                timers["output"] += time.perf_counter() - t0
+
+            sample_probes()
             # Everything up to the first frame (compiling or loading the kernels) is setup.
             setup_s = time.perf_counter() - wall0
             timers["output"] = 0.0
@@ -259,13 +281,16 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
                 if max_steps and solver.steps >= max_steps:
                     status = "stopped at time.max_steps"
                     break
-                target = min(k_out * every, t_end)
+                frame_t = min(k_out * every, t_end)
+                target = min(frame_t, k_probe * probe_every) if probes else frame_t
                 solver.step(dt_max=target - solver.t)
                 if target - solver.t <= 1e-9 * max(every, solver.dt):
-                    solver.t = target  # snap: output times are hit exactly
-                    solver.compute()
-                    write_frame()
-                    k_out += 1
+                    solver.t = target  # snap: output and probe times are hit exactly
+                    if target == frame_t:
+                        solver.compute()
+                        write_frame()
+                        k_out += 1
+                sample_probes()
                 bar.update(solver.t, solver.steps)
             if solver.t != last_frame_t:  # stopped between output times (max_steps)
                 solver.compute()
@@ -288,6 +313,8 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
                 w.close()
             if body_writer is not None:
                 body_writer.close()
+            if probes is not None:
+                probes.close()
             wall = time.perf_counter() - wall0
             stepping = wall - setup_s if math.isfinite(setup_s) else wall
             psps = n * n_steps / stepping if stepping > 0 else 0.0

@@ -393,3 +393,60 @@ def test_sloshing_never_penetrates(tmp_path, case, sets):
         if c.domain.dimension == 2:
             assert float(row["angle"]) == pytest.approx(p.angle, abs=1e-12)
     assert (out / "bodies" / "tank.pvd").exists()
+
+
+@pytest.mark.parametrize("probe,key,text", [
+    ('name = "a"\nposition = [2.0, 0.5]', "probes[0].position", "outside the domain"),
+    ('name = "a.b"\nposition = [0.5, 0.5]', "probes[0].name", "without spaces"),
+    ('name = "a"\nposition = [0.5, 0.5]\nfields = ["vorticity"]', "probes[0].fields",
+     "allowed: density, pressure, velocity"),
+])
+def test_bad_probes_are_rejected_with_the_key(probe, key, text):
+    with pytest.raises(CaseError) as e:
+        load_case_text(BASE + "[[probes]]\n" + probe + "\n", file="case.toml")
+    assert key in str(e.value) and text in str(e.value)
+
+
+def test_3d_free_cube_sinks_and_stays_upright(tmp_path):
+    # 3D free-body dynamics (inertia tensor, rotation): a dense cube dropped flat into a
+    # shallow pool sinks to the floor and rests there; by symmetry it must not tip.
+    case = tmp_path / "cube.toml"
+    case.write_text("""
+[domain]
+dimension = 3
+lower = [0.0, 0.0, 0.0]
+upper = [0.6, 0.6, 0.6]
+[particles]
+dx = 0.03
+[fluid]
+rho0 = 1000.0
+v_ref = 1.5
+clamp_negative_pressure = true
+[viscosity.monaghan]
+alpha = 0.05
+[[bodies]]
+name = "cube"
+role = "obstacle"
+lower = [0.21, 0.21, 0.2]
+upper = [0.39, 0.39, 0.38]
+elasticity = 0.0
+[bodies.motion]
+kind = "free"
+density = 3000.0
+[time]
+end = 0.8
+[output]
+every = 0.1
+[[blocks]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.6, 0.6, 0.15]
+""")
+    out = run(case, tmp_path / "run")
+    rows = body_rows(out, "cube")
+    z = np.array([float(r["z"]) for r in rows])
+    q = np.array([[float(r[k]) for k in ("qw", "qx", "qy", "qz")] for r in rows])
+    assert z[-1] - 0.09 == pytest.approx(0.0, abs=0.02)  # bottom on the floor
+    assert z[-1] - 0.09 > -1e-9
+    # still level: the rotation's angle 2 acos(qw) stays small
+    assert np.degrees(2 * np.arccos(np.clip(np.abs(q[:, 0]), 0, 1))).max() < 5.0
+    assert diagnostics(out)["penetrations"].max() == 0

@@ -24,7 +24,11 @@ def tank(tmp_path_factory):
     out = tmp_path_factory.mktemp("hydro") / "run"
     cmd = [sys.executable, "-m", "sphcli.cli", "run", str(REPO / "cases/hydrostatic_2d.toml"),
            "-o", str(out), "--threads", "2", "-q", "--set", "time.end=4.0",
-           "--set", "output.every=1.0"]
+           "--set", "output.every=1.0", "--set", "output.probe_every=0.25",
+           # probes sampled during the run (probes.csv)
+           "--set", "probes.0.name=p03", "--set", "probes.0.position=[1.0, 0.3]",
+           "--set", "probes.1.name=level", "--set", "probes.1.kind=gauge",
+           "--set", "probes.1.position=[1.0, 0.0]"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr
     return out
@@ -74,3 +78,17 @@ def test_water_at_rest_and_inside(tank):
     assert max(pen) == 0
     # no particle in a wall: inside the tank's inner faces
     assert x[:, 0].min() > 0 and x[:, 0].max() < 2.0 and x[:, 1].min() > 0
+
+
+def test_probes_sampled_during_the_run(tank):
+    with open(tank / "probes.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r["time"]) for r in rows])
+    np.testing.assert_allclose(t, np.arange(0.0, 4.0 + 1e-9, 0.25), atol=1e-9)
+    last = rows[-1]
+    # The gauge at x = 1 reads the free surface (within a particle spacing of the top
+    # particle + dx/2) and the pressure probe 0.6 m below the surface the hydrostatic value.
+    x, p, v = last_frame(tank)
+    top = x[:, 1].max() + 0.5 * DX
+    assert abs(float(last["level.height"]) - top) < DX
+    assert abs(float(last["p03.pressure"]) - RHO0 * G * (DEPTH - 0.3)) < 0.02 * P_SCALE

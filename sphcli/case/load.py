@@ -72,6 +72,7 @@ def load_case_text(text: str, file: str = "<string>", overrides: Sequence[str] =
     case = _convert_table(Case, data, "", ctx)
     _check_geometry(case, ctx)
     case = _check_bodies(case, ctx, Path(file).parent if not file.startswith("<") else Path.cwd())
+    _check_probes(case, ctx)
     if not case.meta.name and not file.startswith("<"):
         case = dataclasses.replace(case, meta=dataclasses.replace(case.meta, name=Path(file).stem))
     return case
@@ -435,6 +436,25 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
         raise ctx.error(key, f"container.upper must exceed container.lower in every component "
                         f"(lower = {_show(c_lo)}, upper = {_show(c_hi)})",
                         related=["container.lower", "container.upper"])
+
+
+def _check_probes(case: Case, ctx: _Context) -> None:
+    seen: dict[str, int] = {}
+    lo, hi = case.domain.lower, case.domain.upper
+    for i, p in enumerate(case.probes):
+        key = f"probes[{i}]"
+        if p.name in seen:
+            raise ctx.error(f"{key}.name", f"duplicate probe name {_show(p.name)} (also "
+                            f"probes[{seen[p.name]}])")
+        seen[p.name] = i
+        if not p.name or any(c in p.name for c in ",. \t\"'"):
+            raise ctx.error(f"{key}.name", "must be non-empty, without spaces, commas, dots "
+                            "or quotes (it names CSV columns)")
+        if not all(a <= x <= b for a, x, b in zip(lo, p.position, hi)):
+            raise ctx.error(f"{key}.position", f"outside the domain (lower = {_show(lo)}, "
+                            f"upper = {_show(hi)})", related=["domain.lower", "domain.upper"])
+        if p.kind == "point" and not p.fields:
+            raise ctx.error(f"{key}.fields", "a point probe needs at least one field")
 
 
 def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:

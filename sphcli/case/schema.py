@@ -317,11 +317,26 @@ class Time:
 
 
 @dataclass(frozen=True)
+class Probe:
+    name: str = _req("Name: the probes.csv columns are NAME.FIELD (NAME.height for a "
+                     "gauge).")
+    position: tuple[float, ...] = _req("Where.", "m", length="dim")
+    kind: str = _f("point", "point: fields at a point; gauge: water height along the "
+                   "vertical through position (its last component is ignored).",
+                   choices=lambda: ["gauge", "point"])
+    fields: tuple[str, ...] = _f(("pressure",), "point: what to sample, kernel-interpolated "
+                                 "over the fluid.",
+                                 choices=lambda: ["density", "pressure", "velocity"])
+
+
+@dataclass(frozen=True)
 class Output:
     every: float = _f(0.05, "Simulated time between frames (hit exactly).", "s", gt=0.0)
     formats: tuple[str, ...] = _f(("vtkhdf",), "Particle snapshot formats.",
                                   choices=_format_names)
     compression: int = _f(1, "gzip level of the HDF5 datasets (0: none).", "-", min=0, max=9)
+    probe_every: float | None = _f(None, "Simulated time between probe samples (default: "
+                                   "every; hit exactly, like the frames).", "s", gt=0.0)
 
 
 @dataclass(frozen=True)
@@ -339,5 +354,7 @@ class Case:
     forces: Forces = _f(Forces(), "Body forces.")
     container: Container = _f(Container(), "The box the fluid is in.")
     output: Output = _f(Output(), "What is written and how often.")
+    probes: tuple[Probe, ...] = _f((), "Probes and gauges ([[probes]] tables) sampled during "
+                                   "the run into probes.csv.")
     bodies: tuple[Body, ...] = _f((), "Rigid convex bodies ([[bodies]] tables): containers "
                                   "and obstacles, fixed, moving or free.")

@@ -1,0 +1,200 @@
+"""Kernel interpolation at points: probes (fields at a point) and gauges (water height
+along a vertical), used during a run ([[probes]] in the case file, written to probes.csv)
+and by postprocess/probe.py on a run's frames.
+
+- A field at a point x: the Shepard-normalised SPH interpolant
+  A(x) = sum_j V_j A_j W(x - x_j) / sum_j V_j W(x - x_j), V_j = m / rho_j, over the fluid
+  particles. A point where the colour c(x) = sum_j (m / rho0) W(x - x_j) is below 0.1 has
+  no fluid within reach and reads NaN.
+- Water height at a gauge: walking up the vertical from the bottom, the first elevation
+  where c falls below 0.5 (spray above the surface is not counted; DualSPHysics' GaugeSwl).
+
+A frame is anything with `points` (N, 3) and `fields` (name -> (N,) or (N, 3) arrays).
+"""
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numba as nb
+import numpy as np
+
+from sphcli.kernels import get_kernel
+
+FIELDS = ("pressure", "velocity", "density")
+MIN_FILL = 0.1  # colour below which a point has no fluid within reach (NaN)
+SURFACE = 0.5  # colour at the free surface
+GAUGE_STEP = 1.0 / 8.0  # gauge samples per dx
+PAIRS_PER_CHUNK = 1 << 22  # target x particle distances held at once
+
+
+class Interpolator:
+    """Kernel sums sum_j w_j W(|x - x_j|) of one kernel at one support radius H."""
+
+    def __init__(self, kernel_name: str, dim: int, H: float):
+        kernel = get_kernel(kernel_name)
+        self.H = float(H)
+        self.dim = dim
+        self.norm = kernel.norm(dim, H)
+        self._f = _vectorised(kernel.f)
+
+    def W(self, r: np.ndarray) -> np.ndarray:
+        return self.norm * self._f(np.asarray(r, dtype=np.float64) / self.H)
+
+    def sums(self, targets: np.ndarray, points: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """(T, k) sums at targets (T, 3) over points (N, 3) with weights (N, k)."""
+        targets = np.asarray(targets, dtype=np.float64)
+        out = np.zeros((targets.shape[0], weights.shape[1]))
+        if targets.shape[0] == 0 or points.shape[0] == 0:
+            return out
+        # Targets in chunks (gauge samples come in order along a line, so a chunk covers a
+        # short stretch); each chunk sees only the particles inside its box widened by H.
+        step = max(1, min(targets.shape[0], PAIRS_PER_CHUNK // max(points.shape[0], 1)))
+        step = max(step, 64)
+        for a in range(0, targets.shape[0], step):
+            t = targets[a:a + step]
+            lo, hi = t.min(axis=0) - self.H, t.max(axis=0) + self.H
+            near = np.all((points >= lo) & (points <= hi), axis=1)
+            p, w = points[near], weights[near]
+            if p.shape[0] == 0:
+                continue
+            r = np.sqrt(((t[:, None, :] - p[None, :, :]) ** 2).sum(axis=2))
+            i, j = np.nonzero(r < self.H)
+            np.add.at(out, a + i, self.W(r[i, j])[:, None] * w[j])
+        return out
+
+
+def _vectorised(f):
+    """A numpy ufunc of one of sphcli.kernels' scalar shape functions f(q)."""
+
+    @nb.vectorize(["float64(float64)"])
+    def g(q):
+        return f(q)
+
+    return g
+
+
+def colour(interp: Interpolator, frame: Frame, targets: np.ndarray, mass: float,
+           rho0: float) -> np.ndarray:
+    """c(x) = sum_j (m / rho0) W(x - x_j) over the frame's particles: 1 in the bulk."""
+    w = np.full((frame.points.shape[0], 1), mass / rho0)
+    return interp.sums(targets, frame.points, w)[:, 0]
+
+
+def interpolate(interp: Interpolator, frame: Frame, targets: np.ndarray, fields, mass: float,
+                rho0: float) -> dict[str, np.ndarray]:
+    """Shepard-normalised interpolants of the fields at targets; (T,) or (T, 3) each, NaN
+    where the colour is below MIN_FILL."""
+    vol = mass / np.asarray(frame.fields["density"], dtype=np.float64)
+    cols = [vol[:, None]]
+    for name in fields:
+        a = np.asarray(frame.fields[name], dtype=np.float64)
+        cols.append(vol[:, None] * (a if a.ndim == 2 else a[:, None]))
+    s = interp.sums(targets, frame.points, np.hstack(cols))
+    den = s[:, :1]
+    c = colour(interp, frame, targets, mass, rho0)
+    out, k = {}, 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for name in fields:
+            width = 3 if np.asarray(frame.fields[name]).ndim == 2 else 1
+            v = s[:, k:k + width] / den
+            v[c < MIN_FILL] = np.nan
+            out[name] = v if width == 3 else v[:, 0]
+            k += width
+    return out
+
+
+def surface_height(interp: Interpolator, frame: Frame, where: np.ndarray, up: int,
+                   bottom: float, top: float, ds: float, mass: float, rho0: float) -> float:
+    """Elevation along axis `up` at the horizontal position `where` (3 components; the up
+    component ignored) where the colour first falls below SURFACE, walking up from bottom."""
+    z = np.arange(bottom, top + ds, ds)
+    targets = np.repeat(np.asarray(where, dtype=np.float64)[None], z.size, axis=0)
+    targets[:, up] = z
+    c = colour(interp, frame, targets, mass, rho0)
+    start = int(np.searchsorted(z, bottom + 0.5 * interp.H, side="left"))
+    # Below the first particle row (and inside walls without particles) c < 0.5: start
+    # the walk at the first sample where the water (or a floor of wall particles) is.
+    wet = np.nonzero(c[: start + 1] >= SURFACE)[0]
+    if wet.size == 0:
+        return float(bottom)
+    i0 = int(wet[0])
+    below = np.nonzero(c[i0:] < SURFACE)[0]
+    if below.size == 0:
+        return float(z[-1])
+    i = i0 + int(below[0])  # c[i - 1] >= 0.5 > c[i]
+    f = (c[i - 1] - SURFACE) / (c[i - 1] - c[i])
+    return float(z[i - 1] + f * (z[i] - z[i - 1]))
+
+
+
+
+@dataclass
+class Frame:
+    """The arrays a probe reads: points (N, 3) and fields, in any particle order."""
+    time: float
+    points: np.ndarray
+    fields: dict
+
+
+class ProbeSampler:
+    """The case's [[probes]], sampled into run_dir/probes.csv (a row per sample, flushed)."""
+
+    def __init__(self, case, model, run_dir: Path):
+        self.probes = case.probes
+        self.dim = model.dim
+        self.up = model.dim - 1
+        self.mass = model.mass
+        self.rho0 = model.rho0
+        self.dx = model.dx
+        self.bottom = case.domain.lower[self.up]
+        self.top = case.domain.upper[self.up]
+        self.interp = Interpolator(case.particles.density_kernel or case.particles.kernel,
+                                   model.dim, model.H)
+        self.columns = ["time", "step"]
+        for p in self.probes:
+            if p.kind == "gauge":
+                self.columns.append(f"{p.name}.height")
+            for f in (p.fields if p.kind == "point" else ()):
+                if f == "velocity":
+                    self.columns += [f"{p.name}.velocity_{c}" for c in "xyz"[:self.dim]]
+                else:
+                    self.columns.append(f"{p.name}.{f}")
+        self._fh = open(Path(run_dir) / "probes.csv", "w", newline="")
+        self._w = csv.writer(self._fh, lineterminator="\n")
+        self._w.writerow(self.columns)
+        self._fh.flush()
+
+    def sample(self, t: float, step: int, pos, vel, rho, p, kind) -> None:
+        """Fields over the fluid; gauges over every particle (a floor of wall particles is
+        not a dry gap under the water)."""
+        fluid = kind == 0
+        pts = np.zeros((int(fluid.sum()), 3))
+        pts[:, :self.dim] = pos[:, fluid].T
+        v = np.zeros_like(pts)
+        v[:, :self.dim] = vel[:, fluid].T
+        frame = Frame(t, pts, {"velocity": v, "density": rho[fluid], "pressure": p[fluid]})
+        every = np.zeros((pos.shape[1], 3))
+        every[:, :self.dim] = pos.T
+        whole = Frame(t, every, {})
+        row = [repr(float(t)), str(step)]
+        for pr in self.probes:
+            where = np.zeros(3)
+            where[:self.dim] = pr.position
+            if pr.kind == "gauge":
+                row.append(repr(surface_height(self.interp, whole, where, self.up,
+                                               self.bottom, self.top, GAUGE_STEP * self.dx,
+                                               self.mass, self.rho0)))
+                continue
+            vals = interpolate(self.interp, frame, where[None], list(pr.fields), self.mass,
+                               self.rho0)
+            for f in pr.fields:
+                a = np.atleast_1d(vals[f][0])
+                row += [repr(float(x)) for x in (a[:self.dim] if f == "velocity" else a[:1])]
+        self._w.writerow(row)
+        self._fh.flush()
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._fh.close()
