@@ -100,8 +100,6 @@ class Solver:
             pivots = np.array([b.motion.pivot for b in model.bodies])
             self._ref = np.ascontiguousarray(
                 self.pos - pivots[np.maximum(self.body_of, 0)].T)
-        if self.bodies is not None:
-            self._dv = np.zeros_like(self.pos)
         self.near = np.zeros((2, n))
         self.aux = np.zeros((fused.N_AUX, n))
         self.cnt = np.zeros(n, dtype=np.int64)
@@ -252,7 +250,7 @@ class Solver:
         if self._attached:
             place_attached(self.pos, self.vel, self.ids, self.body_of, self._ref, b.Xs, b.Rs,
                            b.Vs, b.Ws)
-        self.penetrations = b.collide(self.pos, self.vel, self.kind, self._dv)
+        self.penetrations = b.collide(self.pos, self.vel, self.kind)
 
     # -- the step ---------------------------------------------------------------------------
     def next_dt(self) -> float:

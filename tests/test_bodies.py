@@ -147,16 +147,17 @@ def test_collision_against_a_moving_rotating_face():
     pos = np.array([[0.4], [-0.01]])
     vel = np.array([[0.0], [-1.0]])
     kind = np.zeros(1, dtype=np.int8)
-    dv = np.zeros_like(pos)
     e = 0.3
-    bad = collide_body(pos, vel, kind, planes, True, e, X, V, omega, dv)
+    bad, dv, dl = collide_body(pos, vel, kind, planes, True, e, X, V, omega)
     assert bad == 0 and pos[1, 0] == 0.0
     vb = V + omega[2] * np.array([-pos[1, 0], pos[0, 0] - X[0]])
     vn_before = -1.0 - vb[1]
     vn_after = vel[1, 0] - vb[1]
     assert vn_after == pytest.approx(-e * vn_before)
     assert vel[0, 0] == 0.0  # tangential velocity untouched
-    np.testing.assert_allclose(dv[:, 0], [0.0, vel[1, 0] + 1.0])
+    # the velocity change and its moment about X, for the body's share of the impulse
+    np.testing.assert_allclose(dv, [0.0, vel[1, 0] + 1.0, 0.0])
+    np.testing.assert_allclose(dl, [0.0, 0.0, pos[0, 0] * (vel[1, 0] + 1.0)])
 
 
 def test_corner_particle_and_obstacle():
@@ -164,18 +165,17 @@ def test_corner_particle_and_obstacle():
     pos = np.array([[-0.02, 0.5], [-0.03, 0.52]])  # behind two faces; inside the box
     vel = np.array([[-1.0, 0.0], [-1.0, 0.0]])
     kind = np.zeros(2, dtype=np.int8)
-    dv = np.zeros_like(pos)
     z = np.zeros(3)
     # particle 0 against the container (behind x = 0 and y = 0 faces)
-    bad = collide_body(pos, vel, kind, box, True, 0.0, z, np.zeros(2), z, dv)
+    bad, _, _ = collide_body(pos, vel, kind, box, True, 0.0, z, np.zeros(2), z)
     assert bad == 0
     np.testing.assert_allclose(pos[:, 0], [0.0, 0.0])
     np.testing.assert_allclose(vel[:, 0], [0.0, 0.0])
     # particle 1 is inside the box seen as an obstacle: out through the nearest face (y = 1)
     pos = np.array([[0.5], [0.97]])
     vel = np.array([[0.0], [-0.5]])
-    bad = collide_body(pos, vel, np.zeros(1, dtype=np.int8), box, False, 0.0, z, np.zeros(2),
-                       z, np.zeros_like(pos))
+    bad, _, _ = collide_body(pos, vel, np.zeros(1, dtype=np.int8), box, False, 0.0, z,
+                             np.zeros(2), z)
     assert bad == 0
     np.testing.assert_allclose(pos[:, 0], [0.5, 1.0])
     assert vel[1, 0] == 0.0

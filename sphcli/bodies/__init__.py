@@ -256,7 +256,7 @@ class BodySet:
             self.L[b] = self.L[b] + dL
             p.omega = np.linalg.solve(self._inertia_world(b), self.L[b])
 
-    def collide(self, pos, vel, kind, dv) -> int:
+    def collide(self, pos, vel, kind) -> int:
         """Every body's collision pass; the opposite of the impulses goes to free bodies and
         into every body's load record. Then free bodies against containers."""
         bad = 0
@@ -267,13 +267,13 @@ class BodySet:
             p = self.poses[b]
             X3 = np.zeros(3)
             X3[:self.dim] = p.X
-            bad += collide_body(pos, vel, kind, self.world_planes(b), s.container,
-                                s.elasticity, X3, p.V, p.omega, dv)
-            J = -m * dv.sum(axis=1)
+            k, dv, dl = collide_body(pos, vel, kind, self.world_planes(b), s.container,
+                                     s.elasticity, X3, p.V, p.omega)
+            bad += k
+            J = -m * dv[:self.dim]
             if not np.any(J):
                 continue
-            r = (pos - p.X[:, None]).T
-            dL = -m * moment(self.dim, r, dv.T)
+            dL = -m * dl
             self.impulse[b] += J
             self.angular_impulse[b] += dL
             if s.free:

@@ -45,20 +45,25 @@ def _extreme_plane(pos, i, planes, dim, container):
 
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
-def collide_body(pos, vel, kind, planes, container, elasticity, X, V, omega, dv):
+def collide_body(pos, vel, kind, planes, container, elasticity, X, V, omega):
     """Move fluid particles found on the wrong side of the body's faces onto the face and,
     if approaching it (v_n = (v - v_body(x)) . n < 0, n towards the fluid), set
     v <- v - (1 + e) v_n n, which turns v_n into -e v_n. Containers: up to 3 rounds,
     deepest face first (a corner puts a particle behind several faces). Obstacles: out
-    through the nearest face. dv gets each particle's velocity change (the impulse per
-    unit mass; the body receives the opposite). Boundary particles (kind != 0) are
-    skipped. Returns how many particles are still on the wrong side (penetrations)."""
+    through the nearest face. Boundary particles (kind != 0) are skipped.
+    Returns (penetrations: how many particles are still on the wrong side, the particles'
+    velocity change summed (the impulse per particle mass; the body receives the
+    opposite), and its moment sum (x - X) x dv about X, a 3-vector)."""
     dim = pos.shape[0]
     n = pos.shape[1]
     bad = 0
+    jx = 0.0
+    jy = 0.0
+    jz = 0.0
+    lx = 0.0
+    ly = 0.0
+    lz = 0.0
     for i in nb.prange(n):
-        for k in range(dim):
-            dv[k, i] = 0.0
         if kind[i] != 0:
             continue
         p, s = _extreme_plane(pos, i, planes, dim, container)
@@ -81,7 +86,15 @@ def collide_body(pos, vel, kind, planes, container, elasticity, X, V, omega, dv)
                 f = -(1.0 + elasticity) * vn * sign
                 for k in range(dim):
                     vel[k, i] += f * planes[p, k]
-                    dv[k, i] += f * planes[p, k]
+                dx_ = f * planes[p, 0]
+                dy_ = f * planes[p, 1]
+                dz_ = f * planes[p, 2] if dim == 3 else 0.0
+                jx += dx_
+                jy += dy_
+                jz += dz_
+                lx += ry * dz_ - rz * dy_
+                ly += rz * dx_ - rx * dz_
+                lz += rx * dy_ - ry * dx_
             rounds += 1
             if not container:
                 break
@@ -91,7 +104,7 @@ def collide_body(pos, vel, kind, planes, container, elasticity, X, V, omega, dv)
             # A particle moved onto a face may read as 1 ulp across it: not a penetration.
             if p >= 0 and abs(s) > 1e-12 * (1.0 + abs(planes[p, dim])):
                 bad += 1
-    return bad
+    return bad, np.array([jx, jy, jz]), np.array([lx, ly, lz])
 
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
