@@ -62,6 +62,12 @@ def selected_models(case: Case) -> dict[str, str]:
                                else f"p_b={case.transport.background_pressure:g} Pa"),
         "integrator": case.time.integrator,
         "neighbour search": p.search,
+        "container": ("box" if case.container.enabled else "off"),
+        "bodies": ", ".join(
+            f"{b.name} ({b.role}, {b.motion.kind}"
+            + (f", {b.boundary_layers} boundary layers" if b.boundary_layers else "") + ")"
+            for b in case.bodies) or "none",
+        "probes": ", ".join(f"{p.name} ({p.kind})" for p in case.probes) or "none",
         "periodic axes": ", ".join("xyz"[k] for k, on in enumerate(case.domain.periodic or ())
                                    if on) or "none",
     }
