@@ -160,6 +160,20 @@ def run_info(run_dir: Path) -> dict:
         from sphcli.io import read_pvd
 
         out["vtu_frames"] = len(read_pvd(pvd))
+    bodies = run_dir / "bodies.h5"
+    if bodies.exists():
+        import h5py
+
+        with h5py.File(bodies, "r", locking=False) as f:
+            out["bodies"] = {name: {"role": str(g.attrs.get("role", "")),
+                                    "motion": str(g.attrs.get("motion", "")),
+                                    "frames": int(g["time"].shape[0])}
+                             for name, g in f.items()}
+    probes = run_dir / "probes.csv"
+    if probes.exists():
+        lines = probes.read_text().splitlines()
+        out["probes"] = {"columns": lines[0].split(",")[2:] if lines else [],
+                         "samples": max(len(lines) - 1, 0)}
     return out
 
 
@@ -182,4 +196,11 @@ def format_info(r: dict) -> str:
         lines.append(f"  fields      {', '.join(v['fields'])}")
     if "vtu_frames" in r:
         lines.append(f"  vtu         {r['vtu_frames']} frames indexed by particles.pvd")
+    for name, b in r.get("bodies", {}).items():
+        lines.append(f"  body        {name}: {b['role']}, {b['motion']}, {b['frames']} frames "
+                     f"in bodies.h5 / bodies.csv")
+    if "probes" in r:
+        pr = r["probes"]
+        lines.append(f"  probes      {pr['samples']} samples of {', '.join(pr['columns'])} "
+                     f"in probes.csv")
     return "\n".join(lines)

@@ -393,6 +393,12 @@ def test_sloshing_never_penetrates(tmp_path, case, sets):
         if c.domain.dimension == 2:
             assert float(row["angle"]) == pytest.approx(p.angle, abs=1e-12)
     assert (out / "bodies" / "tank.pvd").exists()
+    info = subprocess.run([sys.executable, "-m", "sphcli.cli", "info", str(out), "--json"],
+                          capture_output=True, text=True)
+    import json
+    bodies = json.loads(info.stdout)["bodies"]
+    assert bodies["tank"]["motion"] == "oscillation"
+    assert bodies["tank"]["frames"] == len(body_rows(out, "tank"))
 
 
 @pytest.mark.parametrize("probe,key,text", [
