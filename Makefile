@@ -19,6 +19,11 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/activate
 	$(BIN)/pip install -q -e '.[test]'
 	touch $@ $(VENV)/.installed
 
+# The validation suite plots with matplotlib: the post extra.
+$(VENV)/.installed-post: pyproject.toml | $(BIN)/activate
+	$(BIN)/pip install -q -e '.[post]'
+	touch $@ $(VENV)/.installed
+
 venv: $(VENV)/.installed
 
 run: $(VENV)/.installed
@@ -30,9 +35,13 @@ test: $(VENV)/.installed-test
 test-slow: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q -m slow
 
+# Writes validation/report.md, metrics.json and the plots (runs in validation/_work/).
+validate: $(VENV)/.installed-post
+	$(BIN)/sphcli validate --out validation
+
 bench: $(VENV)/.installed
 	$(BIN)/sphcli bench cases/dam_break_3d.toml --threads 1,2
 	$(BIN)/sphcli bench cases/dam_break_2d.toml --threads 1,2 --set particles.dx=0.00447
 
 clean:
-	rm -rf $(VENV) runs build *.egg-info
+	rm -rf $(VENV) runs build *.egg-info validation/_work

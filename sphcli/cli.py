@@ -256,6 +256,45 @@ def sweep(study_file, out, executor, scheduler, workers, slurm, slurm_script, re
         sys.exit(EXIT_FAILED)
 
 
+@cli.command()
+@click.option("--quick", is_flag=True,
+              help="Coarse resolutions and short runs (about 1-2 minutes): what the tests run.")
+@click.option("-o", "--out", "out", default="validation", show_default=True,
+              type=click.Path(file_okay=False),
+              help="Folder for report.md, metrics.json and the plots (runs go to OUT/_work/).")
+@click.option("--threads", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Worker threads of each run (the runs go one after another).")
+@click.option("--only", multiple=True, metavar="NAME",
+              help="Run only this benchmark (repeatable): dam_break_2d, dam_break_3d, "
+                   "dam_break_gate, hydrostatic, poiseuille, couette, taylor_green.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
+def validate(quick, out, threads, only, quiet):
+    """Run the validation suite against experiments and analytic solutions.
+
+    Writes OUT/report.md (a section per benchmark: set-up, numbers, plot), OUT/metrics.json
+    and the PNG plots. Exit codes: 0 every bound held, 1 some bound failed or a benchmark
+    could not run (the report says which), 2 bad options."""
+    from sphcli.validation.common import ValidationError
+    from sphcli.validation.runner import run_suite
+
+    if threads > _default_threads():
+        _fail(f"--threads: {threads} is more than the {_default_threads()} this machine offers "
+              f"(allowed: 1 to {_default_threads()})")
+    log = (lambda s: None) if quiet else (lambda s: click.echo(s, err=True))
+    try:
+        suite = run_suite(Path(out), quick=quick, threads=threads, only=tuple(only), log=log)
+    except ValidationError as e:
+        _fail(str(e))
+    except KeyboardInterrupt:
+        click.echo("sphcli: validation interrupted", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    held = sum(o.passed for o in suite.outcomes)
+    click.echo(f"validation: {held} / {len(suite.outcomes)} benchmarks within their bounds in "
+               f"{suite.wall_s:.0f} s -> {Path(out) / 'report.md'}", err=True)
+    if not suite.passed:
+        sys.exit(EXIT_FAILED)
+
+
 def main():
     """Entry point. Usage errors are one line on stderr (exit 2), like bad case input;
     Ctrl-C outside a run exits 130 without a traceback."""

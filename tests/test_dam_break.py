@@ -20,12 +20,13 @@ import pytest
 from sphcli.analysis import (column_height, dam_break_series, read_csv_columns, run_dx,
                              surge_front)
 from sphcli.io import read_diagnostics, read_vtkhdf
+from sphcli.validation import analytic
 
 REPO = Path(__file__).resolve().parents[1]
 CASE = REPO / "cases" / "dam_break_2d.toml"
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference"
-FRONT_CSV = REFERENCE / "martin_moyce_1952_n2_2_front.csv"
-HEIGHT_CSV = REFERENCE / "martin_moyce_1952_n2_2_height.csv"
+REFERENCE = analytic.reference_dir()
+FRONT_CSV = REFERENCE / analytic.FRONT_CSV
+HEIGHT_CSV = REFERENCE / analytic.HEIGHT_CSV
 G, A = 9.81, 1.0  # gravity; column width a (the case's block is 1 m wide, 2 m tall)
 END_TIME = 0.66  # T = 2.92 > 2.5 and tau = 2.07 > 2 (the ranges checked below)
 

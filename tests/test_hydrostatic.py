@@ -11,12 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sphcli.io import read_vtkhdf
-from sphcli.kernels import get_kernel
+from sphcli.validation.hydrostatic import (DEPTH, G, band_errors, fluid_frame, gauge_errors)
 
 REPO = Path(__file__).resolve().parents[1]
-RHO0, G, DEPTH, DX, H = 1000.0, 1.0, 0.9, 0.02, 0.06
-P_SCALE = RHO0 * G * DEPTH
 
 
 @pytest.fixture(scope="module")
@@ -31,38 +28,25 @@ def tank(tmp_path_factory):
 
 
 def last_frame(run_dir):
-    r = read_vtkhdf(run_dir / "particles.vtkhdf")
-    assert r.times[-1] == pytest.approx(4.0)
-    pts, f = r.frame(r.n_frames - 1)
-    fluid = f["kind"] == 0
-    return pts[fluid, :2], f["pressure"][fluid], f["velocity"][fluid, :2]
+    return fluid_frame(run_dir, 4.0)
 
 
 def test_pressure_profile_in_depth_bands(tank):
     # Measured at t = 4 s: every band's mean within 0.8 % of rho0 g H (README); the bound
     # is the 2 %. At H = 2 dx the floor band drifts to +5 % and fails.
     x, p, v = last_frame(tank)
-    y = x[:, 1]
-    below = y < y.max() - 1.01 * DX  # below the top layer
-    err = (p - RHO0 * G * (DEPTH - y)) / P_SCALE
-    for a, b in [(0, 0.05), (0.05, 0.15), (0.15, 0.3), (0.3, 0.6), (0.6, 0.85)]:
-        band = below & (y >= a) & (y < b)
-        assert band.sum() > 50
-        assert abs(err[band].mean()) < 0.02, (a, b, err[band].mean())
+    bands = [(0, 0.05), (0.05, 0.15), (0.15, 0.3), (0.3, 0.6), (0.6, 0.85)]
+    for a, b, mean, _largest, count in band_errors(x, p, bands):  # below the top layer
+        assert count > 50
+        assert abs(mean) < 0.02, (a, b, mean)
 
 
 def test_pressure_at_probes(tank):
     # Kernel (Shepard) interpolation of p at points on three verticals, as a pressure gauge
     # reads it: within 2 % of rho0 g H from 0.1 m above the floor to 0.1 m below the top.
     x, p, v = last_frame(tank)
-    k = get_kernel("wendland_c2")
-    top = x[:, 1].max()
-    for xp in (0.5, 1.0, 1.5):
-        for yp in np.arange(0.1, top - 0.1, 0.05):
-            r = np.hypot(x[:, 0] - xp, x[:, 1] - yp) / H
-            w = np.array([k.f(float(q)) for q in r[r < 1]])
-            value = (w * p[r < 1]).sum() / w.sum()
-            assert abs(value - RHO0 * G * (DEPTH - yp)) / P_SCALE < 0.02, (xp, yp, value)
+    for xp, yp, err in gauge_errors(x, p, (0.5, 1.0, 1.5)):
+        assert abs(err) < 0.02, (xp, yp, err)
 
 
 def test_water_at_rest_and_inside(tank):

@@ -3,7 +3,6 @@ numpy, its momentum balance, and the Taylor-Green vortex it makes accurate
 (../shared/reference/analytic.md)."""
 from __future__ import annotations
 
-import csv
 import math
 import subprocess
 import sys
@@ -15,6 +14,8 @@ import pytest
 from sphcli.compile import Combination
 from sphcli.grid import SEARCH_MODES
 from sphcli.io import read_vtkhdf
+from sphcli.validation.analytic import taylor_green_decay_rate, taylor_green_velocity
+from sphcli.validation.taylor_green import NU, kinetic_energy_rate
 from test_conservation import THREADS, random_cloud
 
 REPO = Path(__file__).resolve().parents[1]
@@ -72,16 +73,6 @@ def test_transport_pass_matches_formula_and_balances(search):
         assert np.abs(total).max() < 1e-11 * np.abs(got).sum()
 
 
-def kinetic_energy_rate(run_dir: Path, t_end: float) -> float:
-    """Least-squares slope of -ln(KE/KE0) over 0 < t <= t_end (diagnostics rows)."""
-    with open(run_dir / "diagnostics.csv") as fh:
-        rows = list(csv.DictReader(fh))
-    t = np.array([float(r["time"]) for r in rows])
-    ke = np.array([float(r["kinetic_energy"]) for r in rows])
-    sel = (t > 0) & (t <= t_end + 1e-9)
-    return float(-np.polyfit(t[sel], np.log(ke[sel] / ke[0]), 1)[0])
-
-
 @pytest.fixture(scope="module")
 def taylor_green(tmp_path_factory):
     out = tmp_path_factory.mktemp("tg") / "run"
@@ -92,8 +83,7 @@ def taylor_green(tmp_path_factory):
     return out
 
 
-NU = 0.01
-RATE = 16 * math.pi**2 * NU  # KE ~ exp(-16 pi^2 nu t), U = L = 1
+RATE = taylor_green_decay_rate(NU)  # KE ~ exp(-16 pi^2 nu t), U = L = 1
 
 
 def test_taylor_green_decay_rate(taylor_green):
@@ -113,9 +103,7 @@ def test_taylor_green_velocity_field(taylor_green):
     assert abs(r.times[k] - 1.0) < 1e-9
     pts, f = r.frame(k)
     x, y = pts[:, 0], pts[:, 1]
-    b = math.exp(-8 * math.pi**2 * NU * 1.0)
-    exact = np.hypot(b * np.cos(2 * np.pi * x) * np.sin(2 * np.pi * y),
-                     b * np.sin(2 * np.pi * x) * np.cos(2 * np.pi * y))
+    exact = np.linalg.norm(taylor_green_velocity(x, y, 1.0, NU), axis=1)
     speed = np.linalg.norm(f["velocity"], axis=1)
     l1 = np.abs(speed - exact).mean() / exact.mean()
     assert l1 < 0.10

@@ -3,7 +3,6 @@ start-up Poiseuille and Couette flow (Morris, Fox & Zhu 1997), and the pairing
 instability experiment of cases/pairing_2d.toml."""
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -12,9 +11,10 @@ import numpy as np
 import pytest
 
 from sphcli.io import read_vtkhdf
+from sphcli.validation.analytic import COUETTE_V0, couette, poiseuille, poiseuille_umax
+from sphcli.validation.viscous import L, mid_gap, profile
 
 REPO = Path(__file__).resolve().parents[1]
-L, NU = 1.0e-3, 1.0e-6  # plate gap, kinematic viscosity of the shipped cases
 
 
 def run(case: str, out: Path, *sets: str) -> Path:
@@ -27,35 +27,6 @@ def run(case: str, out: Path, *sets: str) -> Path:
     return out
 
 
-def poiseuille(y, t, F=1.0e-4, terms=200):
-    u = F / (2 * NU) * y * (L - y)
-    for n in range(terms):
-        k = 2 * n + 1
-        u -= (4 * F * L * L / (NU * math.pi**3 * k**3) * np.sin(k * math.pi * y / L)
-              * math.exp(-k * k * math.pi**2 * NU * t / L**2))
-    return u
-
-
-def couette(y, t, V0=1.25e-5, terms=200):
-    u = V0 * y / L
-    for n in range(1, terms):
-        u += (2 * V0 / (n * math.pi) * (-1) ** n * np.sin(n * math.pi * y / L)
-              * math.exp(-NU * n * n * math.pi**2 * t / L**2))
-    return u
-
-
-def centre_line(run_dir: Path, t_star: float):
-    """(simulated mid-gap speed, fluid y, fluid u) of the frame at nu t / L^2 = t_star."""
-    r = read_vtkhdf(run_dir / "particles.vtkhdf")
-    k = int(np.argmin(abs(r.times - t_star * L * L / NU)))
-    assert abs(r.times[k] * NU / L**2 - t_star) < 1e-9, "no frame at that time"
-    pts, f = r.frame(k)
-    fluid = f["kind"] == 0
-    y, u = pts[fluid, 1], f["velocity"][fluid, 0]
-    mid = np.abs(y - L / 2) < 0.6 * 2.5e-5  # the two particle rows next to mid-gap
-    return float(u[mid].mean()), y, u, float(r.times[k])
-
-
 @pytest.fixture(scope="module")
 def poiseuille_run(tmp_path_factory):
     # Frames at nu t / L^2 = 0.1125 and 0.5 (t = 0.1125 s, 0.5 s).
@@ -65,14 +36,14 @@ def poiseuille_run(tmp_path_factory):
 
 @pytest.mark.parametrize("t_star", [0.1125, 0.5])
 def test_poiseuille_centre_line(poiseuille_run, t_star):
-    uc, y, u, t = centre_line(poiseuille_run, t_star)
+    y, u, t = profile(poiseuille_run, t_star)
+    uc = mid_gap(y, u)
     exact = poiseuille(L / 2, t)
     # Issue bound: 5 %. Measured here: +0.1 % (cubic spline, H = 2.6 dx, 40 particles
     # across, no-slip walls of boundary particles with Adami's ghost velocities).
     assert abs(uc / exact - 1) < 0.05
     # And the whole profile: L2 error relative to the steady centre-line speed.
-    umax = 1.0e-4 * L * L / (8 * NU)
-    assert np.sqrt(np.mean((u - poiseuille(y, t)) ** 2)) / umax < 0.02
+    assert np.sqrt(np.mean((u - poiseuille(y, t)) ** 2)) / poiseuille_umax() < 0.02
 
 
 @pytest.fixture(scope="module")
@@ -83,8 +54,8 @@ def couette_run(tmp_path_factory):
 
 @pytest.mark.parametrize("t_star", [0.045, 0.1125, 0.225])
 def test_couette_mid_gap(couette_run, t_star):
-    um, y, u, t = centre_line(couette_run, t_star)
-    V0 = 1.25e-5
+    y, u, t = profile(couette_run, t_star)
+    um, V0 = mid_gap(y, u), COUETTE_V0
     assert abs(um - couette(L / 2, t)) / V0 < 0.01
     assert np.sqrt(np.mean((u - couette(y, t)) ** 2)) / V0 < 0.01
 
