@@ -58,10 +58,26 @@ class Suite:
     outcomes: list[Outcome]
     wall_s: float
     started: str
+    commit: str | None = None
+    only: tuple[str, ...] = ()
 
     @property
     def passed(self) -> bool:
         return all(o.passed for o in self.outcomes)
+
+
+def source_commit() -> str | None:
+    """The git commit of the checkout the package runs from, '-dirty' with uncommitted
+    changes to tracked files (None outside a checkout)."""
+    import subprocess
+
+    try:
+        proc = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=7"],
+                              capture_output=True,
+                              text=True, timeout=10, cwd=Path(__file__).resolve().parent)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return proc.stdout.strip() or None if proc.returncode == 0 else None
 
 
 def _finite(v):
@@ -82,7 +98,8 @@ def metrics_json(suite: Suite) -> dict:
                            for b, v, ok in r.checks()}
             e["plots"] = r.plots
         entries[o.name] = e
-    return {"version": METRICS_VERSION, "sphcli_version": __version__, "quick": suite.quick,
+    return {"version": METRICS_VERSION, "sphcli_version": __version__,
+            "commit": suite.commit, "quick": suite.quick,
             "threads": suite.threads, "started": suite.started,
             "wall_time_s": round(suite.wall_s, 1), "passed": suite.passed,
             "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or
@@ -99,10 +116,13 @@ def _value(v) -> str:
 def report_md(suite: Suite, runs: dict) -> str:
     mode = "quick (`--quick`: coarse, short runs)" if suite.quick else "full"
     cmd = "sphcli validate" + (" --quick" if suite.quick else "") + \
-        f" --out {suite.out.name} --threads {suite.threads}"
+        f" --out {suite.out.name} --threads {suite.threads}" + \
+        "".join(f" --only {n}" for n in suite.only)
     lines = [
         "# sphcli validation report", "",
-        f"`{cmd}` (sphcli {__version__}, {mode}), started {suite.started}; "
+        f"`{cmd}` (sphcli {__version__}"
+        + (f", commit {suite.commit}" if suite.commit else "")
+        + f", {mode}), started {suite.started}; "
         f"{os.cpu_count()} CPUs, {suite.threads} thread(s) per run, runs one after another. "
         f"**Wall time {suite.wall_s / 60:.1f} min** ({suite.wall_s:.0f} s). "
         f"Machine-readable numbers and bounds: `metrics.json`.", "",
@@ -147,6 +167,7 @@ def run_suite(out: Path, *, quick: bool = False, threads: int = 1,
     out.mkdir(parents=True, exist_ok=True)
     ctx = Context(out, quick=quick, threads=threads, log=log)
     started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    commit = source_commit()  # before this run rewrites any tracked report
     t0 = time.perf_counter()
     outcomes = []
     for name, bench in BENCHMARKS.items():
@@ -170,7 +191,8 @@ def run_suite(out: Path, *, quick: bool = False, threads: int = 1,
                 + (f"; outside: {', '.join(failed)}" if failed else "") + f" ({wall:.0f} s)")
         else:
             log(f"  error: {error}")
-    suite = Suite(out, quick, threads, outcomes, time.perf_counter() - t0, started)
+    suite = Suite(out, quick, threads, outcomes, time.perf_counter() - t0, started, commit,
+                  tuple(only))
     (out / "metrics.json").write_text(json.dumps(metrics_json(suite), indent=2,
                                                  allow_nan=False) + "\n")
     (out / "report.md").write_text(report_md(suite, ctx.runs))
