@@ -146,13 +146,14 @@ def run(ctx: Context) -> Result:
         rows.append([f"{dx:g} m", rec.particles, ratio_text(metrics, p + "front_ratio"),
                      ratio_text(metrics, p + "height_ratio"),
                      f"{metrics[p + 'ritter_fraction']:.3f}"])
-    conv = []
+    conv, changes = [], []
     for coarse, fine in zip(dxs, dxs[1:]):
         d = curve_distance(series[coarse], series[fine])
         metrics[f"front_change_dx{coarse:g}_to_dx{fine:g}"] = d
+        changes.append(d)
         conv.append(f"{coarse:g} -> {fine:g} m: {d:.4f} a")
-    if len(conv) > 1:
-        a, b = (metrics[k] for k in list(metrics) if k.startswith("front_change"))
+    if len(changes) > 1:  # the last halving of dx against the one before
+        a, b = changes[-2], changes[-1]
         metrics["front_change_ratio"] = b / a if a > 0 else float("nan")
 
     bounds = []
