@@ -95,9 +95,9 @@ def test_taylor_green_decay_rate(taylor_green):
 
 def test_taylor_green_velocity_field(taylor_green):
     # Velocity against the analytic field at the particles at t = 1: L1 (PySPH's metric,
-    # mean | |v| - |v_exact| | / mean |v_exact|) measured 4 % at 50^2; 10 % is the bound a
-    # noisy but right flow passes and plain WCSPH (KE at 0.46 of exact by t = 1, speeds
-    # ~30 % low) fails.
+    # mean | |v| - |v_exact| | / mean |v_exact|) measured 2.2 % at 50^2 (the validation
+    # suite); 10 % is the bound a noisy but right flow passes and plain WCSPH with the cubic
+    # spline (KE at 0.46 of exact by t = 1, speeds ~30 % low) fails.
     r = read_vtkhdf(taylor_green / "particles.vtkhdf")
     k = int(np.argmin(abs(r.times - 1.0)))
     assert abs(r.times[k] - 1.0) < 1e-9
