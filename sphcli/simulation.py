@@ -126,11 +126,13 @@ class RunResult:
 class _StopRequest:
     """SIGINT/SIGTERM handlers for the duration of a run.
 
-    A signal raises KeyboardInterrupt (Python runs handlers between bytecodes, so a numba
-    kernel always finishes first), except while a frame is being written: then it is held
-    until the frame is complete, unless a second signal comes. After the run ends (armed
-    False) signals are ignored so that run.json is always written. Installed only in the
-    main thread (Python allows signal handlers nowhere else).
+    The first signal only sets the flag: the run loop stops at the next step boundary (a
+    step is short) or after the frame being written. Raising from the handler instead can
+    land inside numba's runtime, which calls back into Python (e.g. to unpickle constants):
+    the exception then surfaces as a SystemError from the kernel, not a clean stop. A
+    second signal raises KeyboardInterrupt at once (e.g. to stop a long compilation).
+    After the run ends (armed False) signals are ignored so that run.json is always
+    written. Installed only in the main thread (Python allows signal handlers nowhere else).
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -139,14 +141,13 @@ class _StopRequest:
         self.signum: int | None = None
         self.count = 0
         self.armed = True  # False once the run is winding down
-        self.deferred = False  # True while a frame is being written
         self._old: dict[int, object] = {}
 
     def _handle(self, signum, frame):
         self.count += 1
         if self.signum is None:
             self.signum = signum
-        if self.armed and (not self.deferred or self.count > 1):
+        if self.armed and self.count > 1:
             raise KeyboardInterrupt
 
     def __bool__(self) -> bool:
@@ -214,11 +215,7 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     solver = None
 
     def write_frame():
-        stop.deferred = True
-        try:
-            _write_frame()
-        finally:
-            stop.deferred = False
+        _write_frame()
         if stop:  # a signal came while writing: stop now that the frame is complete
             raise KeyboardInterrupt
 
