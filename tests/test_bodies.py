@@ -304,8 +304,8 @@ def submerged_fraction(run_dir: Path, t_from: float, dx: float) -> float:
 
 
 def test_floating_box_half_submerged(floating):
-    # Measured 0.494 at dx = 0.02 (0.522 at dx = 0.01); collisions alone (no boundary
-    # layers) give 0.63. The bound: within 10 % of one half.
+    # Measured 0.509 at dx = 0.02 (0.522 at dx = 0.01); collisions alone (no boundary
+    # layers) give 0.614. The bound: within 10 % of one half.
     frac = submerged_fraction(floating, 1.5, 0.02)
     assert abs(frac - 0.5) < 0.05
     d = diagnostics(floating)

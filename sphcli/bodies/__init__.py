@@ -6,7 +6,6 @@ particles, taking part in its sums.
 `BodySet` is their state during a run."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -66,7 +65,7 @@ class BodySpec:
         return self.motion.kind != "fixed"
 
 
-def _motion_spec(m, dim: int, poly: Polytope, rho_ref: float) -> MotionSpec:
+def _motion_spec(m, dim: int, poly: Polytope) -> MotionSpec:
     pivot = np.asarray(m.pivot if m.pivot is not None else poly.centroid, dtype=np.float64)
     axis = np.array([0.0, 0.0, 1.0]) if (dim == 2 or m.axis is None) else np.asarray(m.axis, float)
     axis = axis / np.linalg.norm(axis)
@@ -119,8 +118,7 @@ def resolve_bodies(case, periodic) -> tuple[BodySpec, ...]:
     for b in case.bodies:
         poly = body_polytope(b, dim)
         out.append(BodySpec(b.name, b.role == "container", poly.planes, poly, b.elasticity,
-                            b.boundary_layers, _motion_spec(b.motion, dim, poly,
-                                                            case.fluid.rho0)))
+                            b.boundary_layers, _motion_spec(b.motion, dim, poly)))
     return tuple(out)
 
 
@@ -324,7 +322,9 @@ class BodySet:
                     k_rot = rn[2] ** 2 / Iw[0, 0]
                 else:
                     k_rot = float(np.cross(np.linalg.solve(Iw, rn), r) @ n)
-                j = -(1.0 + cs_e(self.specs[c], s)) * vn / (1.0 / M + k_rot)
+                # the contact's elasticity: the smaller of the two bodies'
+                e = min(self.specs[c].elasticity, s.elasticity)
+                j = -(1.0 + e) * vn / (1.0 / M + k_rot)
                 p.V = p.V + j * n / M
                 self._spin(b, j * rn)
                 self.impulse[c] -= j * n
@@ -348,11 +348,6 @@ class BodySet:
             return None
         p = self.poses[b]
         return p.X + (s.polytope.vertices - s.motion.pivot) @ p.R.T
-
-
-def cs_e(container: BodySpec, body: BodySpec) -> float:
-    """Elasticity of a body-container contact: the smaller of the two."""
-    return min(container.elasticity, body.elasticity)
 
 
 def attached_particle_loads(bodies: BodySet, pos, acc, ids, body_of, gravity):

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -91,7 +91,6 @@ class MotionSpec:
     inertia: np.ndarray | None = None  # (1, 1) in 2D, (3, 3) in 3D, about the centroid
     velocity: np.ndarray | None = None
     angular_velocity: np.ndarray | None = None  # (3,)
-    extra: dict = field(default_factory=dict)
 
 
 def _pose(spec: MotionSpec, angle, shift, rate, vel) -> Pose:
