@@ -379,9 +379,11 @@ def test_progress_bar_only_on_a_tty(tmp_path):
 # --- SIGINT / SIGTERM -------------------------------------------------------------------
 
 def _frames_on_disk(path: Path) -> int:
+    # The run is writing the file meanwhile: a read can catch it mid-flush, which h5py
+    # reports as OSError, KeyError, ValueError or RuntimeError ("addr overflow"); poll again.
     try:
         return read_vtkhdf(path).n_frames
-    except (OSError, KeyError, ValueError):
+    except (OSError, KeyError, ValueError, RuntimeError):
         return 0
 
 
