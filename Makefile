@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 THREADS ?= 2
 
-.PHONY: run test test-slow validate bench clean venv
+.PHONY: run test test-slow validate bench docs clean venv
 
 $(BIN)/activate:
 	$(PY) -m venv $(VENV)
@@ -24,6 +24,11 @@ $(VENV)/.installed-post: pyproject.toml | $(BIN)/activate
 	$(BIN)/pip install -q -e '.[post]'
 	touch $@ $(VENV)/.installed
 
+# The documentation site: MkDocs (the docs extra).
+$(VENV)/.installed-docs: pyproject.toml | $(BIN)/activate
+	$(BIN)/pip install -q -e '.[docs]'
+	touch $@ $(VENV)/.installed
+
 venv: $(VENV)/.installed
 
 run: $(VENV)/.installed
@@ -35,13 +40,19 @@ test: $(VENV)/.installed-test
 test-slow: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q -m slow
 
-# Writes validation/report.md, metrics.json and the plots (runs in validation/_work/).
+# Writes docs/validation/report.md, metrics.json and the plots (runs in docs/validation/_work/,
+# ignored by git and left out of the site): the documentation site shows the report.
 validate: $(VENV)/.installed-post
-	$(BIN)/sphcli validate --out validation
+	$(BIN)/sphcli validate --out docs/validation
 
 bench: $(VENV)/.installed
 	$(BIN)/sphcli bench cases/dam_break_3d.toml --threads 1,2
 	$(BIN)/sphcli bench cases/dam_break_2d.toml --threads 1,2 --set particles.dx=0.00447
 
+# Builds the site into site/ (ignored by git); --strict turns every warning, a broken link or
+# anchor among them, into a failure (CI runs it).
+docs: $(VENV)/.installed-docs
+	$(BIN)/mkdocs build --strict --site-dir site
+
 clean:
-	rm -rf $(VENV) runs build *.egg-info validation/_work
+	rm -rf $(VENV) runs build site *.egg-info docs/validation/_work
