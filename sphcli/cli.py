@@ -156,6 +156,90 @@ def info(run_dir, as_json):
     click.echo(_dumps(rep, indent=2) if as_json else format_info(rep))
 
 
+class _FormatList(click.ParamType):
+    """Comma-separated export formats, each checked like a click.Choice. The choices come
+    from the format registry when first needed (it imports h5py: not for `sphcli --help`)."""
+
+    name = "FORMAT[,FORMAT]"
+
+    def __init__(self, choices):
+        self._choices = choices
+
+    @property
+    def choices(self) -> tuple[str, ...]:
+        return tuple(self._choices())
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, tuple):
+            return value
+        names = tuple(v.strip() for v in str(value).split(",") if v.strip())
+        bad = [v for v in names if v not in self.choices]
+        if bad or not names:
+            self.fail(f"{(bad or [value])[0]!r} is not one of "
+                      f"{', '.join(map(repr, self.choices))}", param, ctx)
+        return names
+
+    def shell_complete(self, ctx, param, incomplete):
+        from click.shell_completion import CompletionItem
+
+        return [CompletionItem(c) for c in self.choices if c.startswith(incomplete)]
+
+
+def _export_formats():
+    from sphcli.io.formats import EXPORT_FORMATS
+
+    return EXPORT_FORMATS
+
+
+@cli.command("export")
+@click.argument("run_dir", type=click.Path())
+@click.option("-f", "--format", "formats", default="vtu", show_default=True,
+              type=_FormatList(_export_formats),
+              help="Formats to write, comma-separated: vtu (VTU frames + particles.pvd) or "
+                   "xdmf (particles.xdmf + particles.h5); both open in any ParaView.")
+@click.option("-o", "--out", "out", type=click.Path(file_okay=False),
+              help="Output folder (default: RUN_DIR/export/).")
+@click.option("--frames", metavar="START:STOP:STEP",
+              help="Frames to export, as a Python slice of the frame indices (e.g. ::10, "
+                   "-1, 5:20), or one index (default: all).")
+@click.option("--overwrite", is_flag=True,
+              help="Replace an earlier export of these formats in the output folder.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
+def export(run_dir, formats, out, frames, overwrite, quiet):
+    """Write a run's frames (from RUN_DIR/particles.vtkhdf) in formats that every ParaView
+    opens. Only the files of the chosen formats in the output folder are ever replaced."""
+    from sphcli.io.export import ExportError, export_run
+    from sphcli.io.formats import FORMATS
+
+    bar = None
+    if not quiet and sys.stderr.isatty():
+        def progress(done, total):
+            nonlocal bar
+            if bar is None:
+                bar = click.progressbar(length=total, label="exporting", file=sys.stderr)
+                bar.__enter__()
+            bar.update(1)
+    else:
+        progress = None
+    try:
+        res = export_run(Path(run_dir), formats, out=out, frames=frames, overwrite=overwrite,
+                         progress=progress)
+    except ExportError as e:
+        _fail(str(e))
+    except KeyboardInterrupt:
+        click.echo("sphcli: export interrupted; nothing was written", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    except OSError as e:
+        _fail(f"{out or run_dir}: {e.strerror or e}", EXIT_FAILED)
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
+    if not quiet:
+        opens = ", ".join(f"{p} ({FORMATS[f].paraview})" for f, p in res.opens.items())
+        click.echo(f"exported {len(res.frames)} frames (t = {res.times[0]:g} to "
+                   f"{res.times[-1]:g} s): {opens}", err=True)
+
+
 @cli.command()
 @click.argument("case_file", required=False, type=click.Path(dir_okay=False))
 @click.option("--threads", default="1,2", show_default=True,

@@ -27,7 +27,7 @@ import numpy as np
 from sphcli import __version__
 from sphcli.case import Case, case_to_toml
 from sphcli.diagnostics import diagnostics_columns, frame_diagnostics
-from sphcli.io import WRITERS, DiagnosticsCSV
+from sphcli.io import WRITERS, DiagnosticsCSV, output_note
 from sphcli.model import Model, derive
 from sphcli.solver import PHASES, BlowUp, Solver
 from sphcli.io.bodies import BodiesWriter
@@ -36,7 +36,7 @@ from sphcli.state import initial_state
 
 # What sphcli writes into a run directory: only these are removed by --overwrite.
 RUN_FILES = ("case.toml", "run.json", "diagnostics.csv", "particles.vtkhdf", "particles.pvd",
-             "vtu", "bodies.csv", "bodies.h5", "bodies", "probes.csv")
+             "vtu", "bodies.csv", "bodies.h5", "bodies", "probes.csv", "export")
 
 
 class OutputExists(Exception):
@@ -197,6 +197,7 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     diag = DiagnosticsCSV(run_dir / "diagnostics.csv", diagnostics_columns(model.dim))
     log(f"sphcli {__version__}: {case.meta.name}: {n} particles ({model.dim}D), "
         f"dx = {model.dx:g} m, H = {model.H:g} m, c0 = {model.c0:.4g} m/s, threads = {threads}")
+    log(output_note(case.output.formats, run_dir))
     for name, count in init.removed.items():
         log(f"body {name}: {count} fluid particles in or within dx/2 of its solid were left out")
     body_writer = None

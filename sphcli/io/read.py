@@ -69,6 +69,12 @@ class VTKHDFRun:
             root = f["VTKHDF"]
             points = root["Points"][start:stop]
             fields = {name: root["PointData"][name][start:stop] for name in self.field_names}
+        # h5py returns a shorter slice past a dataset's end, silently: a truncated or
+        # inconsistent file must not pass for a frame with fewer particles.
+        for name, a in (("Points", points), *fields.items()):
+            if a.shape[0] != stop - start:
+                raise ValueError(f"{self.path}: frame {k}: {name} holds {a.shape[0]} of its "
+                                 f"{stop - start} points (truncated or inconsistent file)")
         return points, fields
 
     def __repr__(self) -> str:
