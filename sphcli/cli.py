@@ -238,6 +238,9 @@ def export(run_dir, formats, out, frames, overwrite, quiet):
         opens = ", ".join(f"{p} ({FORMATS[f].paraview})" for f, p in res.opens.items())
         click.echo(f"exported {len(res.frames)} frames (t = {res.times[0]:g} to "
                    f"{res.times[-1]:g} s): {opens}", err=True)
+        if res.bodies:
+            click.echo(f"bodies' surfaces (written by the run, any ParaView): "
+                       f"{', '.join(map(str, res.bodies))}", err=True)
 
 
 @cli.command()

@@ -295,7 +295,6 @@ def test_error_exits(tiny_run, tmp_path):
     assert p.returncode == 2
     line = error_line(p)
     assert "'png' is not one of 'vtu', 'xdmf'" in line
-    assert not (d / "export" / "vtu").exists() or True  # (another test may have exported)
 
 
 def test_truncated_dataset_is_an_error_not_a_short_frame(tmp_path):
@@ -323,8 +322,11 @@ def test_3d_changing_particle_count_and_dtypes(tmp_path):
             "id": np.arange(n, dtype=np.int64),
             "stress": rng.standard_normal((n, 6)),
         })
+    (tmp_path / "bodies").mkdir()
+    (tmp_path / "bodies" / "lid.pvd").write_text("<VTKFile/>")  # as BodiesWriter names it
     res = export_run(tmp_path, ["xdmf", "vtu"], out=tmp_path / "out")
     assert res.frames == [0, 1, 2] and res.formats == ("xdmf", "vtu")
+    assert res.bodies == [tmp_path / "bodies" / "lid.pvd"]
     ref = vtkhdf_frames(tmp_path / "particles.vtkhdf")
     assert [len(r[2]) for r in ref] == [40, 33, 57]
     check_vtu_export(tmp_path / "out", ref)

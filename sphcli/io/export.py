@@ -15,6 +15,7 @@ import tempfile
 from dataclasses import dataclass
 from typing import Callable
 
+from .bodies import BODY_DIR
 from .formats import EXPORT_FORMATS, FORMATS
 from .read import VTKHDFRun
 from .vtkhdf import FILENAME as VTKHDF_NAME
@@ -35,6 +36,9 @@ class ExportResult:
     frames: list[int]  # indices into the run's frames
     times: list[float]
     opens: dict[str, pathlib.Path]  # format -> the file to open in ParaView
+    # The bodies' surfaces: the run writes them as VTU + .pvd already (any ParaView), so
+    # they are not exported again; listed so the user knows where they are.
+    bodies: list[pathlib.Path]
 
 
 def parse_frames(text: str | None, n_frames: int) -> list[int]:
@@ -148,4 +152,5 @@ def export_run(run_dir, formats, out=None, frames: str | None = None, overwrite:
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return ExportResult(out, formats, selected, [float(run.times[k]) for k in selected],
-                        {f: out / FORMATS[f].opens for f in formats})
+                        {f: out / FORMATS[f].opens for f in formats},
+                        sorted((run_dir / BODY_DIR).glob("*.pvd")))

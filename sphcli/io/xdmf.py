@@ -21,8 +21,6 @@ from xml.sax.saxutils import quoteattr
 
 import h5py
 import numpy as np
-from meshio.xdmf.common import numpy_to_xdmf_dtype
-
 from .vtkhdf import prepare_frame
 
 XDMF_NAME = "particles.xdmf"
@@ -37,6 +35,10 @@ def _attribute_type(a: np.ndarray) -> str:
 
 
 def _data_item(a: np.ndarray, h5path: str) -> str:
+    # Imported here: meshio costs 0.1-0.4 s to import, and sphcli.io is imported by every
+    # command (the case schema lists the formats).
+    from meshio.xdmf.common import numpy_to_xdmf_dtype
+
     number_type, precision = numpy_to_xdmf_dtype[a.dtype.name]
     dims = " ".join(str(s) for s in a.shape)
     return (f'<DataItem Dimensions="{dims}" NumberType="{number_type}" Precision="{precision}" '
