@@ -367,3 +367,33 @@ def test_output_note_names_each_format():
 def test_run_log_prints_the_note(tiny_run):
     d, stderr = tiny_run
     assert output_note(["vtkhdf"], d) in stderr.splitlines()
+
+
+def test_progress_only_on_a_tty(tiny_run, tmp_path):
+    import os
+    import pty
+
+    d, _ = tiny_run
+    master, slave = pty.openpty()
+    try:
+        p = subprocess.Popen([sys.executable, "-m", "sphcli.cli", "export", str(d), "-o",
+                              str(tmp_path / "tty")], stdout=subprocess.DEVNULL, stderr=slave,
+                             stdin=subprocess.DEVNULL)
+        os.close(slave)
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:  # EIO: the child closed the terminal
+                break
+            if not data:
+                break
+            chunks.append(data)
+        assert p.wait(timeout=300) == 0
+    finally:
+        os.close(master)
+    on_tty = b"".join(chunks).decode(errors="replace")
+    assert "exporting" in on_tty and "100%" in on_tty and "exported 6 frames" in on_tty
+    piped = sphcli("export", d, "-o", tmp_path / "pipe")
+    assert piped.returncode == 0
+    assert "exporting" not in piped.stderr and piped.stderr.startswith("exported 6 frames")

@@ -107,6 +107,8 @@ def export_run(run_dir, formats, out=None, frames: str | None = None, overwrite:
     """Write the selected frames of run_dir/particles.vtkhdf in each of formats into out
     (default run_dir/export/). Raises ExportError for bad input, before writing anything."""
     run_dir = pathlib.Path(run_dir)
+    if isinstance(formats, str):
+        formats = formats.split(",")
     formats = tuple(dict.fromkeys(formats))  # in the order given, once each
     unknown = [f for f in formats if f not in EXPORT_FORMATS]
     if unknown or not formats:
