@@ -7,6 +7,7 @@ typed errors to exit codes (documented in README):
 from __future__ import annotations
 
 import json
+import logging
 import math
 import sys
 from pathlib import Path
@@ -90,12 +91,26 @@ def cli():
               help="Override one dotted case key, VALUE as TOML (repeatable), "
                    "e.g. --set time.end=0.5.")
 @click.option("--overwrite", is_flag=True, help="Replace the results in an existing run directory.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no log lines.")
-def run(case_file, out, end_time, threads, overrides, overwrite, quiet):
-    """Run CASE_FILE and write its frames, diagnostics and provenance to a run directory."""
+@click.option("-q", "--quiet", is_flag=True,
+              help="Only warnings and errors on stderr, no progress (run.log still gets "
+                   "everything).")
+@click.option("-v", "--verbose", is_flag=True,
+              help="Debug messages too (e.g. a line per frame), on stderr and in run.log.")
+@click.option("--progress-every", type=click.FloatRange(min=0, min_open=True),
+              envvar="SPHCLI_PROGRESS_EVERY", default=30.0, show_default=True,
+              metavar="SECONDS",
+              help="Wall time between progress lines when stderr is not a terminal (batch "
+                   "jobs; a bar is drawn on a terminal); also env SPHCLI_PROGRESS_EVERY.")
+def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
+        progress_every):
+    """Run CASE_FILE and write its frames, diagnostics and provenance to a run directory
+    (messages also go to RUN_DIR/run.log)."""
+    from sphcli.runlog import level_of, stderr_logging
     from sphcli.simulation import Interrupted, OutputExists, run_case
     from sphcli.solver import BlowUp
 
+    if quiet and verbose:
+        _fail("-q/--quiet and -v/--verbose: give one of them, not both")
     if end_time is not None and not (math.isfinite(end_time) and end_time > 0):
         _fail(f"--end-time: must be > 0, got {end_time:g} (allowed: > 0)")
     overrides = tuple(overrides) + ((f"time.end={end_time!r}",) if end_time is not None else ())
@@ -105,11 +120,13 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet):
               f"(allowed: 1 to {_default_threads()})")
     threads = threads or _default_threads()
     run_dir = Path(out) if out else Path("runs") / Path(case_file).stem
-    log = (lambda s: None) if quiet else (lambda s: click.echo(s, err=True))
+    level = level_of(quiet, verbose)
     try:
-        run_case(case, run_dir, threads=threads, overwrite=overwrite,
-                 progress=not quiet and sys.stderr.isatty(), log=log,
-                 source=str(Path(case_file).resolve()))
+        with stderr_logging(level):
+            run_case(case, run_dir, threads=threads, overwrite=overwrite,
+                     progress=not quiet and sys.stderr.isatty(),
+                     progress_every=progress_every, log_level=min(level, logging.INFO),
+                     source=str(Path(case_file).resolve()))
     except OutputExists as e:
         _fail(str(e))
     except ValueError as e:

@@ -1,14 +1,18 @@
 """The run loop: a case in, a run directory out.
 
-Owns the schedules (frames every output.every of simulated time, hit exactly), the
-callbacks (writers, diagnostics, progress) and the stop conditions (end time, max steps,
-Ctrl-C/SIGTERM, a non-finite state). Every finished frame is on disk before the next step,
-so an interrupted or crashed run keeps what it wrote; run.json says how it ended.
+`Simulation` owns the schedules (frames every output.every and probe samples every
+output.probe_every of simulated time, both hit exactly) and the stop conditions (end time,
+time.max_steps, Ctrl-C/SIGTERM, a non-finite state); everything that consumes the run is an
+`Output` with the same few hooks (frame writers, bodies, diagnostics, probes, progress,
+run.json; checkpoints later). Every finished frame is on disk before the next step, so an
+interrupted or crashed run keeps what it wrote; run.json says how it ended. `run_case` wires
+a case to a Simulation with the standard outputs and RUN_DIR/run.log.
 """
 from __future__ import annotations
 
 import datetime as _dt
 import json
+import logging
 import math
 import os
 import platform
@@ -19,7 +23,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numba
 import numpy as np
@@ -28,15 +32,18 @@ from sphcli import __version__
 from sphcli.case import Case, case_to_toml
 from sphcli.diagnostics import diagnostics_columns, frame_diagnostics
 from sphcli.io import WRITERS, DiagnosticsCSV
-from sphcli.model import Model, derive
-from sphcli.solver import PHASES, BlowUp, Solver
 from sphcli.io.bodies import BodiesWriter
+from sphcli.model import Model, derive
 from sphcli.probes import ProbeSampler
+from sphcli.runlog import LOG_FILE, Progress, callback_logging, progress_every_default, run_logging
+from sphcli.solver import PHASES, BlowUp, Solver
 from sphcli.state import initial_state
 
+log = logging.getLogger(__name__)
+
 # What sphcli writes into a run directory: only these are removed by --overwrite.
-RUN_FILES = ("case.toml", "run.json", "diagnostics.csv", "particles.vtkhdf", "particles.pvd",
-             "vtu", "bodies.csv", "bodies.h5", "bodies", "probes.csv")
+RUN_FILES = ("case.toml", "run.json", LOG_FILE, "diagnostics.csv", "particles.vtkhdf",
+             "particles.pvd", "vtu", "bodies.csv", "bodies.h5", "bodies", "probes.csv")
 
 
 class OutputExists(Exception):
@@ -70,45 +77,6 @@ def _write_json(path: Path, data: dict) -> None:
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
     os.replace(tmp, path)
-
-
-class Progress:
-    """One line on stderr: simulated time, steps/s, ETA. Redrawn at most 4 times a second."""
-
-    def __init__(self, t_end: float, enabled: bool):
-        self.t_end = t_end
-        self.enabled = enabled
-        self.restart(0.0, 0)
-
-    def restart(self, t: float, steps: int) -> None:
-        """Measure rates and the ETA from here (after setup and compilation)."""
-        self.start = time.perf_counter()
-        self.t0 = t
-        self.steps0 = steps
-        self.last = 0.0
-
-    def update(self, t: float, steps: int, force: bool = False) -> None:
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if not force and now - self.last < 0.25:
-            return
-        self.last = now
-        el = now - self.start
-        frac = min(t / self.t_end, 1.0)
-        done = (t - self.t0) / (self.t_end - self.t0) if self.t_end > self.t0 else 1.0
-        eta = el * (1.0 - done) / done if done > 0 else math.inf
-        steps -= self.steps0
-        bar = "#" * int(24 * frac)
-        eta_s = "--:--:--" if not math.isfinite(eta) else str(_dt.timedelta(seconds=int(eta)))
-        sys.stderr.write(f"\r t {t:9.4f}/{self.t_end:g} s [{bar:<24}] {100 * frac:5.1f}%  "
-                         f"{steps / el if el > 0 else 0:7.1f} steps/s  ETA {eta_s} ")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
 
 
 @dataclass
@@ -165,21 +133,332 @@ class _StopRequest:
         self._old.clear()
 
 
+class Output:
+    """One consumer of a Simulation. The hooks get the Simulation (sim.solver holds the
+    state, sim.case / sim.model the settings); each does nothing unless overridden.
+
+    on_start     the solver is built, before the first frame (open what needs the solver)
+    on_frame     a frame time: the state is computed at exactly that time
+    on_sample    a probe time (output.probe_every): the state is computed at that time
+    on_stepping  setup (compiling, the first frame) is over: the timed stepping starts
+    on_step      after each step
+    on_end       once, however the run ended (sim.status says how): close files here
+    """
+
+    def on_start(self, sim: "Simulation") -> None: ...
+    def on_frame(self, sim: "Simulation") -> None: ...
+    def on_sample(self, sim: "Simulation") -> None: ...
+    def on_stepping(self, sim: "Simulation") -> None: ...
+    def on_step(self, sim: "Simulation") -> None: ...
+    def on_end(self, sim: "Simulation") -> None: ...
+
+
+class Simulation:
+    """The run loop. run() steps the solver from t = 0 to time.end, stopping early at
+    time.max_steps, on SIGINT/SIGTERM or a non-finite state, and calls the outputs' hooks:
+    on_frame at 0, every output.every and at the end (or where the run stopped); on_sample,
+    when sample_every is given, at 0 and every sample_every. The solver's step is shortened
+    so that both schedules are hit exactly. run() returns the status that run.json records
+    ("completed", "stopped at time.max_steps", "interrupted", "failed: ...") and raises
+    only what is not a stop (a bug, an I/O error), after on_end."""
+
+    def __init__(self, case: Case, model: Model, init, *, threads: int,
+                 outputs: Sequence[Output], sample_every: float | None = None):
+        self.case = case
+        self.model = model
+        self.init = init
+        self.threads = threads
+        self.outputs = list(outputs)
+        self.sample_every = sample_every
+        self.t_end = case.time.end
+        self.every = case.output.every
+        self.max_steps = case.time.max_steps
+        self.particles = init.pos.shape[1]
+        self.solver: Solver | None = None
+        self.status = "running"
+        self.signum: int | None = None  # the signal that stopped the run
+        self.frames = 0
+        self.samples = 0
+        self.last_frame_t = math.nan
+        self.output_s = 0.0  # wall time in frame and sample hooks, after setup
+        self.wall0 = time.perf_counter()
+        self.setup_s = math.nan  # wall time to the first frame: compilation / cache loading
+        self._k_sample = 0  # the next sample is at _k_sample * sample_every
+        self._stats: dict | None = None
+
+    @property
+    def t(self) -> float:
+        return self.solver.t if self.solver is not None else 0.0
+
+    @property
+    def steps(self) -> int:
+        return self.solver.steps if self.solver is not None else 0
+
+    def _build_solver(self) -> Solver:
+        c, init = self.case, self.init
+        return Solver(self.model, init.pos, init.vel, init.kind, threads=self.threads,
+                      integrator=c.time.integrator, cfl=c.time.cfl, force=c.time.force,
+                      viscous=c.time.viscous, dt_fixed=c.time.dt, body_of=init.body_of)
+
+    def _frame(self, stop) -> None:
+        """on_frame for every output (the state computed at a frame time)."""
+        t0 = time.perf_counter()
+        for o in self.outputs:
+            o.on_frame(self)
+        self.frames += 1
+        self.last_frame_t = self.solver.t
+        dt_out = time.perf_counter() - t0
+        self.output_s += dt_out
+        log.debug("frame %d: t = %.9g s, step %d, dt = %.4g s (%.3f s to write)",
+                  self.frames - 1, self.solver.t, self.solver.steps, self.solver.dt, dt_out)
+        if stop:  # a signal came while writing: stop now that the frame is complete
+            raise KeyboardInterrupt
+
+    def _sample(self) -> None:
+        """on_sample if a sample time is reached (the solver snapped to it)."""
+        if self.sample_every is None or self.solver.t < self._k_sample * self.sample_every:
+            return
+        t0 = time.perf_counter()
+        # compute() is what the next step would do first: it reuses it, so the probes
+        # read the pressures of the positions they sample at no extra cost.
+        self.solver.compute()
+        for o in self.outputs:
+            o.on_sample(self)
+        self.samples += 1
+        while self._k_sample * self.sample_every <= self.solver.t:
+            self._k_sample += 1
+        self.output_s += time.perf_counter() - t0
+
+    def run(self) -> str:
+        status = "completed"
+        with _StopRequest() as stop:
+            try:
+                self.solver = solver = self._build_solver()
+                for o in self.outputs:
+                    o.on_start(self)
+                solver.compute()
+                self._frame(stop)
+                self._sample()
+                # Everything up to the first frame (compiling or loading the kernels) is setup.
+                self.setup_s = time.perf_counter() - self.wall0
+                self.output_s = 0.0
+                solver.timers = dict.fromkeys(PHASES, 0.0)
+                for o in self.outputs:
+                    o.on_stepping(self)
+                k_out = 1
+                every, t_end = self.every, self.t_end
+                while solver.t < t_end * (1 - 1e-12):
+                    if stop:
+                        raise KeyboardInterrupt
+                    if self.max_steps and solver.steps >= self.max_steps:
+                        status = "stopped at time.max_steps"
+                        break
+                    frame_t = min(k_out * every, t_end)
+                    target = frame_t
+                    if self.sample_every is not None:
+                        target = min(frame_t, self._k_sample * self.sample_every)
+                    solver.step(dt_max=target - solver.t)
+                    if target - solver.t <= 1e-9 * max(every, solver.dt):
+                        solver.t = target  # snap: output and probe times are hit exactly
+                        if target == frame_t:
+                            solver.compute()
+                            self._frame(stop)
+                            k_out += 1
+                    self._sample()
+                    for o in self.outputs:
+                        o.on_step(self)
+                if solver.t != self.last_frame_t:  # stopped between output times (max_steps)
+                    solver.compute()
+                    self._frame(stop)
+            except KeyboardInterrupt:
+                status = "interrupted"
+            except BlowUp as e:
+                status = f"failed: {e}"
+            except BaseException as e:  # a bug or an I/O error: record it, then let it through
+                status = f"failed: {type(e).__name__}: {e}"
+                raise
+            finally:
+                stop.armed = False
+                self.status = status
+                self.signum = stop.signum
+                self._end()
+        return status
+
+    def _end(self) -> None:
+        """on_end for every output, each even if an earlier one raised (the first error
+        is raised after all)."""
+        first = None
+        for o in self.outputs:
+            try:
+                o.on_end(self)
+            except Exception as e:  # noqa: BLE001 - close the rest, then report it
+                first = first or e
+        if first is not None:
+            raise first
+
+    def stats(self) -> dict:
+        """Wall time, throughput and time per step of the run; measured on the first call
+        (at the end of the run), the same numbers afterwards."""
+        if self._stats is None:
+            wall = time.perf_counter() - self.wall0
+            setup = self.setup_s
+            stepping = wall - setup if math.isfinite(setup) else wall
+            n_steps = self.steps
+            per = 1e3 / max(n_steps, 1)
+            timers = self.solver.timers if self.solver is not None else {}
+            self._stats = {
+                "wall_time_s": wall, "setup_time_s": setup if math.isfinite(setup) else None,
+                "particle_steps_per_s": (self.particles * n_steps / stepping
+                                         if stepping > 0 else 0.0),
+                # Per step over the stepping (setup excluded); total = stepping wall time.
+                "ms_per_step": {**{p: per * timers.get(p, 0.0) for p in PHASES},
+                                "output": per * self.output_s, "total": per * stepping},
+                "output_fraction": self.output_s / stepping if stepping > 0 else 0.0,
+            }
+        return self._stats
+
+
+# --- the standard outputs ------------------------------------------------------------------
+
+class FrameWriters(Output):
+    """The particle frames in each of the case's output formats (sphcli.io.WRITERS)."""
+
+    def __init__(self, writers):
+        self.writers = list(writers)
+
+    def on_frame(self, sim):
+        points, fields = sim.solver.frame()
+        for w in self.writers:
+            w.write(sim.solver.t, sim.solver.steps, points, fields)
+
+    def on_end(self, sim):
+        for w in self.writers:
+            w.close()
+
+
+class BodiesOutput(Output):
+    """bodies.csv / bodies.h5 / bodies/ of a case with [[bodies]], per frame."""
+
+    def __init__(self, run_dir: Path, attrs: dict[str, str]):
+        self.run_dir = run_dir
+        self.attrs = attrs
+        self.writer: BodiesWriter | None = None
+
+    def on_start(self, sim):
+        if sim.solver.bodies is not None and sim.case.bodies:
+            self.writer = BodiesWriter(self.run_dir, sim.solver.bodies, sim.model.dim, self.attrs)
+
+    def on_frame(self, sim):
+        if self.writer is not None:
+            self.writer.write(sim.solver.t, sim.solver.steps)
+
+    def on_end(self, sim):
+        if self.writer is not None:
+            self.writer.close()
+
+
+class DiagnosticsOutput(Output):
+    """diagnostics.csv: a row of global quantities per frame (flushed)."""
+
+    def __init__(self, run_dir: Path, dim: int):
+        self.csv = DiagnosticsCSV(run_dir / "diagnostics.csv", diagnostics_columns(dim))
+
+    def on_frame(self, sim):
+        s, m = sim.solver, sim.model
+        d = frame_diagnostics(s.pos, s.vel, s.rho, s.kind, m.mass, m.gravity, m.rho0)
+        self.csv.write({"time": s.t, "step": s.steps, "dt": s.dt, **d,
+                        "penetrations": s.penetrations,
+                        "wall_time": time.perf_counter() - sim.wall0})
+
+    def on_end(self, sim):
+        self.csv.close()
+
+
+class ProbesOutput(Output):
+    """probes.csv: the case's [[probes]] at each sample time."""
+
+    def __init__(self, run_dir: Path):
+        self.run_dir = run_dir
+        self.sampler: ProbeSampler | None = None
+
+    def on_start(self, sim):
+        self.sampler = ProbeSampler(sim.case, sim.model, self.run_dir)
+
+    def on_sample(self, sim):
+        s = sim.solver
+        self.sampler.sample(s.t, s.steps, s.pos, s.vel, s.rho, s.p, s.kind)
+
+    def on_end(self, sim):
+        if self.sampler is not None:
+            self.sampler.close()
+
+
+class ProgressOutput(Output):
+    """The progress bar (a terminal) and the periodic progress lines (sphcli.runlog)."""
+
+    def __init__(self, t_end: float, bar: bool, every: float):
+        self.progress = Progress(t_end, bar, every)
+
+    def on_stepping(self, sim):
+        self.progress.restart(sim.t, sim.steps)
+
+    def on_step(self, sim):
+        self.progress.update(sim.t, sim.steps)
+
+    def on_end(self, sim):
+        if self.progress.bar:
+            self.progress.update(sim.t, sim.steps, force=True)
+        self.progress.close()
+
+
+class RunJSON(Output):
+    """run.json: the provenance at the start (status "running"), how the run ended and its
+    timings at the end (written last, atomically)."""
+
+    def __init__(self, path: Path, info: dict):
+        self.path = path
+        self.info = info
+        _write_json(path, info)
+
+    def on_end(self, sim):
+        self.info.update({"status": sim.status, "steps": sim.steps, "frames": sim.frames,
+                          "t_end": sim.t, **sim.stats(),
+                          "finished": _dt.datetime.now(_dt.timezone.utc)
+                          .isoformat(timespec="seconds")})
+        if sim.signum is not None:
+            self.info["signal"] = signal.Signals(sim.signum).name
+        _write_json(self.path, self.info)
+
+
 def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False,
-             progress: bool = False, log: Callable[[str], None] = lambda s: None,
-             source: str = "") -> RunResult:
+             progress: bool = False, log: Callable[[str], None] | None = None,
+             source: str = "", progress_every: float | None = None,
+             log_level: int = logging.INFO) -> RunResult:
     """Run a validated case into run_dir. Raises OutputExists before writing anything,
     Interrupted after a clean stop (SIGINT/SIGTERM; run.json says "interrupted"), BlowUp if
-    the state became non-finite (run.json says "failed: ...")."""
+    the state became non-finite (run.json says "failed: ...").
+
+    progress: draw the terminal bar on stderr. progress_every: seconds of wall time between
+    progress lines (default SPHCLI_PROGRESS_EVERY or 30 s). log: also hand each message
+    (INFO and above) to this function. log_level: what RUN_DIR/run.log records (INFO, or
+    DEBUG for per-frame lines). Logging handlers are added for the run only."""
     model: Model = derive(case)  # may raise ValueError: before any output is touched
     if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
         raise ValueError(f"threads = {threads}: allowed 1 to {numba.config.NUMBA_NUM_THREADS} "
                          f"on this machine")
+    if progress_every is None:
+        progress_every = progress_every_default()
     prepare_run_dir(run_dir, overwrite)
+    with run_logging(run_dir, log_level), callback_logging(log):
+        return _run(case, model, run_dir, threads=threads, bar=progress,
+                    progress_every=progress_every, source=source)
+
+
+def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
+         progress_every: float, source: str) -> RunResult:
     (run_dir / "case.toml").write_text(case_to_toml(case))
     init = initial_state(case, model.bodies)
-    pos, vel, kind = init.pos, init.vel, init.kind
-    n = pos.shape[1]
+    n = init.pos.shape[1]
     info = {
         "case": case.meta.name, "case_file": source, "description": case.meta.description,
         "versions": versions(), "threads": threads, "particles": n,
@@ -189,151 +468,40 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
         "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "status": "running",
     }
-    _write_json(run_dir / "run.json", info)
+    run_json = RunJSON(run_dir / "run.json", info)
     attrs = {"case": case.meta.name, "sphcli_version": __version__, "threads": str(threads),
              "numba_version": numba.__version__}
-    writers = [WRITERS[f](run_dir, model.dim, attrs, compression=case.output.compression)
-               for f in case.output.formats]
-    diag = DiagnosticsCSV(run_dir / "diagnostics.csv", diagnostics_columns(model.dim))
-    log(f"sphcli {__version__}: {case.meta.name}: {n} particles ({model.dim}D), "
-        f"dx = {model.dx:g} m, H = {model.H:g} m, c0 = {model.c0:.4g} m/s, threads = {threads}")
+    # The call order of the hooks is this list's: within a frame the particles, then the
+    # bodies, then the diagnostics row; run.json last, once everything else is closed.
+    outputs: list[Output] = [
+        FrameWriters(WRITERS[f](run_dir, model.dim, attrs, compression=case.output.compression)
+                     for f in case.output.formats),
+        BodiesOutput(run_dir, attrs),
+        DiagnosticsOutput(run_dir, model.dim),
+    ]
+    if case.probes:
+        outputs.append(ProbesOutput(run_dir))
+    outputs += [ProgressOutput(case.time.end, bar, progress_every), run_json]
+    log.info(f"sphcli {__version__}: {case.meta.name}: {n} particles ({model.dim}D), "
+             f"dx = {model.dx:g} m, H = {model.H:g} m, c0 = {model.c0:.4g} m/s, "
+             f"threads = {threads}")
+    sample_every = (case.output.probe_every or case.output.every) if case.probes else None
+    log.debug("run directory %s; frames every %g s, probe samples every %s s; outputs: %s",
+              run_dir, case.output.every, sample_every,
+              ", ".join(type(o).__name__ for o in outputs))
     for name, count in init.removed.items():
-        log(f"body {name}: {count} fluid particles in or within dx/2 of its solid were left out")
-    body_writer = None
-    probes = None
-    probe_every = case.output.probe_every or case.output.every
-
-    t_end = case.time.end
-    every = case.output.every
-    max_steps = case.time.max_steps
-    bar = Progress(t_end, progress)
-    frames = 0
-    last_frame_t = math.nan
-    timers = {"output": 0.0}
-    wall0 = time.perf_counter()
-    setup_s = math.nan  # wall time to the first frame: compilation / cache loading
-    solver = None
-
-    def write_frame():
-        _write_frame()
-        if stop:  # a signal came while writing: stop now that the frame is complete
-            raise KeyboardInterrupt
-
-    def _write_frame():
-        nonlocal frames, last_frame_t
-        t0 = time.perf_counter()
-        d = frame_diagnostics(solver.pos, solver.vel, solver.rho, solver.kind, model.mass,
-                              model.gravity, model.rho0)
-        points, fields = solver.frame()
-        for w in writers:
-            w.write(solver.t, solver.steps, points, fields)
-        if body_writer is not None:
-            body_writer.write(solver.t, solver.steps)
-        diag.write({"time": solver.t, "step": solver.steps, "dt": solver.dt, **d,
-                    "penetrations": solver.penetrations,
-                    "wall_time": time.perf_counter() - wall0})
-        frames += 1
-        last_frame_t = solver.t
-        timers["output"] += time.perf_counter() - t0
-
-    status = "completed"
-    with _StopRequest() as stop:
-        try:
-            solver = Solver(model, pos, vel, kind, threads=threads, integrator=case.time.integrator,
-                            cfl=case.time.cfl, force=case.time.force,
-                            viscous=case.time.viscous, dt_fixed=case.time.dt,
-                            body_of=init.body_of)
-            if solver.bodies is not None and case.bodies:
-                body_writer = BodiesWriter(run_dir, solver.bodies, model.dim, attrs)
-            if case.probes:
-                probes = ProbeSampler(case, model, run_dir)
-            solver.compute()
-            write_frame()
-            k_probe = 0  # the next probe sample is at k_probe * probe_every (hit exactly)
-
-            def sample_probes():
-                # compute() is what the next step would do first: it reuses it, so the probe
-                # reads the pressures of the positions it samples at no extra cost.
-                nonlocal k_probe
-                if probes is None or solver.t < k_probe * probe_every:
-                    return
-                t0 = time.perf_counter()
-                solver.compute()
-                probes.sample(solver.t, solver.steps, solver.pos, solver.vel, solver.rho,
-                              solver.p, solver.kind)
-                while k_probe * probe_every <= solver.t:
-                    k_probe += 1
-                timers["output"] += time.perf_counter() - t0
-
-            sample_probes()
-            # Everything up to the first frame (compiling or loading the kernels) is setup.
-            setup_s = time.perf_counter() - wall0
-            timers["output"] = 0.0
-            solver.timers = dict.fromkeys(PHASES, 0.0)
-            bar.restart(solver.t, solver.steps)
-            k_out = 1
-            while solver.t < t_end * (1 - 1e-12):
-                if stop:
-                    raise KeyboardInterrupt
-                if max_steps and solver.steps >= max_steps:
-                    status = "stopped at time.max_steps"
-                    break
-                frame_t = min(k_out * every, t_end)
-                target = min(frame_t, k_probe * probe_every) if probes else frame_t
-                solver.step(dt_max=target - solver.t)
-                if target - solver.t <= 1e-9 * max(every, solver.dt):
-                    solver.t = target  # snap: output and probe times are hit exactly
-                    if target == frame_t:
-                        solver.compute()
-                        write_frame()
-                        k_out += 1
-                sample_probes()
-                bar.update(solver.t, solver.steps)
-            if solver.t != last_frame_t:  # stopped between output times (max_steps)
-                solver.compute()
-                write_frame()
-        except KeyboardInterrupt:
-            status = "interrupted"
-        except BlowUp as e:
-            status = f"failed: {e}"
-        except BaseException as e:  # a bug or an I/O error: record it, then let it through
-            status = f"failed: {type(e).__name__}: {e}"
-            raise
-        finally:
-            stop.armed = False
-            t_now = solver.t if solver is not None else 0.0
-            n_steps = solver.steps if solver is not None else 0
-            bar.update(t_now, n_steps, force=True)
-            bar.close()
-            diag.close()
-            for w in writers:
-                w.close()
-            if body_writer is not None:
-                body_writer.close()
-            if probes is not None:
-                probes.close()
-            wall = time.perf_counter() - wall0
-            stepping = wall - setup_s if math.isfinite(setup_s) else wall
-            psps = n * n_steps / stepping if stepping > 0 else 0.0
-            per = 1e3 / max(n_steps, 1)
-            phase_ms = {p: per * (solver.timers[p] if solver is not None else 0.0)
-                        for p in PHASES}
-            info.update({
-                "status": status, "steps": n_steps, "frames": frames, "t_end": t_now,
-                "wall_time_s": wall, "setup_time_s": setup_s if math.isfinite(setup_s) else None,
-                "particle_steps_per_s": psps,
-                # Per step over the stepping (setup excluded); total = stepping wall time.
-                "ms_per_step": {**phase_ms, "output": per * timers["output"],
-                                "total": per * stepping},
-                "output_fraction": timers["output"] / stepping if stepping > 0 else 0.0,
-                "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            })
-            if stop.signum is not None:
-                info["signal"] = signal.Signals(stop.signum).name
-            _write_json(run_dir / "run.json", info)
-    result = RunResult(run_dir, status, n_steps, frames, t_now, wall, n, psps)
-    log(f"{status}: t = {t_now:.6g} s in {n_steps} steps, {frames} frames, "
-        f"{wall:.1f} s wall, {psps / 1e6:.2f} M particle-steps/s -> {run_dir}")
+        log.info(f"body {name}: {count} fluid particles in or within dx/2 of its solid were "
+                 f"left out")
+    sim = Simulation(case, model, init, threads=threads, outputs=outputs,
+                     sample_every=sample_every)
+    status = sim.run()
+    s = sim.stats()
+    wall, psps = s["wall_time_s"], s["particle_steps_per_s"]
+    result = RunResult(run_dir, status, sim.steps, sim.frames, sim.t, wall, n, psps)
+    # A run that did not reach time.end is worth a warning (it shows with -q, too).
+    log.log(logging.INFO if status == "completed" else logging.WARNING,
+            f"{status}: t = {sim.t:.6g} s in {sim.steps} steps, {sim.frames} frames, "
+            f"{wall:.1f} s wall, {psps / 1e6:.2f} M particle-steps/s -> {run_dir}")
     if status == "interrupted":
         raise Interrupted(str(run_dir))
     if status.startswith("failed"):
