@@ -23,6 +23,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -125,12 +126,29 @@ def callback_logging(fn: Callable[[str], None] | None, level: int = logging.INFO
     return _handler(_CallbackHandler(fn, level))
 
 
-def run_logging(run_dir: Path, level: int = logging.INFO):
-    """Context: RUN_DIR/run.log receives sphcli's messages at `level` and above."""
+@contextlib.contextmanager
+def run_logging(run_dir: Path, level: int = logging.INFO) -> Iterator[logging.Handler]:
+    """Context: RUN_DIR/run.log receives sphcli's messages at `level` and above, and the
+    Python warnings (numpy's, say) shown meanwhile. The warnings are shown as before too:
+    they reach only this file's handler, not the other handlers of the "sphcli" logger."""
     h = logging.FileHandler(Path(run_dir) / LOG_FILE, mode="w", encoding="utf-8")
     h.setLevel(level)
     h.setFormatter(logging.Formatter(FILE_FORMAT, datefmt="%Y-%m-%d %H:%M:%S"))
-    return _handler(h)
+    shown = warnings.showwarning
+
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        shown(message, category, filename, lineno, file, line)
+        text = warnings.formatwarning(message, category, filename, lineno, line).rstrip()
+        h.handle(logging.makeLogRecord({"name": "py.warnings", "levelno": logging.WARNING,
+                                        "levelname": "WARNING", "msg": text}))
+
+    with _handler(h):
+        warnings.showwarning = showwarning
+        try:
+            yield h
+        finally:
+            if warnings.showwarning is showwarning:
+                warnings.showwarning = shown
 
 
 def progress_every_default() -> float:

@@ -7,6 +7,7 @@ import logging
 import math
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
@@ -52,18 +53,24 @@ def test_run_log_has_start_warning_and_status(tmp_path):
 
     def build(self):
         logging.getLogger("sphcli.compile").info("compiling test notice")
+        warnings.warn("a Python warning during the run", RuntimeWarning)
         return real(self)
 
     sim_mod.Simulation._build_solver = build
+    shown = warnings.showwarning
     try:
-        res = run_case(tiny_case("time.max_steps=40"), tmp_path / "r", threads=1)
+        with pytest.warns(RuntimeWarning, match="during the run"):  # still shown as before
+            res = run_case(tiny_case("time.max_steps=40"), tmp_path / "r", threads=1)
     finally:
         sim_mod.Simulation._build_solver = real
+    assert warnings.showwarning is shown
     assert res.status == "stopped at time.max_steps"
     text = (tmp_path / "r" / "run.log").read_text()
     lines = text.splitlines()
     assert START_LINE in lines[0]
     assert any("compiling test notice" in ln for ln in lines)
+    assert any("WARNING" in ln and "RuntimeWarning: a Python warning during the run" in ln
+               for ln in lines)
     assert "WARNING" in lines[-1] and "stopped at time.max_steps: t = " in lines[-1]
     assert "in 40 steps" in lines[-1]
     assert "DEBUG" not in text  # INFO unless asked
