@@ -106,30 +106,17 @@ def dam_break_series(frames, dx: float, wall_x: float = 0.0, axis: int = 0,
 
 def run_dx(run_dir) -> float:
     """The particle spacing of a run directory: from run.json, else from its case.toml."""
-    import json
+    from sphcli.io.rundir import Run, RunError
 
-    run_dir = Path(run_dir)
-    rj = run_dir / "run.json"
-    if rj.exists():
-        dx = json.loads(rj.read_text()).get("dx")
-        if dx:
-            return float(dx)
-    ct = run_dir / "case.toml"
-    if ct.exists():
-        from sphcli.case import load_case
-
-        return float(load_case(ct).particles.dx)
-    raise FileNotFoundError(f"{run_dir}: neither run.json nor case.toml gives the spacing dx")
+    try:
+        return Run(run_dir).dx
+    except RunError as e:
+        raise FileNotFoundError(str(e)) from None
 
 
 def read_csv_columns(path) -> dict[str, np.ndarray]:
-    """A numeric CSV with '#' comment lines and one header row: column name -> values
-    (the format of the reference data in ../shared/reference/)."""
-    lines = [ln.strip() for ln in Path(path).read_text().splitlines()]
-    lines = [ln for ln in lines if ln and not ln.startswith("#")]
-    if not lines:
-        raise ValueError(f"{path}: no header row")
-    names = [c.strip() for c in lines[0].split(",")]
-    rows = [[float(v) for v in ln.split(",")] for ln in lines[1:]]
-    data = np.array(rows, dtype=np.float64).reshape(len(rows), len(names))
-    return {name: data[:, i] for i, name in enumerate(names)}
+    """A numeric CSV with '#' comment lines and one header row: column name -> float64
+    values (the format of the reference data in ../shared/reference/)."""
+    from sphcli.io.read import read_csv
+
+    return {name: col.astype(np.float64) for name, col in read_csv(path).items()}

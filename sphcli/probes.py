@@ -9,17 +9,18 @@ and by postprocess/probe.py on a run's frames.
 - Water height at a gauge: walking up the vertical from the bottom, the first elevation
   where c falls below 0.5 (spray above the surface is not counted; DualSPHysics' GaugeSwl).
 
-A frame is anything with `points` (N, 3) and `fields` (name -> (N,) or (N, 3) arrays).
+A frame is a sphcli.io.rundir.Frame: `points` (N, 3) and `fields` (name -> (N,) or (N, 3)).
+The kinds of probe ([[probes]] kind = ...) are the entries of PROBE_KINDS.
 """
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
 from pathlib import Path
 
 import numba as nb
 import numpy as np
 
+from sphcli.io.rundir import Frame
 from sphcli.kernels import get_kernel
 
 FIELDS = ("pressure", "velocity", "density")
@@ -82,26 +83,36 @@ def colour(interp: Interpolator, frame: Frame, targets: np.ndarray, mass: float,
     return interp.sums(targets, frame.points, w)[:, 0]
 
 
+def shepard(interp: Interpolator, targets: np.ndarray, points: np.ndarray,
+            values: np.ndarray, weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Shepard-normalised interpolant sum_j w_j A_j W / sum_j w_j W at targets of the values
+    A (N, k) with weights w (N,) (1 if None): the one kernel interpolation of sphcli (probes,
+    postprocess/probe.py, the validation's pressure gauges). Returns ((T, k) values, NaN
+    where no particle is within reach, and the (T,) denominators)."""
+    values = np.asarray(values, dtype=np.float64)
+    w = (np.ones(points.shape[0]) if weights is None
+         else np.asarray(weights, dtype=np.float64))
+    s = interp.sums(targets, points, np.hstack([w[:, None], w[:, None] * values]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return s[:, 1:] / s[:, :1], s[:, 0]
+
+
 def interpolate(interp: Interpolator, frame: Frame, targets: np.ndarray, fields, mass: float,
                 rho0: float) -> dict[str, np.ndarray]:
-    """Shepard-normalised interpolants of the fields at targets; (T,) or (T, 3) each, NaN
-    where the colour is below MIN_FILL."""
+    """Shepard-normalised interpolants of the fields at targets, weighted by the particle
+    volumes V_j = m / rho_j; (T,) or (T, 3) each, NaN where the colour is below MIN_FILL."""
     vol = mass / np.asarray(frame.fields["density"], dtype=np.float64)
-    cols = [vol[:, None]]
-    for name in fields:
-        a = np.asarray(frame.fields[name], dtype=np.float64)
-        cols.append(vol[:, None] * (a if a.ndim == 2 else a[:, None]))
-    s = interp.sums(targets, frame.points, np.hstack(cols))
-    den = s[:, :1]
+    arrays = [np.asarray(frame.fields[name], dtype=np.float64) for name in fields]
+    cols = [a if a.ndim == 2 else a[:, None] for a in arrays]
+    values = np.hstack(cols) if cols else np.zeros((frame.points.shape[0], 0))
+    v, _ = shepard(interp, targets, frame.points, values, vol)
     c = colour(interp, frame, targets, mass, rho0)
-    out, k = {}, 1
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for name in fields:
-            width = 3 if np.asarray(frame.fields[name]).ndim == 2 else 1
-            v = s[:, k:k + width] / den
-            v[c < MIN_FILL] = np.nan
-            out[name] = v if width == 3 else v[:, 0]
-            k += width
+    v[c < MIN_FILL] = np.nan
+    out, k = {}, 0
+    for name, a in zip(fields, arrays):
+        width = 3 if a.ndim == 2 else 1
+        out[name] = v[:, k:k + width] if width == 3 else v[:, k]
+        k += width
     return out
 
 
@@ -130,12 +141,49 @@ def surface_height(interp: Interpolator, frame: Frame, where: np.ndarray, up: in
 
 
 
-@dataclass
-class Frame:
-    """The arrays a probe reads: points (N, 3) and fields, in any particle order."""
-    time: float
-    points: np.ndarray
-    fields: dict
+class PointProbe:
+    """kind = "point": the probe's fields at its position, over the fluid particles."""
+
+    @staticmethod
+    def columns(probe, dim: int) -> list[str]:
+        out = []
+        for f in probe.fields:
+            if f == "velocity":
+                out += [f"{probe.name}.velocity_{c}" for c in "xyz"[:dim]]
+            else:
+                out.append(f"{probe.name}.{f}")
+        return out
+
+    @staticmethod
+    def values(sampler: "ProbeSampler", probe, where: np.ndarray, fluid: Frame,
+               whole: Frame) -> list[float]:
+        vals = interpolate(sampler.interp, fluid, where[None], list(probe.fields), sampler.mass,
+                           sampler.rho0)
+        out = []
+        for f in probe.fields:
+            a = np.atleast_1d(vals[f][0])
+            out += [float(x) for x in (a[:sampler.dim] if f == "velocity" else a[:1])]
+        return out
+
+
+class GaugeProbe:
+    """kind = "gauge": the water height along the vertical through its position, over
+    every particle (a floor of wall particles is not a dry gap under the water)."""
+
+    @staticmethod
+    def columns(probe, dim: int) -> list[str]:
+        return [f"{probe.name}.height"]
+
+    @staticmethod
+    def values(sampler: "ProbeSampler", probe, where: np.ndarray, fluid: Frame,
+               whole: Frame) -> list[float]:
+        return [surface_height(sampler.interp, whole, where, sampler.up, sampler.bottom,
+                               sampler.top, GAUGE_STEP * sampler.dx, sampler.mass,
+                               sampler.rho0)]
+
+
+# [[probes]] kind -> its columns in probes.csv and its values at a sample.
+PROBE_KINDS = {"point": PointProbe, "gauge": GaugeProbe}
 
 
 class ProbeSampler:
@@ -154,27 +202,20 @@ class ProbeSampler:
                                    model.dim, model.H)
         self.columns = ["time", "step"]
         for p in self.probes:
-            if p.kind == "gauge":
-                self.columns.append(f"{p.name}.height")
-            for f in (p.fields if p.kind == "point" else ()):
-                if f == "velocity":
-                    self.columns += [f"{p.name}.velocity_{c}" for c in "xyz"[:self.dim]]
-                else:
-                    self.columns.append(f"{p.name}.{f}")
+            self.columns += PROBE_KINDS[p.kind].columns(p, self.dim)
         self._fh = open(Path(run_dir) / "probes.csv", "w", newline="")
         self._w = csv.writer(self._fh, lineterminator="\n")
         self._w.writerow(self.columns)
         self._fh.flush()
 
     def sample(self, t: float, step: int, pos, vel, rho, p, kind) -> None:
-        """Fields over the fluid; gauges over every particle (a floor of wall particles is
-        not a dry gap under the water)."""
-        fluid = kind == 0
-        pts = np.zeros((int(fluid.sum()), 3))
-        pts[:, :self.dim] = pos[:, fluid].T
+        """One row: each probe's values at time t."""
+        is_fluid = kind == 0
+        pts = np.zeros((int(is_fluid.sum()), 3))
+        pts[:, :self.dim] = pos[:, is_fluid].T
         v = np.zeros_like(pts)
-        v[:, :self.dim] = vel[:, fluid].T
-        frame = Frame(t, pts, {"velocity": v, "density": rho[fluid], "pressure": p[fluid]})
+        v[:, :self.dim] = vel[:, is_fluid].T
+        fluid = Frame(t, pts, {"velocity": v, "density": rho[is_fluid], "pressure": p[is_fluid]})
         every = np.zeros((pos.shape[1], 3))
         every[:, :self.dim] = pos.T
         whole = Frame(t, every, {})
@@ -182,16 +223,7 @@ class ProbeSampler:
         for pr in self.probes:
             where = np.zeros(3)
             where[:self.dim] = pr.position
-            if pr.kind == "gauge":
-                row.append(repr(surface_height(self.interp, whole, where, self.up,
-                                               self.bottom, self.top, GAUGE_STEP * self.dx,
-                                               self.mass, self.rho0)))
-                continue
-            vals = interpolate(self.interp, frame, where[None], list(pr.fields), self.mass,
-                               self.rho0)
-            for f in pr.fields:
-                a = np.atleast_1d(vals[f][0])
-                row += [repr(float(x)) for x in (a[:self.dim] if f == "velocity" else a[:1])]
+            row += [repr(x) for x in PROBE_KINDS[pr.kind].values(self, pr, where, fluid, whole)]
         self._w.writerow(row)
         self._fh.flush()
 

@@ -2,7 +2,6 @@
 contents of a run directory."""
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -140,40 +139,34 @@ def format_check(r: dict) -> str:
 
 
 def run_info(run_dir: Path) -> dict:
-    from sphcli.io import read_vtkhdf
+    """What `sphcli info` prints: run.json, and what the frame, body and probe files hold
+    (read with sphcli.io.rundir.Run)."""
+    from sphcli.io.rundir import VTKHDF, Run
 
-    rj = run_dir / "run.json"
-    if not rj.exists():
+    if not (run_dir / "run.json").exists():
         raise FileNotFoundError(f"{run_dir}: not a sphcli run directory (no run.json)")
-    prov = json.loads(rj.read_text())
-    out = {"run_dir": str(run_dir), "provenance": prov}
-    h5 = run_dir / "particles.vtkhdf"
-    if h5.exists():
-        r = read_vtkhdf(h5)
+    run = Run(run_dir)
+    out = {"run_dir": str(run_dir), "provenance": run.info}
+    if (run_dir / VTKHDF).exists():
+        r = run.frames
         out["vtkhdf"] = {"frames": r.n_frames, "times": [float(x) for x in r.times],
                          "fields": list(r.field_names)}
         if r.n_frames:
             pts, _ = r.frame(r.n_frames - 1)
             out["vtkhdf"]["particles_last_frame"] = int(pts.shape[0])
-    pvd = run_dir / "particles.pvd"
-    if pvd.exists():
-        from sphcli.io import read_pvd
-
-        out["vtu_frames"] = len(read_pvd(pvd))
-    bodies = run_dir / "bodies.h5"
-    if bodies.exists():
-        import h5py
-
-        with h5py.File(bodies, "r", locking=False) as f:
-            out["bodies"] = {name: {"role": str(g.attrs.get("role", "")),
-                                    "motion": str(g.attrs.get("motion", "")),
-                                    "frames": int(g["time"].shape[0])}
-                             for name, g in f.items()}
-    probes = run_dir / "probes.csv"
-    if probes.exists():
-        lines = probes.read_text().splitlines()
-        out["probes"] = {"columns": lines[0].split(",")[2:] if lines else [],
-                         "samples": max(len(lines) - 1, 0)}
+    vtu = run.vtu_frames()
+    if vtu is not None:
+        out["vtu_frames"] = len(vtu)
+    bodies = run.bodies()
+    if bodies is not None:
+        out["bodies"] = bodies
+    try:
+        probes = run.probes()
+    except ValueError:  # no header yet: a run that stopped while creating it
+        probes = {}
+    if probes is not None:
+        out["probes"] = {"columns": list(probes)[2:],
+                         "samples": len(next(iter(probes.values()))) if probes else 0}
     return out
 
 

@@ -62,6 +62,12 @@ def _field_names():
     return sorted(VELOCITY_FIELDS)
 
 
+def _probe_kinds():
+    from sphcli.probes import PROBE_KINDS
+
+    return sorted(PROBE_KINDS)
+
+
 def _integrator_names():
     from sphcli.integrate import INTEGRATORS
 
@@ -323,7 +329,7 @@ class Probe:
     position: tuple[float, ...] = _req("Where.", "m", length="dim")
     kind: str = _f("point", "point: fields at a point; gauge: water height along the "
                    "vertical through position (its last component is ignored).",
-                   choices=lambda: ["gauge", "point"])
+                   choices=_probe_kinds)
     fields: tuple[str, ...] = _f(("pressure",), "point: what to sample, kernel-interpolated "
                                  "over the fluid.",
                                  choices=lambda: ["density", "pressure", "velocity"])

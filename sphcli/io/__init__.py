@@ -1,7 +1,7 @@
 """Particle and diagnostics output of sphcli runs, and readers for it."""
 
 from .diagnostics import DiagnosticsCSV, read_diagnostics
-from .read import VTKHDFRun, read_pvd, read_vtkhdf
+from .read import VTKHDFRun, read_csv, read_pvd, read_vtkhdf
 from .vtkhdf import VTKHDFWriter
 from .vtu import VTUWriter
 
@@ -16,6 +16,7 @@ __all__ = [
     "VTKHDFRun",
     "read_vtkhdf",
     "read_pvd",
+    "read_csv",
     "DiagnosticsCSV",
     "read_diagnostics",
 ]

@@ -8,6 +8,8 @@ import pathlib
 
 import numpy as np
 
+from .read import read_csv
+
 
 class DiagnosticsCSV:
     def __init__(self, path, columns: list[str]):
@@ -50,23 +52,6 @@ def _fmt(v) -> str:
 
 
 def read_diagnostics(path) -> dict[str, np.ndarray]:
-    """Column name -> array (int64 if every value is an integer, else float64, else str).
-    Empty cells read as NaN in numeric columns."""
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        raise ValueError(f"{path}: empty diagnostics file (no header)")
-    header, body = rows[0], [r for r in rows[1:] if r]
-    return {name: _column([r[i] if i < len(r) else "" for r in body])
-            for i, name in enumerate(header)}
-
-
-def _column(values: list[str]) -> np.ndarray:
-    try:
-        return np.array([int(v) for v in values], dtype=np.int64)
-    except ValueError:
-        pass
-    try:
-        return np.array([float(v) if v != "" else np.nan for v in values], dtype=np.float64)
-    except ValueError:
-        return np.array(values, dtype=str)
+    """diagnostics.csv as columns: sphcli.io.read.read_csv (int64 if every value is an
+    integer, else float64, else str; empty cells NaN in numeric columns)."""
+    return read_csv(path)

@@ -1,7 +1,9 @@
-"""Readers for sphcli's particle output (used by `sphcli info` and postprocess scripts)."""
+"""Readers for sphcli's output files: particle frames (VTKHDF, .pvd) and CSV tables
+(diagnostics.csv, probes.csv, the reference data). A whole run directory: sphcli.io.rundir."""
 
 from __future__ import annotations
 
+import csv
 import pathlib
 import time as _time
 import xml.etree.ElementTree as ET
@@ -87,3 +89,28 @@ def read_pvd(path) -> list[tuple[float, pathlib.Path]]:
         (float(ds.get("timestep", "0")), (path.parent / ds.get("file")).resolve())
         for ds in root.iter("DataSet")
     ]
+
+
+def read_csv(path) -> dict[str, np.ndarray]:
+    """A CSV table with one header row as columns: name -> array, int64 if every value is
+    an integer, else float64 (empty cells NaN), else str. Blank lines and lines starting
+    with '#' (comments, as in the reference data) are skipped; names are stripped."""
+    with open(path, newline="") as f:
+        rows = [r for r in csv.reader(f)
+                if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise ValueError(f"{path}: empty CSV file (no header row)")
+    header, body = [c.strip() for c in rows[0]], rows[1:]
+    return {name: _column([r[i].strip() if i < len(r) else "" for r in body])
+            for i, name in enumerate(header)}
+
+
+def _column(values: list[str]) -> np.ndarray:
+    try:
+        return np.array([int(v) for v in values], dtype=np.int64)
+    except ValueError:
+        pass
+    try:
+        return np.array([float(v) if v != "" else np.nan for v in values], dtype=np.float64)
+    except ValueError:
+        return np.array(values, dtype=str)

@@ -8,13 +8,14 @@ postprocess/probe.py reads it) on three verticals.
 """
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
 import numpy as np
 
 from sphcli.io import read_diagnostics, read_vtkhdf
-from sphcli.kernels import get_kernel
+from sphcli.probes import Interpolator, shepard
 from sphcli.validation import analytic as an
 from sphcli.validation.common import (Bound, Context, Result, frame_at, pct, pyplot, save_plot,
                                       table)
@@ -57,14 +58,19 @@ def band_errors(x: np.ndarray, p: np.ndarray, bands=BANDS):
     return out
 
 
+@functools.lru_cache(maxsize=None)
+def _interpolator(kernel: str, support: float) -> Interpolator:
+    return Interpolator(kernel, 2, support)
+
+
 def pressure_gauge(x: np.ndarray, p: np.ndarray, point, kernel: str = KERNEL,
                    support: float = H) -> float:
-    """Kernel-weighted (Shepard) mean of p around a point: sum W p / sum W."""
-    k = get_kernel(kernel)
-    r = np.hypot(x[:, 0] - point[0], x[:, 1] - point[1]) / support
-    near = r < 1
-    w = np.array([k.f(float(q)) for q in r[near]])
-    return float((w * p[near]).sum() / w.sum())
+    """Kernel-weighted (Shepard) mean of p around a point: sum W p / sum W, by
+    sphcli.probes.shepard with unit weights."""
+    target = np.asarray(point, dtype=np.float64)[None, :2]
+    value, _ = shepard(_interpolator(kernel, float(support)), target,
+                       np.asarray(x, dtype=np.float64), np.asarray(p)[:, None])
+    return float(value[0, 0])
 
 
 def gauge_errors(x: np.ndarray, p: np.ndarray, verticals=GAUGE_X, step: float = 0.05):
