@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from sphcli.analysis import read_csv_columns
+from sphcli.model import DEFAULT_G
 
-G = 9.81  # gravity of the shipped dam breaks (m/s^2)
+G = DEFAULT_G  # gravity of the shipped dam breaks: sphcli's default (m/s^2)
 
 # --- dam break: Martin & Moyce (1952) --------------------------------------------------------
 FRONT_CSV = "martin_moyce_1952_n2_2_front.csv"
