@@ -92,8 +92,8 @@ def cli():
                    "e.g. --set time.end=0.5.")
 @click.option("--overwrite", is_flag=True, help="Replace the results in an existing run directory.")
 @click.option("-q", "--quiet", is_flag=True,
-              help="Only warnings and errors on stderr, no progress (run.log still gets "
-                   "everything).")
+              help="Only warnings and errors on stderr, no progress (run.log is written "
+                   "as without -q).")
 @click.option("-v", "--verbose", is_flag=True,
               help="Debug messages too (e.g. a line per frame), on stderr and in run.log.")
 @click.option("--progress-every", type=click.FloatRange(min=0, min_open=True),
