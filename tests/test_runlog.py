@@ -44,25 +44,21 @@ def handlers() -> dict[str, list]:
 
 # --- run.log -------------------------------------------------------------------------------
 
-def test_run_log_has_start_warning_and_status(tmp_path):
+def test_run_log_has_start_warning_and_status(tmp_path, monkeypatch):
     # time.max_steps stops the run short of time.end: the final status is a warning.
-    # A message of another sphcli module during the run (as compile.py's notice) lands too.
-    import sphcli.simulation as sim_mod
-
-    real = sim_mod.Simulation._build_solver
+    # A message of another sphcli module during the run (as compile.py's notice) and a
+    # Python warning land too.
+    real = Simulation._build_solver
 
     def build(self):
         logging.getLogger("sphcli.compile").info("compiling test notice")
         warnings.warn("a Python warning during the run", RuntimeWarning)
         return real(self)
 
-    sim_mod.Simulation._build_solver = build
+    monkeypatch.setattr(Simulation, "_build_solver", build)
     shown = warnings.showwarning
-    try:
-        with pytest.warns(RuntimeWarning, match="during the run"):  # still shown as before
-            res = run_case(tiny_case("time.max_steps=40"), tmp_path / "r", threads=1)
-    finally:
-        sim_mod.Simulation._build_solver = real
+    with pytest.warns(RuntimeWarning, match="during the run"):  # still shown as before
+        res = run_case(tiny_case("time.max_steps=40"), tmp_path / "r", threads=1)
     assert warnings.showwarning is shown
     assert res.status == "stopped at time.max_steps"
     text = (tmp_path / "r" / "run.log").read_text()
@@ -101,28 +97,20 @@ def test_run_log_at_debug(tmp_path):
     assert "frame 2: t = 0.1 s" in frames[-1]
 
 
-def test_overwrite_replaces_run_log(tmp_path):
+def test_run_log_is_a_result_overwrite_replaces(tmp_path):
+    from sphcli.simulation import OutputExists
+
     out = tmp_path / "r"
-    run_case(tiny_case(), out, threads=1)
+    out.mkdir()
     (out / "run.log").write_text("old log\n")
-    from sphcli.simulation import OutputExists, prepare_run_dir
-
-    (out / "run.json").unlink()
-    for name in ("case.toml", "diagnostics.csv", "particles.vtkhdf", "particles.pvd",
-                 "probes.csv"):
-        p = out / name
-        if p.exists():
-            p.unlink()
-    import shutil
-
-    shutil.rmtree(out / "vtu", ignore_errors=True)
-    # run.log alone is an earlier run's result: refused without --overwrite ...
+    # run.log alone is an earlier run's result: refused without --overwrite, untouched ...
     with pytest.raises(OutputExists):
-        prepare_run_dir(out, overwrite=False)
+        run_case(tiny_case(), out, threads=1)
     assert (out / "run.log").read_text() == "old log\n"
     # ... and replaced with it.
     run_case(tiny_case(), out, threads=1, overwrite=True)
-    assert "old log" not in (out / "run.log").read_text()
+    text = (out / "run.log").read_text()
+    assert "old log" not in text and START_LINE in text
 
 
 # --- the CLI: stderr levels and progress off a terminal -------------------------------------
