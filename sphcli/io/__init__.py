@@ -2,7 +2,7 @@
 
 from .diagnostics import DiagnosticsCSV, read_diagnostics
 from .formats import EXPORT_FORMATS, FORMATS, WRITERS, Format, FrameWriter, output_note
-from .read import VTKHDFRun, read_pvd, read_vtkhdf
+from .read import VTKHDFRun, read_csv, read_pvd, read_vtkhdf
 from .vtkhdf import VTKHDFWriter
 from .vtu import VTUWriter
 from .xdmf import XDMFWriter
@@ -20,6 +20,7 @@ __all__ = [
     "VTKHDFRun",
     "read_vtkhdf",
     "read_pvd",
+    "read_csv",
     "DiagnosticsCSV",
     "read_diagnostics",
 ]
