@@ -10,7 +10,8 @@ the frames and run.json or case.toml for the spacing dx (the legend shows dx). T
 width a (1 m in cases/dam_break_2d.toml) and g are options.
 
 Experimental data: Martin, J. C. & Moyce, W. J. (1952), Phil. Trans. R. Soc. A 244, 312-324,
-Tables 2 and 6 (n^2 = 2), as stored in ../shared/reference/ next to the repository.
+doi:10.1098/rsta.1952.0006, Tables 2 and 6 (n^2 = 2), as shipped in sphcli/data/reference/
+(its README.md gives the sources). A missing reference file is an error.
 """
 from __future__ import annotations
 
@@ -20,16 +21,15 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-REFERENCE = REPO.parent / "shared" / "reference"
-FRONT_CSV = "martin_moyce_1952_n2_2_front.csv"
-HEIGHT_CSV = "martin_moyce_1952_n2_2_height.csv"
+from sphcli.validation.analytic import FRONT_CSV, HEIGHT_CSV, reference_dir
+
+REFERENCE = reference_dir()
 
 
-def read_reference(path: Path) -> np.ndarray | None:
-    """The two columns of a reference CSV as an (n, 2) array, or None if it is absent."""
+def read_reference(path: Path) -> np.ndarray:
+    """The two columns of a reference CSV as an (n, 2) array (FileNotFoundError if absent)."""
     if not path.is_file():
-        return None
+        raise FileNotFoundError(f"{path}: reference data not found")
     from sphcli.analysis import read_csv_columns
 
     return np.column_stack(list(read_csv_columns(path).values())[:2])
@@ -77,15 +77,17 @@ def main(argv=None) -> int:
         t_max = max(t_max, float(s.times[-1]) if s.times.size else 0.0)
         z_max = max(z_max, float(s.front.max() / a) if s.front.size else 1.0)
 
-    front = read_reference(args.reference / FRONT_CSV)
-    height = read_reference(args.reference / HEIGHT_CSV)
+    try:
+        front = read_reference(args.reference / FRONT_CSV)
+        height = read_reference(args.reference / HEIGHT_CSV)
+    except FileNotFoundError as e:
+        print(f"dam_break_front: error: {e}", file=sys.stderr)
+        return 2
     exp = "Martin & Moyce (1952), $n^2 = 2$"
-    if front is not None:
-        ax_z.plot(front[:, 0], front[:, 1], "ko", mfc="none", label=exp)
-        z_max = max(z_max, float(front[:, 1].max()))
-    if height is not None:
-        ax_h.plot(height[:, 0], height[:, 1], "ko", mfc="none", label=exp)
-    T_max = max(t_max * np.sqrt(2.0 * g / a), front[-1, 0] if front is not None else 0.0)
+    ax_z.plot(front[:, 0], front[:, 1], "ko", mfc="none", label=exp)
+    z_max = max(z_max, float(front[:, 1].max()))
+    ax_h.plot(height[:, 0], height[:, 1], "ko", mfc="none", label=exp)
+    T_max = max(t_max * np.sqrt(2.0 * g / a), front[-1, 0])
     T = np.linspace(0.0, T_max, 50)
     ax_z.plot(T, 1.0 + 2.0 * T, "k--", lw=1, label="Ritter (shallow water): $Z = 1 + 2T$")
     ax_z.set(xlabel=r"$T = t\,\sqrt{2g/a}$", ylabel=r"$Z = x_{front}/a$", title="Surge front",

@@ -124,7 +124,7 @@ def run_dx(run_dir) -> float:
 
 def read_csv_columns(path) -> dict[str, np.ndarray]:
     """A numeric CSV with '#' comment lines and one header row: column name -> values
-    (the format of the reference data in ../shared/reference/)."""
+    (the format of the reference data in sphcli/data/reference/)."""
     lines = [ln.strip() for ln in Path(path).read_text().splitlines()]
     lines = [ln for ln in lines if ln and not ln.startswith("#")]
     if not lines:

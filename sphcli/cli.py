@@ -19,6 +19,11 @@ EXIT_FAILED = 1
 EXIT_INPUT = 2
 EXIT_INTERRUPTED = 130
 
+# The names of sphcli.sweep.executors.EXECUTORS (tests/test_cli.py checks that they agree):
+# importing that registry here would load numpy and the sweep on every start of the CLI,
+# shell completion included.
+EXECUTORS = ("local", "dask")
+
 
 def _fail(message: str, code: int = EXIT_INPUT):
     click.echo(f"sphcli: error: {message}", err=True)
@@ -52,20 +57,19 @@ def _dumps(obj, **kw) -> str:
     return json.dumps(_json_safe(obj), allow_nan=False, default=str, **kw)
 
 
-DEFAULT_BENCH_CASE = Path("cases") / "dam_break_3d.toml"
+DEFAULT_BENCH_CASE = "dam_break_3d"  # an example shipped in the package (sphcli cases list)
 
 
 def _default_bench_case() -> str:
-    """cases/dam_break_3d.toml: in the working directory (a repo checkout), else next to the
-    package source (an editable install)."""
-    here = Path.cwd() / DEFAULT_BENCH_CASE
-    source = Path(__file__).resolve().parent.parent / DEFAULT_BENCH_CASE
-    if here.is_file():
-        return str(DEFAULT_BENCH_CASE)
-    if source.is_file():
-        return str(source)
-    _fail(f"no CASE given and the default case {DEFAULT_BENCH_CASE} was found neither in "
-          f"{Path.cwd()} nor in {source.parent.parent}; give a case file: sphcli bench CASE.toml")
+    """The packaged example case, wherever sphcli is installed (never the working directory's
+    cases/, which may hold anything)."""
+    from sphcli.case.catalog import CatalogError, find
+    from sphcli.data import MissingDataError
+
+    try:
+        return str(find(DEFAULT_BENCH_CASE).path)
+    except (CatalogError, MissingDataError) as e:
+        _fail(f"no CASE given and the default case is missing: {e}")
 
 
 def _default_threads() -> int:
@@ -166,7 +170,9 @@ def info(run_dir, as_json):
               help="Override one dotted case key (e.g. particles.dx=0.01).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 def bench(case_file, threads, steps, overrides, as_json):
-    """Time the SPH step per phase (default case: cases/dam_break_3d.toml)."""
+    """Time the SPH step per phase.
+
+    CASE_FILE defaults to the packaged dam_break_3d example (see `sphcli cases list`)."""
     from sphcli.bench import format_bench, run_bench
 
     case_file = case_file or _default_bench_case()
@@ -190,8 +196,9 @@ def bench(case_file, threads, steps, overrides, as_json):
 @click.argument("study_file", type=click.Path(dir_okay=False))
 @click.option("-o", "--out", "out", type=click.Path(file_okay=False),
               help="Sweep directory (default: runs/<study name>/).")
-@click.option("--executor", help="Where members run: local (default; a process pool here) "
-                                 "or dask (Dask distributed).")
+@click.option("--executor", type=click.Choice(EXECUTORS),
+              help="Where members run: local (default; a process pool here) or dask (Dask "
+                   "distributed; the default with --scheduler/--slurm/--slurm-script).")
 @click.option("--scheduler", metavar="ADDRESS",
               help="With dask: an existing scheduler, e.g. tcp://host:8786 (default: start a "
                    "LocalCluster).")
@@ -256,10 +263,47 @@ def sweep(study_file, out, executor, scheduler, workers, slurm, slurm_script, re
         sys.exit(EXIT_FAILED)
 
 
+@cli.group()
+def cases():
+    """The example cases and studies shipped with sphcli: list them, copy one to edit."""
+
+
+@cases.command("list")
+def cases_list():
+    """Name and description of every shipped case and study."""
+    from sphcli.case.catalog import examples
+
+    found = examples()
+    width = max(len(e.name) for e in found)
+    for e in found:
+        click.echo(f"{e.name:<{width}}  {e.description}")
+
+
+@cases.command("copy")
+@click.argument("name")
+@click.argument("dest", type=click.Path(file_okay=False))
+def cases_copy(name, dest):
+    """Copy an example case or study into a folder, to run or edit.
+
+    NAME as `sphcli cases list` names it; DEST is created if missing. The files the example
+    refers to (a study's case, a motion schedule's CSV) come along, in the same layout.
+    Nothing is overwritten: if any file exists already, nothing is copied (exit 2)."""
+    from sphcli.case.catalog import CatalogError, copy
+
+    try:
+        written = copy(name, Path(dest))
+    except CatalogError as e:
+        _fail(str(e))
+    except OSError as e:
+        _fail(f"{dest}: {e.strerror or e}")
+    for path in written:
+        click.echo(str(path))
+
+
 @cli.command()
 @click.option("--quick", is_flag=True,
               help="Coarse resolutions and short runs (about 1-2 minutes): what the tests run.")
-@click.option("-o", "--out", "out", default="validation", show_default=True,
+@click.option("-o", "--out", "out", default=str(Path("runs") / "validation"), show_default=True,
               type=click.Path(file_okay=False),
               help="Folder for report.md, metrics.json and the plots (runs go to OUT/_work/).")
 @click.option("--threads", type=click.IntRange(min=1), default=1, show_default=True,
@@ -271,7 +315,7 @@ def sweep(study_file, out, executor, scheduler, workers, slurm, slurm_script, re
 def validate(quick, out, threads, only, quiet):
     """Run the validation suite against experiments and analytic solutions.
 
-    Writes OUT/report.md (a section per benchmark: set-up, numbers, plot), OUT/metrics.json
+    The cases and the reference data are the ones shipped in the package. Writes OUT/report.md (a section per benchmark: set-up, numbers, plot), OUT/metrics.json
     and the PNG plots. Exit codes: 0 every bound held, 1 some bound failed or a benchmark
     could not run (the report says which), 2 bad options."""
     from sphcli.validation.common import ValidationError
@@ -296,10 +340,14 @@ def validate(quick, out, threads, only, quiet):
 
 
 def main():
-    """Entry point. Usage errors are one line on stderr (exit 2), like bad case input;
-    Ctrl-C outside a run exits 130 without a traceback."""
+    """Entry point. Bare `sphcli` (or a bare group, `sphcli cases`) prints the full help on
+    stderr and exits 2, as click does; other usage errors are one line on stderr (exit 2),
+    like bad case input; Ctrl-C outside a run exits 130 without a traceback."""
     try:
         rc = cli.main(prog_name="sphcli", standalone_mode=False)
+    except click.exceptions.NoArgsIsHelpError as e:
+        e.show()
+        sys.exit(EXIT_INPUT)
     except click.UsageError as e:
         hint = f" (see '{e.ctx.command_path} --help')" if e.ctx is not None else ""
         msg = " ".join(e.format_message().split())

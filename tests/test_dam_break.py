@@ -1,7 +1,7 @@
 """Validation: the 2D dam break (cases/dam_break_2d.toml, a 1 x 2 column, a = 1 m) against
 Martin, J. C. & Moyce, W. J. (1952), "An experimental study of the collapse of liquid
 columns on a rigid horizontal plane", Phil. Trans. R. Soc. A 244, 312-324, Tables 2 and 6
-(n^2 = 2), as stored in ../shared/reference/ beside the repository.
+(n^2 = 2), as shipped in sphcli/data/reference/ (a missing file fails these tests).
 
 One run of the shipped case (dx = 0.02, 5 000 particles) to t = 0.66 s, i.e. T = 2.9 and
 tau = 2.07, is shared by all tests of this module (6-10 s on 2 cores).
@@ -29,11 +29,6 @@ FRONT_CSV = REFERENCE / analytic.FRONT_CSV
 HEIGHT_CSV = REFERENCE / analytic.HEIGHT_CSV
 G, A = 9.81, 1.0  # gravity; column width a (the case's block is 1 m wide, 2 m tall)
 END_TIME = 0.66  # T = 2.92 > 2.5 and tau = 2.07 > 2 (the ranges checked below)
-
-needs_reference = pytest.mark.skipif(
-    not (FRONT_CSV.is_file() and HEIGHT_CSV.is_file()),
-    reason=f"Martin & Moyce (1952) reference data not found in {REFERENCE} "
-           f"(expected ../shared/reference/ next to the repository)")
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +64,6 @@ def test_run_completed(run_dir):
     assert d["kinetic_energy"][-1] > 0.01 * energy[0]
 
 
-@needs_reference
 def test_surge_front_against_martin_moyce(series):
     exp = read_csv_columns(FRONT_CSV)
     T = series.times * math.sqrt(2.0 * G / A)
@@ -89,7 +83,6 @@ def test_surge_front_against_martin_moyce(series):
     assert np.all(Z < 1.0 + 2.0 * T + 1e-12)
 
 
-@needs_reference
 def test_column_height_against_martin_moyce(series):
     """Measured at dx = 0.02: within 4 % of the experiment for tau <= 2 (within 11 % to
     tau = 2.45). The bound leaves room for the height estimator's resolution (dx / 2 of a

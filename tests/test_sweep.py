@@ -287,7 +287,7 @@ def test_missing_case_and_bad_options_exit_2(tmp_path):
     proc = sweep(study, cwd=tmp_path)
     assert proc.returncode == 2 and "case: no such case file" in proc.stderr
     study = write(tmp_path, GRID)
-    for args, text in ((["--executor", "spark"], "allowed: local, dask"),
+    for args, text in ((["--executor", "spark"], "'--executor': 'spark' is not one of 'local', 'dask'"),
                        (["--scheduler", "tcp://127.0.0.1:1", "--executor", "local"],
                         "needs --executor dask"),
                        (["--resume", "--overwrite"], "give one"),

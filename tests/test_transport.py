@@ -1,6 +1,6 @@
 """Transport-velocity formulation (Adami, Hu & Adams 2013): the pass against its formula in
 numpy, its momentum balance, and the Taylor-Green vortex it makes accurate
-(../shared/reference/analytic.md)."""
+(sphcli/data/reference/analytic.md)."""
 from __future__ import annotations
 
 import math

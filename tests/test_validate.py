@@ -11,7 +11,6 @@ import sys
 import numpy as np
 import pytest
 
-from sphcli.validation.analytic import martin_moyce_front
 from sphcli.validation.dam_break_gate import arrival_times
 from sphcli.validation.runner import BENCHMARKS
 
@@ -67,8 +66,6 @@ BOUNDS = {
 
 @pytest.fixture(scope="module")
 def suite(tmp_path_factory):
-    if martin_moyce_front() is None:
-        pytest.skip("Martin & Moyce (1952) reference data not found in ../shared/reference/")
     out = tmp_path_factory.mktemp("validate") / "validation"
     proc = subprocess.run([sys.executable, "-m", "sphcli", "validate", "--quick", "--out",
                            str(out), "--threads", "1"], capture_output=True, text=True,

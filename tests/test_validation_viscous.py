@@ -1,4 +1,4 @@
-"""Viscous flows against analytic solutions (../shared/reference/analytic.md):
+"""Viscous flows against analytic solutions (sphcli/data/reference/analytic.md):
 start-up Poiseuille and Couette flow (Morris, Fox & Zhu 1997), and the pairing
 instability experiment of cases/pairing_2d.toml."""
 from __future__ import annotations

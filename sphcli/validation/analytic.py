@@ -1,11 +1,12 @@
 """Reference solutions the validation suite and the tests compare with.
 
-Analytic solutions from ../shared/reference/analytic.md (series solutions of start-up
+Analytic solutions from sphcli/data/reference/analytic.md (series solutions of start-up
 Poiseuille and Couette flow, Morris, Fox & Zhu 1997; the 2D Taylor-Green vortex; the
 hydrostatic tank of Adami, Hu & Adams 2012), and the dam-break experiment of Martin, J. C.
 & Moyce, W. J. (1952), "An experimental study of the collapse of liquid columns on a rigid
-horizontal plane", Phil. Trans. R. Soc. A 244, 312-324, Tables 2 and 6 (n^2 = 2), as stored
-in ../shared/reference/ next to the repository.
+horizontal plane", Phil. Trans. R. Soc. A 244, 312-324, doi:10.1098/rsta.1952.0006,
+Tables 2 and 6 (n^2 = 2). Both ship inside the package, in sphcli/data/reference/ (its
+README.md gives the sources).
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sphcli import data
 from sphcli.analysis import read_csv_columns
 
 G = 9.81  # gravity of the shipped dam breaks (m/s^2)
@@ -26,25 +28,27 @@ MARTIN_MOYCE = ("Martin & Moyce (1952), Phil. Trans. R. Soc. A 244, 312-324, "
 
 
 def reference_dir() -> Path:
-    """../shared/reference/ next to the repository that holds this package."""
-    return Path(__file__).resolve().parents[3] / "shared" / "reference"
+    """The reference data shipped in the package (sphcli/data/reference/)."""
+    return data.reference_dir()
 
 
 def _table(name: str, columns: tuple[str, str], folder: Path | None):
-    path = (folder or reference_dir()) / name
+    """The two named columns of a reference CSV; a missing file raises MissingDataError
+    (a FileNotFoundError): the validation never quietly goes without its reference."""
+    path = (folder / name) if folder is not None else data.reference_file(name)
     if not path.is_file():
-        return None
+        raise data.MissingDataError(f"{path}: reference data not found")
     c = read_csv_columns(path)
     return c[columns[0]], c[columns[1]]
 
 
-def martin_moyce_front(folder: Path | None = None) -> tuple[np.ndarray, np.ndarray] | None:
-    """(T, Z) of the surge front, T = t sqrt(2 g / a), Z = x_front / a; None if absent."""
+def martin_moyce_front(folder: Path | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(T, Z) of the surge front, T = t sqrt(2 g / a), Z = x_front / a."""
     return _table(FRONT_CSV, ("T", "Z"), folder)
 
 
-def martin_moyce_height(folder: Path | None = None) -> tuple[np.ndarray, np.ndarray] | None:
-    """(tau, H) of the residual column, tau = t sqrt(g / a), H = eta / (2 a); None if absent."""
+def martin_moyce_height(folder: Path | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(tau, H) of the residual column, tau = t sqrt(g / a), H = eta / (2 a)."""
     return _table(HEIGHT_CSV, ("tau", "H"), folder)
 
 

@@ -23,14 +23,14 @@ class ValidationError(Exception):
 
 
 def cases_dir() -> Path:
-    """The shipped cases/: in the working directory (a checkout), else next to the package."""
-    here = Path.cwd() / "cases"
-    source = Path(__file__).resolve().parents[2] / "cases"
-    for d in (here, source):
-        if (d / "dam_break_2d.toml").is_file():
-            return d
-    raise ValidationError(f"the shipped case files were found neither in {here} nor in "
-                          f"{source}: run from a checkout of sphcli")
+    """The cases shipped in the package (sphcli/data/cases/), never a cases/ folder of the
+    working directory: the suite's bounds belong to those exact files."""
+    from sphcli import data
+
+    try:
+        return data.cases_dir()
+    except data.MissingDataError as e:
+        raise ValidationError(str(e)) from e
 
 
 @dataclass

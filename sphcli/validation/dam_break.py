@@ -49,11 +49,10 @@ def run_2d(ctx: Context, dx: float) -> DamBreakSeries:
 
 def experiment():
     """Martin & Moyce's front (T, Z) and height (tau, H) tables."""
-    front, height = an.martin_moyce_front(), an.martin_moyce_height()
-    if front is None or height is None:
-        raise ValidationError(f"Martin & Moyce (1952) reference data not found in "
-                              f"{an.reference_dir()}")
-    return front, height
+    try:
+        return an.martin_moyce_front(), an.martin_moyce_height()
+    except FileNotFoundError as e:
+        raise ValidationError(f"Martin & Moyce (1952) reference data: {e}") from e
 
 
 def front_ratios(s: DamBreakSeries, front_exp) -> tuple[np.ndarray, np.ndarray]:

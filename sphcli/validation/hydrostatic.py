@@ -1,4 +1,4 @@
-"""Hydrostatic tank (Adami, Hu & Adams 2012; ../shared/reference/analytic.md): after the
+"""Hydrostatic tank (Adami, Hu & Adams 2012; sphcli/data/reference/analytic.md): after the
 damped start, p = rho0 g (H - y) below the top layer of particles, the water at rest and
 nothing through the walls.
 

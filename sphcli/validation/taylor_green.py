@@ -1,4 +1,4 @@
-"""Taylor-Green vortex at Re = 100 (../shared/reference/analytic.md): the kinetic-energy
+"""Taylor-Green vortex at Re = 100 (sphcli/data/reference/analytic.md): the kinetic-energy
 decay against exp(-16 pi^2 nu t) and the velocity errors against the analytic field.
 
 cases/taylor_green_2d.toml (transport-velocity formulation, wendland_c2 at H = 3.5 dx,

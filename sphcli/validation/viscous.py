@@ -1,5 +1,5 @@
 """Start-up Poiseuille and Couette flow (Morris, Fox & Zhu 1997) against their series
-solutions (../shared/reference/analytic.md): velocity profiles at several times, the
+solutions (sphcli/data/reference/analytic.md): velocity profiles at several times, the
 mid-gap speed and the profile's L2 error.
 
 cases/poiseuille_2d.toml and couette_2d.toml: plates 1 mm apart (40 particles across),
