@@ -315,7 +315,8 @@ def cases_copy(name, dest):
 def validate(quick, out, threads, only, quiet):
     """Run the validation suite against experiments and analytic solutions.
 
-    The cases and the reference data are the ones shipped in the package. Writes OUT/report.md (a section per benchmark: set-up, numbers, plot), OUT/metrics.json
+    The cases and the reference data are the ones shipped in the package. Writes
+    OUT/report.md (a section per benchmark: set-up, numbers, plot), OUT/metrics.json
     and the PNG plots. Exit codes: 0 every bound held, 1 some bound failed or a benchmark
     could not run (the report says which), 2 bad options."""
     from sphcli.validation.common import ValidationError

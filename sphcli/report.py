@@ -103,7 +103,8 @@ def check_report(case: Case) -> dict:
     }
 
 
-def _si(x: float, unit: str) -> str:
+def format_si(x: float, unit: str) -> str:
+    """x with an SI prefix (k, M, G) and three significant digits: `4.2 MB`."""
     for f, p in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
         if abs(x) >= f:
             return f"{x / f:.3g} {p}{unit}"
@@ -129,10 +130,10 @@ def format_check(r: dict) -> str:
         f"  dt                   {r['dt']:.3e} s ({'fixed' if r['dt_fixed'] else 'adaptive; '}"
         f"{'' if r['dt_fixed'] else 'estimated with |v| = v_ref, |a| = |g|'})",
         f"  steps (estimated)    {r['estimated_steps']} "
-        f"({_si(r['estimated_particle_steps'], 'particle-steps')})",
+        f"({format_si(r['estimated_particle_steps'], 'particle-steps')})",
         f"  frames               {r['frames']}",
-        f"  memory               {_si(r['memory_bytes'], 'B')}",
-        f"  output               {_si(r['output_bytes_uncompressed'], 'B')} uncompressed",
+        f"  memory               {format_si(r['memory_bytes'], 'B')}",
+        f"  output               {format_si(r['output_bytes_uncompressed'], 'B')} uncompressed",
         "models",
     ]
     lines += [f"  {k:<20} {v}" for k, v in r["models"].items()]

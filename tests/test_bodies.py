@@ -200,18 +200,18 @@ upper = [1.0, 0.5]
 
 
 @pytest.mark.parametrize("body,key,text", [
-    ('name = "b"\nshape = "polygon"', "bodies[0].vertices", "missing"),
+    ('name = "b"\nshape = "polygon"', "bodies.0.vertices", "missing"),
     ('name = "b"\nshape = "polygon"\nvertices = [[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]',
-     "bodies[0].vertices", "not convex"),
-    ('name = "container"\nlower = [0, 0]\nupper = [1, 1]', "bodies[0].name", "container"),
+     "bodies.0.vertices", "not convex"),
+    ('name = "container"\nlower = [0, 0]\nupper = [1, 1]', "bodies.0.name", "container"),
     ('name = "b"\nlower = [0, 0]\nupper = [1, 1]\nvertices = [[0, 0], [1, 0], [0, 1]]',
-     "bodies[0].vertices", "not used"),
+     "bodies.0.vertices", "not used"),
     ('name = "b"\nlower = [0, 0]\nupper = [1, 1]\n[bodies.motion]\nkind = "free"',
-     "bodies[0].motion.density", "density or mass"),
+     "bodies.0.motion.density", "density or mass"),
     ('name = "b"\nlower = [0, 0]\nupper = [1, 1]\n[bodies.motion]\nkind = "schedule"\n'
-     'file = "nope.csv"', "bodies[0].motion.file", "cannot read"),
+     'file = "nope.csv"', "bodies.0.motion.file", "cannot read"),
     ('name = "b"\nlower = [0, 0]\nupper = [1, 1]\n[bodies.motion]\nkind = "spin"',
-     "bodies[0].motion.kind", "allowed: fixed, free, oscillation, rotation, schedule, translation"),
+     "bodies.0.motion.kind", "allowed: fixed, free, oscillation, rotation, schedule, translation"),
 ])
 def test_bad_bodies_are_rejected_with_the_key(body, key, text):
     with pytest.raises(CaseError) as e:
@@ -402,9 +402,9 @@ def test_sloshing_never_penetrates(tmp_path, case, sets):
 
 
 @pytest.mark.parametrize("probe,key,text", [
-    ('name = "a"\nposition = [2.0, 0.5]', "probes[0].position", "outside the domain"),
-    ('name = "a.b"\nposition = [0.5, 0.5]', "probes[0].name", "without spaces"),
-    ('name = "a"\nposition = [0.5, 0.5]\nfields = ["vorticity"]', "probes[0].fields",
+    ('name = "a"\nposition = [2.0, 0.5]', "probes.0.position", "outside the domain"),
+    ('name = "a.b"\nposition = [0.5, 0.5]', "probes.0.name", "without spaces"),
+    ('name = "a"\nposition = [0.5, 0.5]\nfields = ["vorticity"]', "probes.0.fields",
      "allowed: density, pressure, velocity"),
 ])
 def test_bad_probes_are_rejected_with_the_key(probe, key, text):

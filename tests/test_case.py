@@ -117,7 +117,7 @@ def test_bad_choice_from_registry():
 
 def test_wrong_vector_length():
     err = error_of(MINIMAL.replace("upper = [1.0, 2.0]", "upper = [1.0, 2.0, 3.0]"))
-    assert str(err) == ("case.toml:11: blocks[0].upper: expected 2 components "
+    assert str(err) == ("case.toml:11: blocks.0.upper: expected 2 components "
                         "(domain.dimension = 2), got 3")
 
 
@@ -140,14 +140,14 @@ def test_missing_blocks():
 def test_second_block_outside_domain_reports_its_line():
     text = MINIMAL + "[[blocks]]\nlower = [2.0, 0.0]\nupper = [5.0, 1.0]\n"
     err = error_of(text)
-    assert err.key == "blocks[1].upper" and err.line == 14
-    assert str(err) == ("case.toml:14: blocks[1].upper: block lies outside the domain "
+    assert err.key == "blocks.1.upper" and err.line == 14
+    assert str(err) == ("case.toml:14: blocks.1.upper: block lies outside the domain "
                         "(domain.upper = [4.0, 3.0])")
 
 
 def test_block_lower_not_below_upper():
     err = error_of(MINIMAL.replace("upper = [1.0, 2.0]", "upper = [1.0, 0.0]"))
-    assert err.key == "blocks[0].upper" and err.line == 11
+    assert err.key == "blocks.0.upper" and err.line == 11
 
 
 def test_domain_lower_not_below_upper():
@@ -181,7 +181,7 @@ def test_lines_in_multiline_array_of_inline_tables():
         "]\n"
     ) + MINIMAL.split("[[blocks]]")[0]
     err = error_of(text)
-    assert err.key == "blocks[1].upper" and err.line == 3
+    assert err.key == "blocks.1.upper" and err.line == 3
 
 
 def test_multiline_string_does_not_confuse_locator():
@@ -229,11 +229,11 @@ def test_override_dimension_blames_set_for_vector_lengths():
 
 def test_override_block_outside_domain_and_bad_index():
     err = error_of(MINIMAL, ["blocks.0.upper=[9, 1]"])
-    assert err.file == "--set" and err.key == "blocks[0].upper"
+    assert err.file == "--set" and err.key == "blocks.0.upper"
     err = error_of(MINIMAL, ["blocks.3.lower=[0, 0]"])
-    assert str(err) == "--set: blocks[3]: index out of range (allowed: 0 <= index <= 1)"
+    assert str(err) == "--set: blocks.3: index out of range (allowed: 0 <= index <= 1)"
     err = error_of(MINIMAL, ["blocks.1.lower=[0, 0]"])
-    assert str(err) == "--set: blocks[1].upper: missing required key"
+    assert str(err) == "--set: blocks.1.upper: missing required key"
     err = error_of(MINIMAL, ["time.end.x=1"])
     assert str(err) == "--set: time.end: is a value, not a table"
     err = error_of(MINIMAL, ["time.end"])

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from sphcli.case.load import _parse_value
+from sphcli.case.tomltext import parse_value
 from sphcli.io import read_diagnostics
 from sphcli.sweep import load_study
 from sphcli.sweep.members import NAME_MAX, expand, member_name, toml_value
@@ -287,7 +287,8 @@ def test_missing_case_and_bad_options_exit_2(tmp_path):
     proc = sweep(study, cwd=tmp_path)
     assert proc.returncode == 2 and "case: no such case file" in proc.stderr
     study = write(tmp_path, GRID)
-    for args, text in ((["--executor", "spark"], "'--executor': 'spark' is not one of 'local', 'dask'"),
+    for args, text in ((["--executor", "spark"],
+                        "'--executor': 'spark' is not one of 'local', 'dask'"),
                        (["--scheduler", "tcp://127.0.0.1:1", "--executor", "local"],
                         "needs --executor dask"),
                        (["--resume", "--overwrite"], "give one"),
@@ -343,7 +344,7 @@ def test_members_names_and_values(tmp_path):
                                          "blocks.0.lower=[0.0, 0.0]", "particles.dx=0.1",
                                          "container.lower=[0.0, 0.0]")
     for value in (0.02, 1e-05, 3, True, "a b/c", [0.0, 1.5], float("inf")):
-        assert _parse_value(toml_value(value)) == value
+        assert parse_value(toml_value(value)) == value
     long = member_name((("a.b", "x" * 300),), 0, {"a.b": "b"})
     assert len(long) == NAME_MAX and long == member_name((("a.b", "x" * 300),), 0, {"a.b": "b"})
     assert member_name((("k", "a/b c*"),), 1, {"k": "k"}) == "k=a-b-c-_r1"

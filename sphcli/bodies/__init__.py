@@ -14,7 +14,7 @@ import numpy as np
 from sphcli.bodies import geometry
 from sphcli.bodies.collide import attached_loads, collide_body, depth_into_solid, place_attached
 from sphcli.bodies.geometry import Polytope, rotation_matrix
-from sphcli.bodies.motion import MOTIONS, MotionSpec, Pose, Schedule, cross, moment
+from sphcli.bodies.motion import MOTIONS, MotionSpec, Pose, cross, moment
 from sphcli.containers import box_planes
 
 
@@ -58,46 +58,25 @@ class BodySpec:
 
     @property
     def free(self) -> bool:
-        return self.motion.kind == "free"
+        return MOTIONS[self.motion.kind].pose is None  # integrated, not prescribed
 
     @property
     def moving(self) -> bool:
-        return self.motion.kind != "fixed"
+        return MOTIONS[self.motion.kind].moves
 
 
 def _motion_spec(m, dim: int, poly: Polytope) -> MotionSpec:
+    """The case's motion table as a MotionSpec: the fields every kind has, plus the kind's
+    own (its registry entry's params)."""
     pivot = np.asarray(m.pivot if m.pivot is not None else poly.centroid, dtype=np.float64)
     axis = np.array([0.0, 0.0, 1.0]) if (dim == 2 or m.axis is None) else np.asarray(m.axis, float)
     axis = axis / np.linalg.norm(axis)
-    kw = {}
-    if m.kind == "translation":
-        kw = dict(velocity=np.asarray(m.velocity, dtype=np.float64))
-    if m.kind == "free":
-        if m.pivot is not None:
-            raise ValueError("a free body moves about its centroid: motion.pivot is not used")
-        rho = m.density if m.density is not None else m.mass / poly.measure
-        mass = rho * poly.measure
-        if m.inertia is not None:
-            inertia = np.asarray(m.inertia, dtype=np.float64).reshape((1, 1) if dim == 2 else (3, 3))
-        else:
-            inertia = rho * poly.inertia
-        w = np.zeros(3)
-        if m.angular_velocity is not None:
-            if dim == 2:
-                w[2] = m.angular_velocity[0]
-            else:
-                w[:] = m.angular_velocity
-        kw = dict(mass=mass, inertia=inertia,
-                  velocity=np.asarray(m.velocity if m.velocity is not None else [0.0] * dim,
-                                      dtype=np.float64),
-                  angular_velocity=w)
     return MotionSpec(
         kind=m.kind, dim=dim, pivot=pivot, axis=axis, omega=m.omega,
         angle_amplitude=m.angle_amplitude,
         translation_amplitude=(np.asarray(m.translation_amplitude, dtype=np.float64)
                                if m.translation_amplitude is not None else None),
-        period=m.period, phase=m.phase,
-        schedule=Schedule.read(m.file, dim) if m.kind == "schedule" else None, **kw)
+        period=m.period, phase=m.phase, **MOTIONS[m.kind].params(m, dim, poly))
 
 
 def resolve_bodies(case, periodic) -> tuple[BodySpec, ...]:

@@ -7,6 +7,7 @@ its z component is used)."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -127,26 +128,134 @@ def _schedule(spec: MotionSpec, t: float) -> Pose:
     return _pose(spec, angle, shift, rate, vel)
 
 
+class MotionError(ValueError):
+    """A [bodies.motion] table its kind cannot use. ``key`` names the offending motion key;
+    ``about_kind``: the problem is the key's value for this kind (the error also points at
+    motion.kind)."""
+
+    def __init__(self, key: str, message: str, about_kind: bool = True):
+        super().__init__(message)
+        self.key = key
+        self.about_kind = about_kind
+
+
+# --- each kind's checks of the case's motion table (sphcli.case.schema.Motion) -----------
+# A check gets the motion table, the dimension and the case file's folder, raises
+# MotionError, and returns the table (a schedule's file resolved against that folder).
+
+def _no_check(m, dim: int, base: Path):
+    return m
+
+
+def _check_rotation(m, dim: int, base: Path):
+    if m.omega == 0.0:
+        raise MotionError("omega", "rotation needs a non-zero omega")
+    return m
+
+
+def _check_oscillation(m, dim: int, base: Path):
+    if m.angle_amplitude == 0.0 and (m.translation_amplitude is None
+                                     or not any(m.translation_amplitude)):
+        raise MotionError("angle_amplitude", "oscillation needs angle_amplitude and/or "
+                          "translation_amplitude")
+    return m
+
+
+def _check_translation(m, dim: int, base: Path):
+    if m.velocity is None or not any(m.velocity):
+        raise MotionError("velocity", "translation needs a non-zero velocity")
+    return m
+
+
+def _check_schedule(m, dim: int, base: Path):
+    if m.file is None:
+        raise MotionError("file", "schedule needs a CSV file")
+    path = Path(m.file)
+    if not path.is_absolute():
+        path = (base / path).resolve()
+    try:
+        Schedule.read(path, dim)
+    except OSError as e:
+        raise MotionError("file", f"cannot read {path}: {e.strerror}", False) from None
+    except ValueError as e:
+        raise MotionError("file", str(e), False) from None
+    return dataclasses.replace(m, file=str(path))
+
+
+def _check_free(m, dim: int, base: Path):
+    if (m.density is None) == (m.mass is None):
+        raise MotionError("density", "a free body needs density or mass (one of them)")
+    want = 1 if dim == 2 else 9
+    if m.inertia is not None and len(m.inertia) != want:
+        raise MotionError("inertia", f"expected {want} component(s) in {dim}D, got "
+                          f"{len(m.inertia)}", False)
+    w = 1 if dim == 2 else 3
+    if m.angular_velocity is not None and len(m.angular_velocity) != w:
+        raise MotionError("angular_velocity", f"expected {w} component(s) in {dim}D, got "
+                          f"{len(m.angular_velocity)}", False)
+    return m
+
+
+# --- each kind's own MotionSpec fields, from the checked motion table -------------------
+# poly: the body's Polytope (measure, inertia) at t = 0.
+
+def _no_params(m, dim: int, poly) -> dict:
+    return {}
+
+
+def _translation_params(m, dim: int, poly) -> dict:
+    return dict(velocity=np.asarray(m.velocity, dtype=np.float64))
+
+
+def _schedule_params(m, dim: int, poly) -> dict:
+    return dict(schedule=Schedule.read(m.file, dim))
+
+
+def _free_params(m, dim: int, poly) -> dict:
+    if m.pivot is not None:
+        raise ValueError("a free body moves about its centroid: motion.pivot is not used")
+    rho = m.density if m.density is not None else m.mass / poly.measure
+    if m.inertia is not None:
+        inertia = np.asarray(m.inertia, dtype=np.float64).reshape((1, 1) if dim == 2 else (3, 3))
+    else:
+        inertia = rho * poly.inertia
+    w = np.zeros(3)
+    if m.angular_velocity is not None:
+        if dim == 2:
+            w[2] = m.angular_velocity[0]
+        else:
+            w[:] = m.angular_velocity
+    return dict(mass=rho * poly.measure, inertia=inertia,
+                velocity=np.asarray(m.velocity if m.velocity is not None else [0.0] * dim,
+                                    dtype=np.float64),
+                angular_velocity=w)
+
+
 @dataclass(frozen=True)
 class Motion:
     name: str
     doc: str
     pose: Callable[[MotionSpec, float], Pose] | None  # None: integrated (free)
+    check: Callable = _no_check  # (motion table, dim, case folder) -> motion table
+    params: Callable = _no_params  # (motion table, dim, polytope) -> MotionSpec keywords
+    moves: bool = True  # False: the body never moves (its boundary particles stay put)
 
 
 MOTIONS = {
     m.name: m
     for m in (
-        Motion("fixed", "at rest", _fixed),
+        Motion("fixed", "at rest", _fixed, moves=False),
         Motion("rotation", "constant angular velocity omega about axis through pivot",
-               _rotation),
+               _rotation, _check_rotation),
         Motion("oscillation", "angle A sin(2 pi t / T + phase) and/or displacement "
-               "a sin(2 pi t / T + phase), both relative to the start", _oscillation),
+               "a sin(2 pi t / T + phase), both relative to the start", _oscillation,
+               _check_oscillation),
         Motion("translation", "constant velocity (e.g. a gate lifted at a given speed)",
-               _translation),
+               _translation, _check_translation, _translation_params),
         Motion("schedule", "piecewise-linear angle and displacement from a CSV file",
-               _schedule),
-        Motion("free", "rigid-body dynamics: gravity and the fluid's impulses", None),
+               _schedule, _check_schedule, _schedule_params),
+        Motion("free", "rigid-body dynamics: gravity and the fluid's impulses", None,
+               _check_free, _free_params),
     )
 }
 

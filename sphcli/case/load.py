@@ -7,21 +7,23 @@ Overrides (``--set KEY=VALUE``) use a dotted key path; VALUE is a TOML value, or
 string when it does not parse as TOML. Arrays are indexed with a number:
 ``blocks.0.lower=[0,0]`` sets the first ``[[blocks]]`` table's ``lower``, and the index
 one past the end appends a new table (``blocks.1.lower=... blocks.1.upper=...``).
+Errors name keys in the same syntax (``blocks.0.upper``), so a key an error names can be
+passed to ``--set`` as it stands.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
-import re
 import tomllib
-import types
 import typing
 from collections.abc import Sequence
 from pathlib import Path
 
 import tomli_w
 
-from sphcli.case.schema import Case
+from sphcli.case.schema import Case, is_table_array, unwrap_optional
+from sphcli.case.tomltext import locate_keys, parse_value, syntax_error_at
+from sphcli.case.tomltext import toml_repr as _show  # in every error message below
 
 
 class CaseError(Exception):
@@ -64,11 +66,12 @@ def load_case_text(text: str, file: str = "<string>", overrides: Sequence[str] =
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise _syntax_error(exc, text, file) from None
+        line, message = syntax_error_at(exc, text)
+        raise CaseError(file, line, "", message) from None
     overridden: list[str] = []
     for item in overrides:
         overridden.extend(_apply_override(data, item))
-    ctx = _Context(file, _locate_keys(text), overridden)
+    ctx = _Context(file, locate_keys(text), overridden)
     case = _convert_table(Case, data, "", ctx)
     _check_geometry(case, ctx)
     case = _check_bodies(case, ctx, Path(file).parent if not file.startswith("<") else Path.cwd())
@@ -103,35 +106,27 @@ def _to_plain(obj):
 
 # --- errors and context -----------------------------------------------------------------
 
-def _syntax_error(exc: tomllib.TOMLDecodeError, text: str, file: str) -> CaseError:
-    # Python 3.11's TOMLDecodeError carries the position only in its message.
-    message = str(exc)
-    m = re.search(r"\s*\(at line (\d+), column (\d+)\)$", message)
-    if m:
-        line = int(m.group(1))
-        message = f"{message[:m.start()]} (column {m.group(2)})"
-    else:
-        m = re.search(r"\s*\(at end of document\)$", message)
-        line = max(1, len(text.splitlines()))
-        if m:
-            message = f"{message[:m.start()]} (at end of document)"
-    return CaseError(file, line, "", f"TOML syntax error: {message}")
+def _join(path: str, name) -> str:
+    """The key ``name`` (a table key, or an array index) inside ``path``: ``blocks.0.upper``,
+    the syntax of --set."""
+    return f"{path}.{name}" if path else str(name)
 
 
-def _join(path: str, name: str) -> str:
-    return f"{path}.{name}" if path else name
+def item_key(path: str, index: int) -> str:
+    """The key of an array's entry: ``item_key("blocks", 0)`` is ``blocks.0``."""
+    return _join(path, index)
 
 
 def _parent(path: str) -> str:
-    """``a.b[2]`` -> ``a.b``, ``a.b`` -> ``a``, ``a`` -> ``""``."""
-    cut = max(path.rfind("."), path.rfind("["))
+    """``a.b.2`` -> ``a.b``, ``a.b`` -> ``a``, ``a`` -> ``""``."""
+    cut = path.rfind(".")
     return path[:cut] if cut > 0 else ""
 
 
 def _overlaps(a: str, b: str) -> bool:
     """True when one path equals or lies inside the other."""
     def inside(x, y):
-        return x == y or x.startswith(y + ".") or x.startswith(y + "[")
+        return x == y or x.startswith(y + ".")
     return inside(a, b) or inside(b, a)
 
 
@@ -159,14 +154,6 @@ class _Context:
 
 # --- overrides --------------------------------------------------------------------------
 
-def _parse_value(raw: str):
-    try:
-        parsed = tomllib.loads(f"v = {raw}")
-    except tomllib.TOMLDecodeError:
-        return raw
-    return parsed["v"] if list(parsed) == ["v"] else raw
-
-
 def _apply_override(data: dict, item: str) -> list[str]:
     """Apply one KEY=VALUE to the parsed dict; return the paths it set or created."""
     if "=" not in item:
@@ -175,7 +162,7 @@ def _apply_override(data: dict, item: str) -> list[str]:
     parts = [p.strip() for p in raw_key.strip().split(".")]
     if not all(parts):
         raise CaseError(OVERRIDE_FILE, None, raw_key.strip(), "empty key component")
-    value = _parse_value(raw_value.strip())
+    value = parse_value(raw_value.strip())
     touched = []
     node, path = data, ""
     for i, part in enumerate(parts):
@@ -186,9 +173,9 @@ def _apply_override(data: dict, item: str) -> list[str]:
                                 f"is an array; index it with a number, e.g. {path}.0")
             index = int(part)
             if index > len(node):
-                raise CaseError(OVERRIDE_FILE, None, f"{path}[{index}]", "index out of range",
+                raise CaseError(OVERRIDE_FILE, None, item_key(path, index), "index out of range",
                                 f"0 <= index <= {len(node)}")
-            path = f"{path}[{index}]"
+            path = item_key(path, index)
             if index == len(node):
                 node.append(value if last else {})
                 touched.append(path)
@@ -222,17 +209,6 @@ def _toml_type(value) -> str:
     return "date/time"
 
 
-def _show(value) -> str:
-    """A value as it would be written in TOML."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_show(v) for v in value) + "]"
-    return str(value)
-
-
 def _bound(x) -> str:
     return f"{x:g}" if isinstance(x, float) else str(x)
 
@@ -253,23 +229,11 @@ def range_text(meta) -> str | None:
 
 
 def choices_of(meta) -> list | None:
-    """The allowed values of a field, or None when it has none or its registry is missing."""
+    """The allowed values of a field (from its registry), or None when it has none. The
+    registries import nothing from sphcli.case, so a failing import here is a bug and
+    propagates: never a silently unchecked value."""
     choices = meta.get("choices")
-    if choices is None:
-        return None
-    try:
-        return list(choices())
-    except ImportError:
-        # Registry module not available (yet): accept any value rather than fail to load.
-        return None
-
-
-def _unwrap_optional(tp):
-    if typing.get_origin(tp) in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        if len(args) == 1:
-            return args[0]
-    return tp
+    return None if choices is None else list(choices())
 
 
 def _convert_table(cls, data, path: str, ctx: _Context):
@@ -284,11 +248,11 @@ def _convert_table(cls, data, path: str, ctx: _Context):
     values = {}
     for f in fields:
         key = _join(path, f.name)
-        tp = _unwrap_optional(hints[f.name])
+        tp = unwrap_optional(hints[f.name])
         if f.name not in data:
             if f.metadata.get("required"):
                 kind = "table" if dataclasses.is_dataclass(tp) else "key"
-                if _is_table_array(tp):
+                if is_table_array(tp):
                     kind = f"array of tables [[{f.name}]]"
                 raise ctx.error(key, f"missing required {kind}")
             continue
@@ -296,11 +260,6 @@ def _convert_table(cls, data, path: str, ctx: _Context):
         if path == "domain" and f.name == "dimension":
             ctx.dim = values[f.name]  # vector lengths below depend on it
     return cls(**values)
-
-
-def _is_table_array(tp) -> bool:
-    return (typing.get_origin(tp) is tuple
-            and dataclasses.is_dataclass(typing.get_args(tp)[0]))
 
 
 def _convert(tp, meta, value, key: str, ctx: _Context):
@@ -316,7 +275,7 @@ def _convert(tp, meta, value, key: str, ctx: _Context):
             if not isinstance(value, list) or not value:
                 raise ctx.error(key, f"expected an array of arrays of numbers, got "
                                 f"{_toml_type(value)}")
-            return tuple(_convert_vector(meta, v, f"{key}[{i}]", ctx)
+            return tuple(_convert_vector(meta, v, item_key(key, i), ctx)
                          for i, v in enumerate(value))
         if item is str:
             return _convert_strings(meta, value, key, ctx)
@@ -331,7 +290,7 @@ def _convert_table_array(item, meta, value, key, ctx):
         raise ctx.error(key, f"expected an array of tables, got {_toml_type(value)}")
     if not value and meta.get("required"):
         raise ctx.error(key, "must have at least one entry")
-    return tuple(_convert_table(item, v, f"{key}[{i}]", ctx) for i, v in enumerate(value))
+    return tuple(_convert_table(item, v, item_key(key, i), ctx) for i, v in enumerate(value))
 
 
 def _convert_vector(meta, value, key, ctx):
@@ -417,7 +376,7 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
         raise ctx.error("domain.upper", f"must exceed domain.lower in every component "
                         f"(lower = {_show(lo)}, upper = {_show(hi)})", related=["domain.lower"])
     for i, block in enumerate(case.blocks):
-        key = f"blocks[{i}]"
+        key = item_key("blocks", i)
         if not all(a < b for a, b in zip(block.lower, block.upper)):
             raise ctx.error(f"{key}.upper", f"must exceed {key}.lower in every component "
                             f"(lower = {_show(block.lower)}, upper = {_show(block.upper)})",
@@ -442,10 +401,10 @@ def _check_probes(case: Case, ctx: _Context) -> None:
     seen: dict[str, int] = {}
     lo, hi = case.domain.lower, case.domain.upper
     for i, p in enumerate(case.probes):
-        key = f"probes[{i}]"
+        key = item_key("probes", i)
         if p.name in seen:
             raise ctx.error(f"{key}.name", f"duplicate probe name {_show(p.name)} (also "
-                            f"probes[{seen[p.name]}])")
+                            f"{item_key('probes', seen[p.name])})")
         seen[p.name] = i
         if not p.name or any(c in p.name for c in ",. \t\"'"):
             raise ctx.error(f"{key}.name", "must be non-empty, without spaces, commas, dots "
@@ -463,19 +422,19 @@ def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
     file's folder and read here, so a bad one fails before any run."""
     from sphcli.bodies import SHAPES, body_polytope
     from sphcli.bodies.geometry import GeometryError
-    from sphcli.bodies.motion import Schedule
+    from sphcli.bodies.motion import MOTIONS, MotionError
 
     dim = case.domain.dimension
     seen: dict[str, int] = {}
     bodies = []
     for i, b in enumerate(case.bodies):
-        key = f"bodies[{i}]"
+        key = item_key("bodies", i)
         if b.name == "container":
             raise ctx.error(f"{key}.name", "the name \"container\" is the [container] "
                             "table's box: choose another")
         if b.name in seen:
             raise ctx.error(f"{key}.name", f"duplicate body name {_show(b.name)} (also "
-                            f"bodies[{seen[b.name]}])")
+                            f"{item_key('bodies', seen[b.name])})")
         seen[b.name] = i
         needs = SHAPES[b.shape].keys
         for k in needs:
@@ -494,177 +453,13 @@ def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
         mk = f"{key}.motion"
         if dim == 3 and m.axis is not None and (len(m.axis) != 3 or not any(m.axis)):
             raise ctx.error(f"{mk}.axis", "expected a non-zero vector of 3 components")
-        if m.kind == "oscillation" and m.angle_amplitude == 0.0 and (
-                m.translation_amplitude is None or not any(m.translation_amplitude)):
-            raise ctx.error(f"{mk}.angle_amplitude", "oscillation needs angle_amplitude "
-                            "and/or translation_amplitude", related=[f"{mk}.kind"])
-        if m.kind == "translation" and (m.velocity is None or not any(m.velocity)):
-            raise ctx.error(f"{mk}.velocity", "translation needs a non-zero velocity",
-                            related=[f"{mk}.kind"])
-        if m.kind == "rotation" and m.omega == 0.0:
-            raise ctx.error(f"{mk}.omega", "rotation needs a non-zero omega",
-                            related=[f"{mk}.kind"])
-        if m.kind == "free":
-            if (m.density is None) == (m.mass is None):
-                raise ctx.error(f"{mk}.density", "a free body needs density or mass (one "
-                                "of them)", related=[f"{mk}.kind"])
-            want = 1 if dim == 2 else 9
-            if m.inertia is not None and len(m.inertia) != want:
-                raise ctx.error(f"{mk}.inertia", f"expected {want} component(s) in {dim}D, "
-                                f"got {len(m.inertia)}")
-            w = 1 if dim == 2 else 3
-            if m.angular_velocity is not None and len(m.angular_velocity) != w:
-                raise ctx.error(f"{mk}.angular_velocity", f"expected {w} component(s) in "
-                                f"{dim}D, got {len(m.angular_velocity)}")
-        if m.kind == "schedule":
-            if m.file is None:
-                raise ctx.error(f"{mk}.file", "schedule needs a CSV file",
-                                related=[f"{mk}.kind"])
-            path = Path(m.file)
-            if not path.is_absolute():
-                path = (base / path).resolve()
-            try:
-                Schedule.read(path, dim)
-            except OSError as e:
-                raise ctx.error(f"{mk}.file", f"cannot read {path}: {e.strerror}") from None
-            except ValueError as e:
-                raise ctx.error(f"{mk}.file", str(e)) from None
-            b = dataclasses.replace(b, motion=dataclasses.replace(m, file=str(path)))
+        try:
+            m = MOTIONS[m.kind].check(m, dim, base)
+        except MotionError as e:
+            raise ctx.error(f"{mk}.{e.key}", str(e),
+                            related=[f"{mk}.kind"] if e.about_kind else []) from None
+        if m is not b.motion:
+            b = dataclasses.replace(b, motion=m)
         del poly
         bodies.append(b)
     return dataclasses.replace(case, bodies=tuple(bodies))
-
-
-# --- line locator -----------------------------------------------------------------------
-# tomllib reports no positions for keys, so scan the text: table headers (with the index of
-# repeated [[array]] headers), key = value lines (dotted keys too), and keys inside inline
-# tables and arrays (which may span lines), mapping each dotted path to its line.
-
-_PART = r'(?:[A-Za-z0-9_-]+|"(?:[^"\\]|\\.)*"|\'[^\']*\')'
-_DOTTED = rf"{_PART}(?:\s*\.\s*{_PART})*"
-_ARRAY_HEADER = re.compile(rf"\s*\[\[\s*({_DOTTED})\s*\]\]")
-_HEADER = re.compile(rf"\s*\[\s*({_DOTTED})\s*\]")
-_KEYVAL = re.compile(rf"\s*({_DOTTED})\s*=")
-
-
-def _split_dotted(text: str) -> list[str]:
-    parts = re.findall(_PART, text)
-    return [p[1:-1] if p[0] in "\"'" else p for p in parts]
-
-
-class _Locator:
-    def __init__(self):
-        self.lines: dict[str, int] = {}
-        self.arrays: dict[str, int] = {}  # [[array]] path -> number of tables so far
-        self.table = ""
-        self.stack: list[list] = []  # open inline containers: [kind, path, index]
-        self.value_path = ""  # path of the value being scanned
-        self.expect_key = False
-        self.in_string: str | None = None  # open multi-line string delimiter
-
-    def record(self, path: str, lineno: int, exact: bool = True) -> None:
-        if exact:
-            self.lines[path] = lineno
-        else:
-            self.lines.setdefault(path, lineno)
-
-    def record_dotted(self, base: str, parts: list[str], lineno: int) -> str:
-        path = base
-        for i, part in enumerate(parts):
-            path = _join(path, part)
-            self.record(path, lineno, exact=i == len(parts) - 1)
-        return path
-
-    def resolve(self, parts: list[str], lineno: int) -> str:
-        """Header path, each [[array]] along it resolved to its latest table."""
-        path = ""
-        for part in parts:
-            path = _join(path, part)
-            if path in self.arrays:
-                path = f"{path}[{self.arrays[path] - 1}]"
-            self.record(path, lineno, exact=False)
-        return path
-
-    def feed(self, line: str, lineno: int) -> None:
-        if self.in_string is None and not self.stack:
-            if m := _ARRAY_HEADER.match(line):
-                parts = _split_dotted(m.group(1))
-                name = _join(self.resolve(parts[:-1], lineno), parts[-1])
-                self.arrays[name] = self.arrays.get(name, 0) + 1
-                self.record(name, lineno, exact=False)
-                self.table = f"{name}[{self.arrays[name] - 1}]"
-                self.record(self.table, lineno)
-                return
-            if m := _HEADER.match(line):
-                self.table = self.resolve(_split_dotted(m.group(1)), lineno)
-                self.record(self.table, lineno)
-                return
-            if m := _KEYVAL.match(line):
-                self.value_path = self.record_dotted(self.table, _split_dotted(m.group(1)), lineno)
-                self.scan(line, m.end(), lineno)
-            return
-        self.scan(line, 0, lineno)
-
-    def scan(self, line: str, i: int, lineno: int) -> None:
-        """Walk a value, tracking inline tables/arrays and skipping strings and comments."""
-        while i < len(line):
-            if self.in_string is not None:
-                end = line.find(self.in_string, i)
-                if end < 0:
-                    return
-                i, self.in_string = end + 3, None
-                continue
-            c = line[i]
-            if self.expect_key and (m := _KEYVAL.match(line, i)):
-                self.expect_key = False
-                self.value_path = self.record_dotted(self.stack[-1][1], _split_dotted(m.group(1)),
-                                                     lineno)
-                i = m.end()
-                continue
-            if line.startswith(('"""', "'''"), i):
-                self.in_string = line[i:i + 3]
-                i += 3
-                continue
-            if c in "\"'":
-                i = self._skip_string(line, i)
-                continue
-            if c == "#":
-                return
-            if c in "{[":
-                path = self.value_path
-                if self.stack and self.stack[-1][0] == "[":
-                    top = self.stack[-1]
-                    path = f"{top[1]}[{top[2]}]"
-                    self.record(path, lineno, exact=False)
-                self.stack.append([c, path, 0])
-                self.expect_key = c == "{"
-            elif c == ",":
-                if self.stack and self.stack[-1][0] == "[":
-                    self.stack[-1][2] += 1
-                elif self.stack:
-                    self.expect_key = True
-            elif c in "}]" and self.stack:
-                self.stack.pop()
-                self.expect_key = False
-                if not self.stack:
-                    return
-            i += 1
-
-    @staticmethod
-    def _skip_string(line: str, i: int) -> int:
-        quote, j = line[i], i + 1
-        while j < len(line):
-            if quote == '"' and line[j] == "\\":
-                j += 2
-                continue
-            if line[j] == quote:
-                return j + 1
-            j += 1
-        return j
-
-
-def _locate_keys(text: str) -> dict[str, int]:
-    locator = _Locator()
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        locator.feed(line, lineno)
-    return locator.lines

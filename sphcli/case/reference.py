@@ -4,8 +4,9 @@ from __future__ import annotations
 import dataclasses
 import typing
 
-from sphcli.case.load import _is_table_array, _show, _unwrap_optional, range_text
-from sphcli.case.schema import Case
+from sphcli.case.load import range_text
+from sphcli.case.schema import Case, is_table_array, unwrap_optional
+from sphcli.case.tomltext import toml_repr
 
 
 def reference_markdown() -> str:
@@ -20,8 +21,8 @@ def reference_markdown() -> str:
         "",
     ]
     for f in dataclasses.fields(Case):
-        tp = _unwrap_optional(typing.get_type_hints(Case)[f.name])
-        if _is_table_array(tp):
+        tp = unwrap_optional(typing.get_type_hints(Case)[f.name])
+        if is_table_array(tp):
             _section(typing.get_args(tp)[0], f"[[{f.name}]]", f, out)
         else:
             _section(tp, f"[{f.name}]", f, out)
@@ -35,7 +36,7 @@ def _section(cls, header: str, owner: dataclasses.Field, out: list[str]) -> None
     hints = typing.get_type_hints(cls)
     rows, subtables = [], []
     for f in dataclasses.fields(cls):
-        tp = _unwrap_optional(hints[f.name])
+        tp = unwrap_optional(hints[f.name])
         if dataclasses.is_dataclass(tp):
             subtables.append((tp, f))
             continue
@@ -66,7 +67,7 @@ def _default(f) -> str:
         return "**required**"
     if f.default is None:
         return "*unset*"
-    return f"`{_show(f.default)}`"
+    return f"`{toml_repr(f.default)}`"
 
 
 def _allowed(f) -> str:

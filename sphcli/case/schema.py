@@ -13,7 +13,9 @@ Vectors are tuples of floats. Arrays of tables are tuples of dataclasses. A fiel
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import types
+import typing
+from dataclasses import dataclass, field, is_dataclass
 
 
 def _f(default, doc, unit="-", **kw):
@@ -24,6 +26,21 @@ def _f(default, doc, unit="-", **kw):
 def _req(doc, unit="-", **kw):
     """A documented required field."""
     return field(metadata={"doc": doc, "unit": unit, "required": True, **kw})
+
+
+def unwrap_optional(tp):
+    """``X | None`` -> ``X``; any other type as it is."""
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) == 1:
+            return args[0]
+    return tp
+
+
+def is_table_array(tp) -> bool:
+    """True for an array of tables, ``tuple[SomeTable, ...]``."""
+    return (typing.get_origin(tp) is tuple
+            and is_dataclass(typing.get_args(tp)[0]))
 
 
 def _kernel_names():
@@ -57,7 +74,7 @@ def _gradient_names():
 
 
 def _field_names():
-    from sphcli.state import VELOCITY_FIELDS
+    from sphcli.velocity_fields import VELOCITY_FIELDS
 
     return sorted(VELOCITY_FIELDS)
 

@@ -102,7 +102,7 @@ def budget(workers: int | None, threads: int, remote: bool,
 
 def format_plan(plan: Plan, resume: bool = False) -> str:
     """The --dry-run listing: members, parameters, run directories and estimated cost."""
-    from sphcli.report import _si
+    from sphcli.report import format_si
 
     study, keys = plan.study, list(plan.study.parameter_keys)
     rows = [["member", *keys, "particles", "est. steps", "particle-steps", "memory", "note"]]
@@ -117,7 +117,8 @@ def format_plan(plan: Plan, resume: bool = False) -> str:
         note = ("finished: reused" if resume and is_finished(study, m, plan.run_dir(m))
                 else "")
         rows.append([m.name, *params, str(e["particles"]), str(e["estimated_steps"]),
-                     _si(e["estimated_particle_steps"], ""), _si(e["memory_bytes"], "B"), note])
+                     format_si(e["estimated_particle_steps"], ""),
+                     format_si(e["memory_bytes"], "B"), note])
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     lines = [f"study {study.name}: {len(plan.members)} members of {study.case} "
              f"({study.threads} thread{'s' if study.threads > 1 else ''} each)"]
@@ -125,7 +126,7 @@ def format_plan(plan: Plan, resume: bool = False) -> str:
               for r in rows]
     invalid = sum("error" in e for e in plan.estimates.values())
     lines.append(f"run directories: {plan.out}/<member>/; estimated total "
-                 f"{_si(total, '')} particle-steps (sphcli check)"
+                 f"{format_si(total, '')} particle-steps (sphcli check)"
                  + (f"; {invalid} invalid member(s) would fail" if invalid else ""))
     return "\n".join(line.rstrip() for line in lines)
 

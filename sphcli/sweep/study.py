@@ -32,7 +32,8 @@ from pathlib import Path
 from types import MappingProxyType
 
 from sphcli.case import CaseError, load_case
-from sphcli.case.load import _locate_keys, _syntax_error
+from sphcli.case.load import item_key
+from sphcli.case.tomltext import locate_keys, syntax_error_at
 from sphcli.diagnostics import diagnostics_columns
 
 # reduction name -> summary column suffix; a metric "max:col" gives the column col_max.
@@ -106,7 +107,7 @@ def flatten(table: dict, prefix: str = "") -> list[tuple[str, object]]:
 class _Reader:
     def __init__(self, path: Path, text: str):
         self.file = str(path)
-        self.lines = _locate_keys(text)
+        self.lines = locate_keys(text)
 
     def error(self, key: str, message: str, allowed: str | None = None) -> StudyError:
         line, k = None, key
@@ -146,8 +147,8 @@ def load_study(path) -> Study:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        e = _syntax_error(exc, text, str(path))
-        raise StudyError(e.file, e.line, "", e.message) from None
+        line, message = syntax_error_at(exc, text)
+        raise StudyError(str(path), line, "", message) from None
     r = _Reader(path, text)
     for key in data:
         if key not in TOP_KEYS:
@@ -173,7 +174,7 @@ def load_study(path) -> Study:
     for i, point in enumerate(raw_points):
         items = flatten(point)
         if not items:
-            raise r.error(f"points[{i}]", "empty point")
+            raise r.error(item_key("points", i), "empty point")
         points.append(tuple((k, frozen(v)) for k, v in items))
 
     grid_keys = [k for k, _ in grid]
@@ -181,7 +182,8 @@ def load_study(path) -> Study:
     for i, point in enumerate(points):
         for key, _ in point:
             if key in grid_keys:
-                raise r.error(f"points[{i}].{key}", "is also a grid parameter in [parameters]")
+                raise r.error(f"{item_key('points', i)}.{key}",
+                              "is also a grid parameter in [parameters]")
     for key, _ in fixed:
         if key in grid_keys or key in point_keys:
             raise r.error(f"set.{key}", "is also varied ([parameters] or [[points]])")
@@ -224,7 +226,7 @@ def _check_case_keys(r: _Reader, case_path: Path, fixed, grid, points) -> None:
     except CaseError as e:
         raise r.error(f"set.{e.key}" if e.key else "set", e.message, e.allowed) from None
     trials = [(f"parameters.{k}", k, values[0]) for k, values in grid]
-    trials += [(f"points[{i}].{k}", k, v) for i, p in enumerate(points) for k, v in p]
+    trials += [(f"{item_key('points', i)}.{k}", k, v) for i, p in enumerate(points) for k, v in p]
     for where, key, value in trials:
         try:
             load_case(case_path, [override(key, value)])
