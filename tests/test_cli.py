@@ -323,14 +323,18 @@ def test_bench_json():
         assert x["ms_per_step"]["total"] >= sum(x["ms_per_step"][p] for p in PHASES)
 
 
-def test_bench_default_case_from_anywhere(tmp_path, monkeypatch):
-    from sphcli import cli
+def test_bench_default_case_is_the_packaged_one(tmp_path, monkeypatch):
+    from sphcli import cli, data
 
-    monkeypatch.chdir(REPO)
-    assert cli._default_bench_case() == str(Path("cases") / "dam_break_3d.toml")
-    monkeypatch.chdir(tmp_path)  # elsewhere: next to the package source
-    assert Path(cli._default_bench_case()) == CASE_3D
-    monkeypatch.setattr(cli, "__file__", str(tmp_path / "site" / "sphcli" / "cli.py"))
+    packaged = REPO / "sphcli" / "data" / "cases" / "dam_break_3d.toml"
+    for where in (REPO, tmp_path):
+        monkeypatch.chdir(where)
+        assert Path(cli._default_bench_case()) == packaged
+    # A cases/ folder in the working directory is not the default (it may hold anything).
+    (tmp_path / "cases").mkdir()
+    (tmp_path / "cases" / "dam_break_3d.toml").write_text("not a case")
+    assert Path(cli._default_bench_case()) == packaged
+    monkeypatch.setattr(data, "ROOT", tmp_path / "site" / "sphcli" / "data")  # broken install
     with pytest.raises(SystemExit) as e:
         cli._default_bench_case()
     assert e.value.code == 2
