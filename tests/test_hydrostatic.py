@@ -1,4 +1,4 @@
-"""Hydrostatic tank with walls of boundary particles (../shared/reference/analytic.md,
+"""Hydrostatic tank with walls of boundary particles (sphcli/data/reference/analytic.md,
 Adami, Hu & Adams 2012): after the damped start, p = rho0 g (H - y) below the top layer of
 particles, the water at rest, nothing through the walls."""
 from __future__ import annotations

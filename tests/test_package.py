@@ -10,6 +10,7 @@ loaded machine): marked slow."""
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -30,9 +31,13 @@ def shipped_files() -> list[str]:
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> tuple[Path, str]:
+    # Built from a copy: setuptools writes build/ and *.egg-info into the source folder.
+    src = tmp_path_factory.mktemp("src") / "sphcli"
+    shutil.copytree(REPO, src, symlinks=True, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "runs", "build", "*.egg-info", "_work", "__pycache__", ".*cache"))
     out = tmp_path_factory.mktemp("wheel")
     proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "-v", "--no-deps", "-w",
-                           str(out), str(REPO)], capture_output=True, text=True, timeout=600)
+                           str(out), str(src)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     (whl,) = out.glob("sphcli-*.whl")
     return whl, proc.stdout + proc.stderr
