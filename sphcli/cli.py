@@ -19,7 +19,7 @@ EXIT_FAILED = 1
 EXIT_INPUT = 2
 EXIT_INTERRUPTED = 130
 
-# The names of sphcli.sweep.executors.EXECUTORS (tests/test_cli_usage.py checks that they agree):
+# The names of sphcli.sweep.executors.EXECUTORS (tests/test_cli_usage.py checks they agree):
 # importing that registry here would load numpy and the sweep on every start of the CLI,
 # shell completion included.
 EXECUTORS = ("local", "dask")
