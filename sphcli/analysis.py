@@ -116,7 +116,7 @@ def run_dx(run_dir) -> float:
 
 def read_csv_columns(path) -> dict[str, np.ndarray]:
     """A numeric CSV with '#' comment lines and one header row: column name -> float64
-    values (the format of the reference data in ../shared/reference/)."""
+    values (the format of the reference data in sphcli/data/reference/)."""
     from sphcli.io.read import read_csv
 
     return {name: col.astype(np.float64) for name, col in read_csv(path).items()}
