@@ -1,5 +1,5 @@
 """The command line: thin wrappers that parse arguments, call one library function and map
-typed errors to exit codes (documented in README):
+typed errors to exit codes (documented in docs/cli.md):
 
   0 success; 1 the simulation failed (non-finite state); 2 bad input (case file, option,
   existing output); 130 interrupted (Ctrl-C / SIGTERM; the frames written so far are intact).

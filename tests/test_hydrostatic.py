@@ -37,7 +37,7 @@ def last_frame(run_dir):
 
 
 def test_pressure_profile_in_depth_bands(tank):
-    # Measured at t = 4 s: every band's mean within 0.8 % of rho0 g H (README); the bound
+    # Measured at t = 4 s: every band's mean within 0.8 % of rho0 g H (docs/validation.md); the bound
     # is the 2 %. At H = 2 dx the floor band drifts to +5 % and fails.
     x, p, v = last_frame(tank)
     bands = [(0, 0.05), (0.05, 0.15), (0.15, 0.3), (0.3, 0.6), (0.6, 0.85)]

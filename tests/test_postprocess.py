@@ -62,7 +62,7 @@ def backend():
 
     ok, how = check_backend()
     if not ok:
-        pytest.skip(f"no off-screen OpenGL backend here ({how}); see README, Post-processing")
+        pytest.skip(f"no off-screen OpenGL backend here ({how}); see docs/postprocessing.md")
     return how
 
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from sphcli.case.reference import BEGIN, END, readme_block
+from sphcli.case.reference import BEGIN, END, embedded_block
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -18,7 +18,7 @@ def generated_block(text: str) -> str:
 
 
 def test_case_reference_in_docs_is_current():
-    assert generated_block(CASE_REFERENCE.read_text()) == readme_block(), (
+    assert generated_block(CASE_REFERENCE.read_text()) == embedded_block(), (
         "docs/case-files.md's case-file reference is stale: run "
         "`python -m sphcli.case.reference docs/case-files.md`")
 
@@ -26,7 +26,7 @@ def test_case_reference_in_docs_is_current():
 def test_a_stale_reference_is_detected():
     # The check above compares text: a changed default must show as a difference.
     text = CASE_REFERENCE.read_text().replace('`"wendland_c2"`', '`"cubic_spline"`', 1)
-    assert generated_block(text) != readme_block()
+    assert generated_block(text) != embedded_block()
 
 
 def test_readme_gives_the_two_setup_commands():

@@ -88,7 +88,7 @@ RATE = taylor_green_decay_rate(NU)  # KE ~ exp(-16 pi^2 nu t), U = L = 1
 
 def test_taylor_green_decay_rate(taylor_green):
     # The bound: decay rate within 10 % over 0 < t < 1 at Re = 100 (50^2 particles).
-    # Measured: +2 % at 50^2 (README); plain WCSPH (transport off) is +48 % and fails.
+    # Measured: +2 % at 50^2 (docs/validation.md); plain WCSPH (transport off) is +48 % and fails.
     rate = kinetic_energy_rate(taylor_green, 1.0)
     assert abs(rate / RATE - 1.0) < 0.10
 

@@ -90,14 +90,14 @@ BEGIN = "<!-- case-reference:begin"
 END = "<!-- case-reference:end -->"
 
 
-def readme_block() -> str:
-    """The reference as it stands in README.md: headings one level down."""
+def embedded_block() -> str:
+    """The reference as embedded in docs/case-files.md: headings one level down."""
     body = reference_markdown().split("\n", 2)[2]  # drop the document title
     return body.replace("\n## ", "\n### ").replace("\n# ", "\n## ").strip() + "\n"
 
 
-def update_readme(path) -> bool:
-    """Rewrite the generated block of README.md; True if it changed."""
+def update_embedded(path) -> bool:
+    """Rewrite the generated block of a Markdown file (docs/case-files.md); True if it changed."""
     from pathlib import Path
 
     p = Path(path)
@@ -105,7 +105,7 @@ def update_readme(path) -> bool:
     a = text.index(BEGIN)
     a = text.index("\n", a) + 1
     b = text.index(END)
-    new = text[:a] + readme_block() + text[b:]
+    new = text[:a] + embedded_block() + text[b:]
     if new != text:
         p.write_text(new)
     return new != text
@@ -115,6 +115,6 @@ if __name__ == "__main__":
     import sys
 
     if len(sys.argv) > 1:
-        print("updated" if update_readme(sys.argv[1]) else "up to date", sys.argv[1])
+        print("updated" if update_embedded(sys.argv[1]) else "up to date", sys.argv[1])
     else:
         print(reference_markdown(), end="")

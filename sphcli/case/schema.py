@@ -1,6 +1,6 @@
 """The case-file schema: frozen, typed configuration, every default documented once.
 
-Each field carries metadata that the loader uses for validation and that the README's
+Each field carries metadata that the loader uses for validation and that the documentation's
 case-file reference is generated from:
 
 - ``doc``: one line for users;  ``unit``: SI unit or "-";

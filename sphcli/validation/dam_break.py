@@ -164,7 +164,7 @@ def run(ctx: Context) -> Result:
                   "front estimator's resolution (dx/2) plus the reading of the table"),
             Bound(p + "front_ratio_max", None, 1.20,
                   "the experiment's gate took time to lift: SPH codes lead it by 10-20 % at early "
-                  "T (README); more is a front running too fast"),
+                  "T (docs/validation.md); more is a front running too fast"),
             Bound(p + "ritter_fraction", None, 1.0, RITTER_WHY),
             Bound(p + "height_ratio_min", 0.90, None, HEIGHT_WHY),
             Bound(p + "height_ratio_max", None, 1.10, HEIGHT_WHY),

@@ -77,7 +77,7 @@ def run(ctx: Context) -> Result:
         bounds += [
             Bound(p + "decay_rate_error", -0.10, 0.10,
                   "a right viscous flow decays at 16 pi^2 nu; 10 % separates it from plain WCSPH "
-                  "(+13 % with this kernel, +48 % with the cubic spline: README)"),
+                  "(+13 % with this kernel, +48 % with the cubic spline: docs/validation.md)"),
             Bound(p + "linf_max", None, 0.10,
                   "the peak speed follows U e^{bt}; the particle noise of a disordered set "
                   "(measured 3-5 %) stays under 10 %"),
