@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 THREADS ?= 2
 
-.PHONY: run test test-slow validate bench clean venv
+.PHONY: run test test-slow lint validate bench clean venv
 
 $(BIN)/activate:
 	$(PY) -m venv $(VENV)
@@ -19,6 +19,11 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/activate
 	$(BIN)/pip install -q -e '.[test]'
 	touch $@ $(VENV)/.installed
 
+# Lint needs ruff only (the lint extra), not the package's heavy test dependencies.
+$(VENV)/.installed-lint: pyproject.toml | $(BIN)/activate
+	$(BIN)/pip install -q -e '.[lint]'
+	touch $@ $(VENV)/.installed
+
 # The validation suite plots with matplotlib: the post extra.
 $(VENV)/.installed-post: pyproject.toml | $(BIN)/activate
 	$(BIN)/pip install -q -e '.[post]'
@@ -29,11 +34,21 @@ venv: $(VENV)/.installed
 run: $(VENV)/.installed
 	$(BIN)/sphcli run cases/dam_break_2d.toml --threads $(THREADS) --overwrite
 
+# pytest's addopts deselect the slow tests; test-slow runs only them (-m overrides addopts).
+# PYTEST_ARGS narrows either, e.g. make test-slow PYTEST_ARGS=tests/test_dam_break.py.
+# pytest exits 5 when it selects no test: a failure for make test (the suite is never
+# empty), but for test-slow it only means the selection holds no slow test.
+PYTEST_ARGS ?=
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
 test-slow: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -q -m slow
+	$(BIN)/python -m pytest -q -m slow $(PYTEST_ARGS) || { rc=$$?; \
+	  if [ $$rc -eq 5 ]; then echo "test-slow: no slow test in this selection"; \
+	  else exit $$rc; fi; }
+
+lint: $(VENV)/.installed-lint
+	$(BIN)/ruff check .
 
 # Writes validation/report.md, metrics.json and the plots (runs in validation/_work/).
 validate: $(VENV)/.installed-post
