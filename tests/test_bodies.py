@@ -21,6 +21,7 @@ from sphcli.io import read_vtkhdf
 from sphcli.model import derive
 from sphcli.solver import Solver
 from sphcli.state import initial_state
+from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -30,7 +31,7 @@ def run(case, out: Path, *sets: str, threads: int = 1) -> Path:
            str(threads), "-q"]
     for s in sets:
         cmd += ["--set", s]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(900))
     assert proc.returncode == 0, proc.stderr
     return out
 

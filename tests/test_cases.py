@@ -8,20 +8,22 @@ from pathlib import Path
 
 import pytest
 
+from timeouts import scaled
+
 CASES = sorted((Path(__file__).resolve().parents[1] / "cases").glob("*.toml"))
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.stem for c in CASES])
 def test_case_checks_and_runs_a_few_steps(tmp_path, case):
     chk = subprocess.run([sys.executable, "-m", "sphcli.cli", "check", str(case), "--json"],
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, timeout=scaled(300))
     assert chk.returncode == 0, chk.stderr
     models = json.loads(chk.stdout)["models"]
     assert models["density kernel"] and models["integrator"]
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "run", str(case), "-o", str(out),
                            "--set", "time.max_steps=3", "--threads", "2", "-q"],
-                          capture_output=True, text=True, timeout=600)
+                          capture_output=True, text=True, timeout=scaled(600))
     assert proc.returncode == 0, proc.stderr
     info = json.loads((out / "run.json").read_text())
     assert info["status"] == "stopped at time.max_steps" and info["steps"] == 3
@@ -42,7 +44,7 @@ def test_article_constraints_rejected(tmp_path, key, value, command):
     cmd = [sys.executable, "-m", "sphcli.cli", command, str(case), "--set", f"{key}={value}"]
     if command == "run":
         cmd += ["-o", str(out), "-q"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(300))
     assert proc.returncode == 2
     assert f"{key}:" in proc.stderr and "dt <= 1" in proc.stderr and "allowed: <=" in proc.stderr
     assert not out.exists()

@@ -19,6 +19,7 @@ import pytest
 from sphcli import __version__
 from sphcli.case import load_case, load_case_text
 from sphcli.io import read_diagnostics, read_pvd, read_vtkhdf
+from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 CASE_2D = REPO / "cases" / "dam_break_2d.toml"
@@ -30,7 +31,7 @@ PHASES = ("neighbours", "density", "forces", "integrate")
 
 def sphcli(*args, cwd=None, timeout=300, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "sphcli.cli", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout, **kw)
+                          capture_output=True, text=True, timeout=scaled(timeout), **kw)
 
 
 def error_line(proc: subprocess.CompletedProcess) -> str:
@@ -363,7 +364,7 @@ def _run_on_tty(args) -> str:
             if not data:
                 break
             chunks.append(data)
-        assert p.wait(timeout=120) == 0
+        assert p.wait(timeout=scaled(120)) == 0
     finally:
         os.close(master)
     return b"".join(chunks).decode(errors="replace")
@@ -397,13 +398,13 @@ def test_interrupt_keeps_frames(tmp_path, sig):
                           str(out), "--threads", "2", "--set", "output.every=0.01"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + scaled(120)
         while _frames_on_disk(out / "particles.vtkhdf") < 3:
             assert p.poll() is None, p.communicate()
             assert time.monotonic() < deadline, "no frames appeared"
             time.sleep(0.1)
         p.send_signal(sig)
-        _, stderr = p.communicate(timeout=60)
+        _, stderr = p.communicate(timeout=scaled(60))
     finally:
         if p.poll() is None:
             p.kill()

@@ -21,6 +21,7 @@ from sphcli.analysis import (column_height, dam_break_series, read_csv_columns, 
                              surge_front)
 from sphcli.io import read_diagnostics, read_vtkhdf
 from sphcli.validation import analytic
+from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 CASE = REPO / "cases" / "dam_break_2d.toml"
@@ -42,7 +43,7 @@ def run_dir(tmp_path_factory):
     proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "run", str(CASE), "-o", str(out),
                            "--end-time", str(END_TIME), "--set", "output.every=0.02",
                            "--threads", "2", "-q"],
-                          capture_output=True, text=True, timeout=600)
+                          capture_output=True, text=True, timeout=scaled(600))
     assert proc.returncode == 0, proc.stderr
     return out
 
@@ -128,14 +129,15 @@ def test_front_estimators_ignore_droplets_and_wall_films():
 def test_postprocess_plot(run_dir, tmp_path):
     script = REPO / "postprocess" / "dam_break_front.py"
     proc = subprocess.run([sys.executable, str(script), "--help"], capture_output=True,
-                          text=True, timeout=60)
+                          text=True, timeout=scaled(60))
     assert proc.returncode == 0 and "RUN_DIR" in proc.stdout
     png = tmp_path / "plots" / "front.png"
     proc = subprocess.run([sys.executable, str(script), str(run_dir), str(run_dir), "-o",
-                           str(png)], capture_output=True, text=True, timeout=120)
+                           str(png)], capture_output=True, text=True, timeout=scaled(120))
     assert proc.returncode == 0, proc.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert png.stat().st_size > 10_000
     proc = subprocess.run([sys.executable, str(script), str(tmp_path), "-o",
-                           str(tmp_path / "x.png")], capture_output=True, text=True, timeout=60)
+                           str(tmp_path / "x.png")], capture_output=True, text=True,
+                          timeout=scaled(60))
     assert proc.returncode == 2 and "Traceback" not in proc.stderr

@@ -12,6 +12,7 @@ from sphcli.compile import Combination, load
 from sphcli.grid import (SEARCH_MODES, NeighbourGrid, cell_groups, count_neighbours, make_grid,
                          pairs_brute, pairs_full, pairs_half, phase_groups)
 from sphcli.kernels import KERNELS
+from timeouts import scaled
 
 EPS = np.finfo(np.float64).eps
 KERNEL = "wendland_c2"
@@ -337,7 +338,7 @@ def test_half_stencil_passes_3d_single_z_slab(kind):
     import os
     here = os.path.dirname(os.path.abspath(__file__))
     res = subprocess.run([sys.executable, "-c", _CRASH_SCRIPT.format(path=[here], kind=kind)],
-                         capture_output=True, text=True, timeout=120)
+                         capture_output=True, text=True, timeout=scaled(120))
     assert res.returncode == 0, f"child exited {res.returncode}: {res.stderr[-500:]}"
 
 

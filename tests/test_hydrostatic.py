@@ -13,6 +13,7 @@ import pytest
 
 from sphcli.validation.hydrostatic import (DEPTH, DX, P_SCALE, RHO0, G, band_errors, fluid_frame,
                                           gauge_errors)
+from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -27,7 +28,7 @@ def tank(tmp_path_factory):
            "--set", "probes.0.name=p03", "--set", "probes.0.position=[1.0, 0.3]",
            "--set", "probes.1.name=level", "--set", "probes.1.kind=gauge",
            "--set", "probes.1.position=[1.0, 0.0]"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(900))
     assert proc.returncode == 0, proc.stderr
     return out
 

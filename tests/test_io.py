@@ -252,7 +252,7 @@ def test_vtkhdf_writer_not_blocked_by_an_open_reader(tmp_path):
         import h5py, sys, time
         f = h5py.File({str(tmp_path / "particles.vtkhdf")!r}, "r")
         print("open", flush=True)
-        time.sleep(5)
+        time.sleep(600)  # killed below; long enough to outlast the writes on any machine
     """)], stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "open"

@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from timeouts import scaled
+
 REPO = Path(__file__).resolve().parents[1]
 POST = REPO / "postprocess"
 sys.path.insert(0, str(POST))
@@ -33,14 +35,14 @@ def sphcli_run(out: Path, case: str, *sets: str) -> Path:
            "--threads", "1", "-q"]
     for s in sets:
         cmd += ["--set", s]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(600))
     assert proc.returncode == 0, proc.stderr
     return out
 
 
 def script(name: str, *args, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(POST / name), *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, timeout=scaled(timeout))
 
 
 @pytest.fixture(scope="module")

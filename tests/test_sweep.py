@@ -19,6 +19,7 @@ from sphcli.case.load import _parse_value
 from sphcli.io import read_diagnostics
 from sphcli.sweep import load_study
 from sphcli.sweep.members import NAME_MAX, expand, member_name, toml_value
+from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 CASE_2D = REPO / "cases" / "dam_break_2d.toml"
@@ -50,7 +51,7 @@ def write(folder: Path, text: str, name: str = "study.toml") -> Path:
 
 def sweep(*args, cwd, timeout=300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "sphcli", "sweep", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, timeout=scaled(timeout))
 
 
 def rows(out: Path) -> dict[str, dict]:
@@ -216,16 +217,16 @@ def test_resume_after_sigkill_of_the_sweep(tmp_path):
                              "--workers", "1", "-q"], cwd=tmp_path,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     first = out / "dx=0.1_r0" / "run.json"
-    deadline = time.time() + 120
+    deadline = time.monotonic() + scaled(120)
     try:
-        while time.time() < deadline:
+        while time.monotonic() < deadline:
             if first.exists() and json.loads(first.read_text() or "{}").get("status") == "completed":
                 break
             time.sleep(0.05)
         else:
             pytest.fail("the first member did not complete")
-        deadline = time.time() + 30
-        while not _children(proc.pid) and time.time() < deadline:
+        deadline = time.monotonic() + scaled(30)
+        while not _children(proc.pid) and time.monotonic() < deadline:
             time.sleep(0.02)  # the second member starting
         running = _children(proc.pid)
         proc.send_signal(signal.SIGKILL)
@@ -233,8 +234,8 @@ def test_resume_after_sigkill_of_the_sweep(tmp_path):
         proc.kill()
         proc.wait()
     kept = first.stat().st_mtime_ns
-    deadline = time.time() + 30
-    while any(_alive(p) for p in running) and time.time() < deadline:
+    deadline = time.monotonic() + scaled(30)
+    while any(_alive(p) for p in running) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert running and not any(_alive(p) for p in running), "orphaned member runs"
     assert rows(out)["dx=0.09_r0"]["status"] in ("running", "pending")
@@ -357,7 +358,7 @@ def test_plot_sweep_script(dask_sweep, tmp_path):
     proc = subprocess.run([sys.executable, script, dask_sweep[0] / "sweep.csv", "--x", "dx",
                            "--y", "kinetic_energy_end", "--y", "max_compression_max",
                            "--group", "alpha", "--logx", "-o", png],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=scaled(120))
     assert proc.returncode == 0, proc.stderr
     assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
     proc = subprocess.run([sys.executable, script, dask_sweep[0], "--x", "nope", "--y", "steps"],

@@ -17,6 +17,7 @@ from sphcli.io import read_vtkhdf
 from sphcli.validation.analytic import taylor_green_decay_rate, taylor_green_velocity
 from sphcli.validation.taylor_green import NU, kinetic_energy_rate
 from test_conservation import THREADS, random_cloud
+from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 COMBO = Combination(2, "wendland_c2", "wendland_c2", "linear", monaghan=False, laminar=True)
@@ -78,7 +79,7 @@ def taylor_green(tmp_path_factory):
     out = tmp_path_factory.mktemp("tg") / "run"
     cmd = [sys.executable, "-m", "sphcli.cli", "run", str(REPO / "cases/taylor_green_2d.toml"),
            "-o", str(out), "--threads", "2", "-q", "--set", "output.every=0.25"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(900))
     assert proc.returncode == 0, proc.stderr
     return out
 

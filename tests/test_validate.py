@@ -14,6 +14,7 @@ import pytest
 from sphcli.validation.analytic import martin_moyce_front
 from sphcli.validation.dam_break_gate import arrival_times
 from sphcli.validation.runner import BENCHMARKS
+from timeouts import scaled
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -72,7 +73,7 @@ def suite(tmp_path_factory):
     out = tmp_path_factory.mktemp("validate") / "validation"
     proc = subprocess.run([sys.executable, "-m", "sphcli", "validate", "--quick", "--out",
                            str(out), "--threads", "1"], capture_output=True, text=True,
-                          timeout=1800)  # a cold numba cache compiles for minutes
+                          timeout=scaled(1800))  # a cold numba cache compiles for minutes
     return out, proc
 
 
@@ -147,6 +148,6 @@ def test_arrival_times():
 def test_unknown_benchmark_is_bad_input(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "sphcli", "validate", "--only", "nope",
                            "--out", str(tmp_path / "v")], capture_output=True, text=True,
-                          timeout=120)
+                          timeout=scaled(120))
     assert proc.returncode == 2
     assert "unknown benchmark 'nope'" in proc.stderr and "dam_break_2d" in proc.stderr

@@ -13,6 +13,7 @@ import pytest
 from sphcli.io import read_vtkhdf
 from sphcli.validation.analytic import COUETTE_V0, couette, poiseuille, poiseuille_umax
 from sphcli.validation.viscous import L, mid_gap, profile
+from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -22,7 +23,7 @@ def run(case: str, out: Path, *sets: str) -> Path:
            str(out), "--threads", "2", "-q"]
     for s in sets:
         cmd += ["--set", s]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(600))
     assert proc.returncode == 0, proc.stderr
     return out
 
