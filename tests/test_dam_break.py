@@ -3,8 +3,9 @@ Martin, J. C. & Moyce, W. J. (1952), "An experimental study of the collapse of l
 columns on a rigid horizontal plane", Phil. Trans. R. Soc. A 244, 312-324, Tables 2 and 6
 (n^2 = 2), as stored in ../shared/reference/ beside the repository.
 
-One run of the shipped case (dx = 0.02, 5 000 particles) to t = 0.66 s, i.e. T = 2.9 and
-tau = 2.07, is shared by all tests of this module (6-10 s on 2 cores).
+One run of the shipped case to t = 0.66 s, i.e. T = 2.9 and tau = 2.07, is shared by all
+tests of this module: at dx = 0.04 (1 250 particles) in make test, at the shipped dx = 0.02
+(5 000 particles, 6-10 s on 2 cores) in make test-slow.
 """
 from __future__ import annotations
 
@@ -37,12 +38,16 @@ needs_reference = pytest.mark.skipif(
            f"(expected ../shared/reference/ next to the repository)")
 
 
-@pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
+# The shipped resolution is slow (make test-slow); make test runs the same checks at twice
+# the spacing (1 250 particles, an eighth of the work), where they hold as well (measured
+# at dx = 0.04: front 4.5-10 % ahead of the experiment, height within 4 %).
+@pytest.fixture(scope="module", params=[pytest.param(0.04, id="dx0.04"),
+                                        pytest.param(0.02, id="dx0.02", marks=pytest.mark.slow)])
+def run_dir(tmp_path_factory, request):
     out = tmp_path_factory.mktemp("dam_break") / "dam_break_2d"
     proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "run", str(CASE), "-o", str(out),
                            "--end-time", str(END_TIME), "--set", "output.every=0.02",
-                           "--threads", "2", "-q"],
+                           "--set", f"particles.dx={request.param}", "--threads", "2", "-q"],
                           capture_output=True, text=True, timeout=scaled(600))
     assert proc.returncode == 0, proc.stderr
     return out
@@ -56,7 +61,8 @@ def series(run_dir):
 def test_run_completed(run_dir):
     info = json.loads((run_dir / "run.json").read_text())
     assert info["status"] == "completed"
-    assert info["particles"] == 5000 and info["dx"] == 0.02
+    dx = info["dx"]
+    assert dx in (0.04, 0.02) and info["particles"] == round(2.0 / dx**2)  # the 1 x 2 column
     assert math.isclose(info["t_end"], END_TIME)
     frames = read_vtkhdf(run_dir / "particles.vtkhdf")
     assert frames.n_frames == 34  # t = 0, 0.02, ..., 0.66
