@@ -17,6 +17,12 @@ from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 
+# Slow (make test-slow). make test keeps these checks through the quick validation suite
+# (test_validate.py), which runs the same tank to t = 4 s and bounds the same band, gauge,
+# speed and penetration errors. There is no coarser counterpart: at dx = 0.04 (walls 3 layers,
+# H = 3 dx) the top band reads -2.2 %, the gauges 3.5 % and particles enter the side walls.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def tank(tmp_path_factory):

@@ -1,8 +1,7 @@
 """The validation suite (`sphcli validate --quick`): runs once for this module (about 40 s
 on 2 cores) into a temporary folder; its report, plots and metrics.json are checked, and
 every metric against a bound the physics sets (stated here, independently of the bounds
-the suite itself carries, so that loosening those does not pass unnoticed). The whole suite
-is slow (make test-slow); test_validate_subset.py runs one benchmark through it in make test."""
+the suite itself carries, so that loosening those does not pass unnoticed)."""
 from __future__ import annotations
 
 import json
@@ -84,14 +83,12 @@ def metrics(suite):
     return json.loads((out / "metrics.json").read_text())
 
 
-@pytest.mark.slow
 def test_suite_runs_and_holds_its_bounds(suite):
     out, proc = suite
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "7 / 7 benchmarks within their bounds" in proc.stderr
 
 
-@pytest.mark.slow
 def test_metrics_json_structure(suite, metrics):
     out, _ = suite
     assert metrics["version"] == 1 and metrics["quick"] is True and metrics["threads"] == 1
@@ -112,7 +109,6 @@ def test_metrics_json_structure(suite, metrics):
             assert (out / png).read_bytes()[:8] == PNG
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("key", sorted(BOUNDS), ids=lambda k: f"{k[0]}:{k[1]}")
 def test_metric_within_physical_bound(metrics, key):
     name, metric = key
@@ -128,7 +124,6 @@ def test_metric_within_physical_bound(metrics, key):
     assert hi is None or (own["max"] is not None and own["max"] <= hi)
 
 
-@pytest.mark.slow
 def test_report_has_a_section_per_benchmark(suite):
     out, _ = suite
     text = (out / "report.md").read_text()

@@ -35,6 +35,10 @@ def poiseuille_run(tmp_path_factory):
                "output.every=0.0125")
 
 
+# Poiseuille to nu t / L^2 = 0.5 and Couette to 0.225 are slow (make test-slow); make test
+# keeps both through the quick validation suite (test_validate.py: the same runs, shorter,
+# against the same 5 % / 2 % and 1 % / 1 % bounds).
+@pytest.mark.slow
 @pytest.mark.parametrize("t_star", [0.1125, 0.5])
 def test_poiseuille_centre_line(poiseuille_run, t_star):
     y, u, t = profile(poiseuille_run, t_star)
@@ -53,6 +57,7 @@ def couette_run(tmp_path_factory):
                "output.every=0.0225", "time.end=0.225")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("t_star", [0.045, 0.1125, 0.225])
 def test_couette_mid_gap(couette_run, t_star):
     y, u, t = profile(couette_run, t_star)
