@@ -13,8 +13,15 @@ import pytest
 
 from sphcli.validation.hydrostatic import (DEPTH, DX, P_SCALE, RHO0, G, band_errors, fluid_frame,
                                           gauge_errors)
+from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
+
+# Slow (make test-slow). make test keeps these checks through the quick validation suite
+# (test_validate.py), which runs the same tank to t = 4 s and bounds the same band, gauge,
+# speed and penetration errors. There is no coarser counterpart: at dx = 0.04 (walls 3 layers,
+# H = 3 dx) the top band reads -2.2 %, the gauges 3.5 % and particles enter the side walls.
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +34,7 @@ def tank(tmp_path_factory):
            "--set", "probes.0.name=p03", "--set", "probes.0.position=[1.0, 0.3]",
            "--set", "probes.1.name=level", "--set", "probes.1.kind=gauge",
            "--set", "probes.1.position=[1.0, 0.0]"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(900))
     assert proc.returncode == 0, proc.stderr
     return out
 

@@ -13,6 +13,7 @@ import pytest
 from sphcli.io import read_vtkhdf
 from sphcli.validation.analytic import COUETTE_V0, couette, poiseuille, poiseuille_umax
 from sphcli.validation.viscous import L, mid_gap, profile
+from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -22,7 +23,7 @@ def run(case: str, out: Path, *sets: str) -> Path:
            str(out), "--threads", "2", "-q"]
     for s in sets:
         cmd += ["--set", s]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(600))
     assert proc.returncode == 0, proc.stderr
     return out
 
@@ -34,6 +35,10 @@ def poiseuille_run(tmp_path_factory):
                "output.every=0.0125")
 
 
+# Poiseuille to nu t / L^2 = 0.5 and Couette to 0.225 are slow (make test-slow); make test
+# keeps both through the quick validation suite (test_validate.py: the same runs, shorter,
+# against the same 5 % / 2 % and 1 % / 1 % bounds).
+@pytest.mark.slow
 @pytest.mark.parametrize("t_star", [0.1125, 0.5])
 def test_poiseuille_centre_line(poiseuille_run, t_star):
     y, u, t = profile(poiseuille_run, t_star)
@@ -52,6 +57,7 @@ def couette_run(tmp_path_factory):
                "output.every=0.0225", "time.end=0.225")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("t_star", [0.045, 0.1125, 0.225])
 def test_couette_mid_gap(couette_run, t_star):
     y, u, t = profile(couette_run, t_star)
