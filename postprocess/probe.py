@@ -40,6 +40,7 @@ import numpy as np
 from _runio import Run, RunError, parse_vector, run_main, save_figure, use_agg
 from sphcli.probes import FIELDS, GAUGE_STEP, Interpolator, interpolate, surface_height
 
+
 def _label(v: np.ndarray) -> str:
     return "_".join(f"{x:g}" for x in v)
 

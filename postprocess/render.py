@@ -17,7 +17,8 @@ Writes DIR/frame_NNNN.png, DIR/FIELD.gif (--gif, with Pillow) and DIR/FIELD.mp4 
 H.264 through the ffmpeg binary of the imageio-ffmpeg package).
 
 No display is needed: VTK renders through EGL (or OSMesa) when there is no X server, which
-needs Mesa's EGL on the machine (Debian: libegl1 libegl-mesa0 libgl1-mesa-dri; see docs/postprocessing.md).
+needs Mesa's EGL on the machine (Debian: libegl1 libegl-mesa0 libgl1-mesa-dri; see
+docs/postprocessing.md).
 With no rendering backend at all VTK crashes the process, so this script first renders a
 tiny scene in a child process and stops with a message if that fails (--check-backend does
 only that).

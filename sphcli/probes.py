@@ -155,7 +155,7 @@ class PointProbe:
         return out
 
     @staticmethod
-    def values(sampler: "ProbeSampler", probe, where: np.ndarray, fluid: Frame,
+    def values(sampler: ProbeSampler, probe, where: np.ndarray, fluid: Frame,
                whole: Frame) -> list[float]:
         vals = interpolate(sampler.interp, fluid, where[None], list(probe.fields), sampler.mass,
                            sampler.rho0)
@@ -175,7 +175,7 @@ class GaugeProbe:
         return [f"{probe.name}.height"]
 
     @staticmethod
-    def values(sampler: "ProbeSampler", probe, where: np.ndarray, fluid: Frame,
+    def values(sampler: ProbeSampler, probe, where: np.ndarray, fluid: Frame,
                whole: Frame) -> list[float]:
         return [surface_height(sampler.interp, whole, where, sampler.up, sampler.bottom,
                                sampler.top, GAUGE_STEP * sampler.dx, sampler.mass,

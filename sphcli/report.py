@@ -14,7 +14,6 @@ from sphcli.solver import state_bytes
 from sphcli.state import count_particles
 
 
-
 def _frame_bytes(dim: int) -> int:
     # points (3 doubles), velocity (3), density, pressure, id, connectivity+offset ids.
     return 8 * (3 + 3 + 1 + 1 + 1 + 2)

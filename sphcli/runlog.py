@@ -24,8 +24,8 @@ import os
 import sys
 import time
 import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 ROOT = "sphcli"
 LOG_FILE = "run.log"

@@ -21,9 +21,9 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numba
 import numpy as np
@@ -145,12 +145,12 @@ class Output:
     on_end       once, however the run ended (sim.status says how): close files here
     """
 
-    def on_start(self, sim: "Simulation") -> None: ...
-    def on_frame(self, sim: "Simulation") -> None: ...
-    def on_sample(self, sim: "Simulation") -> None: ...
-    def on_stepping(self, sim: "Simulation") -> None: ...
-    def on_step(self, sim: "Simulation") -> None: ...
-    def on_end(self, sim: "Simulation") -> None: ...
+    def on_start(self, sim: Simulation) -> None: ...
+    def on_frame(self, sim: Simulation) -> None: ...
+    def on_sample(self, sim: Simulation) -> None: ...
+    def on_stepping(self, sim: Simulation) -> None: ...
+    def on_step(self, sim: Simulation) -> None: ...
+    def on_end(self, sim: Simulation) -> None: ...
 
 
 class Simulation:
@@ -423,7 +423,7 @@ class RunJSON(Output):
     def on_end(self, sim):
         self.info.update({"status": sim.status, "steps": sim.steps, "frames": sim.frames,
                           "t_end": sim.t, **sim.stats(),
-                          "finished": _dt.datetime.now(_dt.timezone.utc)
+                          "finished": _dt.datetime.now(_dt.UTC)
                           .isoformat(timespec="seconds")})
         if sim.signum is not None:
             self.info["signal"] = signal.Signals(sim.signum).name
@@ -465,7 +465,7 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
         "dimension": model.dim, "dx": model.dx, "H": model.H, "c0": model.c0,
         "mass": model.mass, "output_every": case.output.every,
         "output_formats": list(case.output.formats), "command": sys.argv,
-        "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "started": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "status": "running",
     }
     run_json = RunJSON(run_dir / "run.json", info)

@@ -18,8 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sphcli.analysis import (column_height, dam_break_series, read_csv_columns, run_dx,
-                             surge_front)
+from sphcli.analysis import column_height, dam_break_series, read_csv_columns, run_dx, surge_front
 from sphcli.io import read_diagnostics, read_vtkhdf
 from sphcli.validation import analytic
 from timeouts import scaled

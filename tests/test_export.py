@@ -111,7 +111,7 @@ def check_vtu_export(out, ref):
     entries = pvd_entries(out / "particles.pvd")
     assert [t for t, _ in entries] == [t for t, *_ in ref]
     assert sorted((out / "vtu").iterdir()) == sorted(p for _, p in entries)
-    for (t, path), (t_ref, step, pts, fields) in zip(entries, ref):
+    for (_t, path), (t_ref, step, pts, fields) in zip(entries, ref):
         m = meshio.read(path)
         assert_same(m.points, m.point_data, pts, fields)
         assert [c.type for c in m.cells] == ["vertex"]
@@ -135,7 +135,7 @@ def check_xdmf_export(out, ref):
     # VTK (what ParaView runs): every frame's own geometry and fields at its time.
     frames = vtk_xdmf_read(out / "particles.xdmf")
     assert [t for t, *_ in frames] == [t for t, *_ in ref]
-    for (t, pts, fields), (_, _, ref_pts, ref_fields) in zip(frames, ref):
+    for (_t, pts, fields), (_, _, ref_pts, ref_fields) in zip(frames, ref):
         # VTK widens 1-byte integers to int: the values are compared, not the type.
         assert_same(pts, fields, ref_pts, ref_fields, dtypes=False)
 

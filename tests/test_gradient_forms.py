@@ -329,7 +329,7 @@ def test_radial_averaging_isolated_pair(search):
     rng = np.random.default_rng(12)
     mod = load(combo(2, all_terms=True))
     checked = 0
-    for trial in range(30):
+    for _trial in range(30):
         q = rng.uniform(0.02, 0.98)
         e = rng.standard_normal(2)
         e /= np.linalg.norm(e)
@@ -347,7 +347,7 @@ def test_radial_averaging_isolated_pair(search):
             vij = vel[:, 0] - vel[:, 1]
             new = vij + dv[:, 0] - dv[:, 1]
             vr, vr_new = vij @ x / r, new @ x / r
-            tang = lambda w: w - (w @ x) * x / r**2  # noqa: E731
+            tang = lambda w, x=x, r=r: w - (w @ x) * x / r**2  # noqa: E731
             scale = np.abs(vij).max()
             np.testing.assert_allclose(tang(new), tang(vij), rtol=0, atol=1e-13 * scale)
             if vr >= 0:

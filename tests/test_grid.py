@@ -9,8 +9,17 @@ import numpy as np
 import pytest
 
 from sphcli.compile import Combination, load
-from sphcli.grid import (SEARCH_MODES, NeighbourGrid, cell_groups, count_neighbours, make_grid,
-                         pairs_brute, pairs_full, pairs_half, phase_groups)
+from sphcli.grid import (
+    SEARCH_MODES,
+    NeighbourGrid,
+    cell_groups,
+    count_neighbours,
+    make_grid,
+    pairs_brute,
+    pairs_full,
+    pairs_half,
+    phase_groups,
+)
 from sphcli.kernels import KERNELS
 from timeouts import scaled
 

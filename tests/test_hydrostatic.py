@@ -11,8 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sphcli.validation.hydrostatic import (DEPTH, DX, P_SCALE, RHO0, G, band_errors, fluid_frame,
-                                          gauge_errors)
+from sphcli.validation.hydrostatic import (
+    DEPTH,
+    DX,
+    P_SCALE,
+    RHO0,
+    G,
+    band_errors,
+    fluid_frame,
+    gauge_errors,
+)
 from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]

@@ -3,17 +3,23 @@
 
 from __future__ import annotations
 
+import meshio
 import numpy as np
 import pytest
-
-import meshio
 from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as SDDP
 from vtkmodules.vtkIOHDF import vtkHDFReader
 from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
 
-from sphcli.io import (WRITERS, DiagnosticsCSV, VTKHDFWriter, VTUWriter, read_diagnostics,
-                       read_pvd, read_vtkhdf)
+from sphcli.io import (
+    WRITERS,
+    DiagnosticsCSV,
+    VTKHDFWriter,
+    VTUWriter,
+    read_diagnostics,
+    read_pvd,
+    read_vtkhdf,
+)
 from sphcli.io import vtkhdf as vtkhdf_module
 
 ATTRS = {"case": "dam_break", "sphcli_version": "0.1.0", "threads": "2"}

@@ -10,8 +10,17 @@ import pytest
 
 from sphcli.case import load_case_text
 from sphcli.compile import Combination, load
-from sphcli.grid import (SEARCH_MODES, NeighbourGrid, count_neighbours, make_grid, pairs_brute,
-                         pairs_full, pairs_half, phase_groups, wrap_positions)
+from sphcli.grid import (
+    SEARCH_MODES,
+    NeighbourGrid,
+    count_neighbours,
+    make_grid,
+    pairs_brute,
+    pairs_full,
+    pairs_half,
+    phase_groups,
+    wrap_positions,
+)
 from sphcli.kernels import KERNELS
 from sphcli.model import ModelError, derive
 from sphcli.physics import fused

@@ -40,7 +40,7 @@ def test_run_reads_what_is_there(tmp_path):
     assert run.bodies() is None and run.probes() is None and run.vtu_frames() is None
     assert list(run.gravity) == [0.0, -9.81]  # sphcli.model.DEFAULT_G
     with pytest.raises(RunError, match="particle mass"):
-        run.mass
+        _ = run.mass
     (tmp_path / "probes.csv").write_text("time,step,p.pressure\n0.0,0,1.5\n0.1,10,2.5\n")
     pr = run.probes()
     assert list(pr) == ["time", "step", "p.pressure"] and list(pr["step"]) == [0, 10]

@@ -52,7 +52,7 @@ def test_run_log_has_start_warning_and_status(tmp_path, monkeypatch):
 
     def build(self):
         logging.getLogger("sphcli.compile").info("compiling test notice")
-        warnings.warn("a Python warning during the run", RuntimeWarning)
+        warnings.warn("a Python warning during the run", RuntimeWarning, stacklevel=1)
         return real(self)
 
     monkeypatch.setattr(Simulation, "_build_solver", build)

@@ -6,13 +6,14 @@ particles, taking part in its sums.
 `BodySet` is their state during a run."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from sphcli.bodies import geometry
-from sphcli.bodies.collide import attached_loads, collide_body, depth_into_solid, place_attached
+from sphcli.bodies.collide import attached_loads, collide_body, depth_into_solid
+from sphcli.bodies.collide import place_attached as place_attached  # re-exported for the solver
 from sphcli.bodies.geometry import Polytope, rotation_matrix
 from sphcli.bodies.motion import MOTIONS, MotionSpec, Pose, cross, moment
 from sphcli.containers import box_planes

@@ -9,9 +9,9 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -36,7 +36,7 @@ class Schedule:
     shift: np.ndarray  # (rows, dim)
 
     @staticmethod
-    def read(path: Path, dim: int) -> "Schedule":
+    def read(path: Path, dim: int) -> Schedule:
         with open(path, newline="") as fh:
             rows = list(csv.DictReader(fh))
         if not rows:

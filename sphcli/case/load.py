@@ -362,7 +362,8 @@ def _convert_scalar(tp, meta, value, key, ctx):
         if ((gt is not None and not value > gt) or (lo is not None and value < lo)
                 or (hi is not None and value > hi)):
             bounded = [b for b in (gt, lo, hi) if b is not None]
-            message = f"must be {allowed}" if len(bounded) == 1 else f"{_show(value)} is out of range"
+            message = (f"must be {allowed}" if len(bounded) == 1
+                       else f"{_show(value)} is out of range")
             raise ctx.error(key, message, allowed)
     allowed = choices_of(meta)
     if allowed is not None and value not in allowed:

@@ -12,8 +12,8 @@ from __future__ import annotations
 import pathlib
 import shutil
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from .bodies import BODY_DIR
 from .formats import EXPORT_FORMATS, FORMATS

@@ -75,7 +75,8 @@ EXPORT_FORMATS = tuple(name for name, f in FORMATS.items() if f.derived)
 
 def output_note(formats, run_dir: str | pathlib.Path = "RUN_DIR") -> str:
     """The run's start-up log line about what opens its frames, e.g.
-    "output: particles.vtkhdf (ParaView >= 5.12); older ParaView: sphcli export RUN --format vtu"."""
+    "output: particles.vtkhdf (ParaView >= 5.12); older ParaView: sphcli export RUN --format vtu".
+    """
     fs = [FORMATS[name] for name in formats]
     note = "output: " + ", ".join(f"{f.opens} ({f.paraview})" for f in fs)
     if not any(f.paraview_min is None for f in fs):

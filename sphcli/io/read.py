@@ -55,7 +55,8 @@ class VTKHDFRun:
                 self.steps = np.zeros(1, dtype=np.int64)
                 self.point_offsets = np.zeros(1, dtype=np.int64)
             self.n_points = np.asarray(root["NumberOfPoints"][:n], dtype=np.int64)
-            self.field_names: list[str] = list(root["PointData"].keys()) if "PointData" in root else []
+            self.field_names: list[str] = (list(root["PointData"].keys())
+                                           if "PointData" in root else [])
 
     @property
     def n_frames(self) -> int:

@@ -30,10 +30,10 @@ class Frame:
     points: np.ndarray  # (N, 3), z = 0 in 2D
     fields: dict[str, np.ndarray]  # velocity (N, 3), density, pressure, id, kind (N,)
 
-    def select(self, mask: np.ndarray) -> "Frame":
+    def select(self, mask: np.ndarray) -> Frame:
         return Frame(self.time, self.points[mask], {k: v[mask] for k, v in self.fields.items()})
 
-    def fluid(self) -> "Frame":
+    def fluid(self) -> Frame:
         """Only the fluid particles (kind 0); every particle if the run has no kind field."""
         kind = self.fields.get("kind")
         return self if kind is None else self.select(kind == 0)

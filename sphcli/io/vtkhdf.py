@@ -140,7 +140,8 @@ class VTKHDFWriter:
             chunks=(rows, *tail), **kw,
         )
 
-    def write(self, time: float, step: int, points: np.ndarray, fields: dict[str, np.ndarray]) -> None:
+    def write(self, time: float, step: int, points: np.ndarray,
+              fields: dict[str, np.ndarray]) -> None:
         points, fields = prepare_frame(self.dimension, points, fields)
         layout = {name: (a.dtype, a.shape[1:]) for name, a in fields.items()}
         if self._layout is not None and layout.keys() != self._layout.keys():

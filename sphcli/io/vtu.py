@@ -40,7 +40,8 @@ def _replace_write(path: pathlib.Path, chunks) -> None:
 
 
 def write_vtu(path: pathlib.Path, points: np.ndarray, fields: dict[str, np.ndarray],
-              field_data: dict[str, np.ndarray], cells: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+              field_data: dict[str, np.ndarray],
+              cells: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
     """Write an UnstructuredGrid VTU with raw appended data; arrays must be little-endian."""
     n = points.shape[0]
     blocks: list[np.ndarray] = []
@@ -62,13 +63,15 @@ def write_vtu(path: pathlib.Path, points: np.ndarray, fields: dict[str, np.ndarr
 
     lines = [
         '<?xml version="1.0"?>',
-        '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64">',
+        '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" '
+        'header_type="UInt64">',
         "<UnstructuredGrid>",
         "<FieldData>",
     ]
     for name, a in field_data.items():
         lines.append(array_tag(a, name, f' NumberOfTuples="{a.shape[0]}"'))
-    lines += ["</FieldData>", f'<Piece NumberOfPoints="{n}" NumberOfCells="{cells[2].shape[0]}">', "<PointData>"]
+    lines += ["</FieldData>",
+              f'<Piece NumberOfPoints="{n}" NumberOfCells="{cells[2].shape[0]}">', "<PointData>"]
     for name, a in fields.items():
         lines.append(array_tag(a, name, comps(a)))
     lines += ["</PointData>", "<Points>", array_tag(points, None, ' NumberOfComponents="3"'),
@@ -117,7 +120,8 @@ class VTUWriter:
             self._cells = (ids[:n], ids[1:], np.full(n, VTK_VERTEX, dtype=np.uint8))
         return self._cells
 
-    def write(self, time: float, step: int, points: np.ndarray, fields: dict[str, np.ndarray]) -> None:
+    def write(self, time: float, step: int, points: np.ndarray,
+              fields: dict[str, np.ndarray]) -> None:
         points, fields = prepare_frame(self.dimension, points, fields)
         rel = f"{VTU_DIR}/particles_{len(self._entries):06d}.vtu"
         # TimeValue is the FieldData name ParaView uses for a dataset's time.

@@ -21,6 +21,7 @@ from xml.sax.saxutils import quoteattr
 
 import h5py
 import numpy as np
+
 from .vtkhdf import prepare_frame
 
 XDMF_NAME = "particles.xdmf"
@@ -76,7 +77,8 @@ class XDMFWriter:
     def n_frames(self) -> int:
         return len(self._grids)
 
-    def write(self, time: float, step: int, points: np.ndarray, fields: dict[str, np.ndarray]) -> None:
+    def write(self, time: float, step: int, points: np.ndarray,
+              fields: dict[str, np.ndarray]) -> None:
         points, fields = prepare_frame(self.dimension, points, fields)
         n = points.shape[0]
         k = len(self._grids)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import shutil
 import signal
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from sphcli.case import CaseError, case_to_toml, load_case
 from sphcli.sweep.executors import EXECUTORS, SweepError, available_cores

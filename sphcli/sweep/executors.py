@@ -23,7 +23,8 @@ import subprocess
 import time
 import uuid
 from collections import deque
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 from sphcli.sweep.runner import Task, finish, run_member, start
 

@@ -12,7 +12,15 @@ import numpy as np
 
 from sphcli.analysis import DamBreakSeries, dam_break_series
 from sphcli.validation import analytic as an
-from sphcli.validation.common import Bound, Context, Result, ValidationError, pyplot, save_plot, table
+from sphcli.validation.common import (
+    Bound,
+    Context,
+    Result,
+    ValidationError,
+    pyplot,
+    save_plot,
+    table,
+)
 
 NAME = "dam_break_2d"
 TITLE = "2D dam break against Martin & Moyce (1952)"

@@ -17,8 +17,7 @@ import numpy as np
 from sphcli.io import read_diagnostics, read_vtkhdf
 from sphcli.probes import Interpolator, shepard
 from sphcli.validation import analytic as an
-from sphcli.validation.common import (Bound, Context, Result, frame_at, pct, pyplot, save_plot,
-                                      table)
+from sphcli.validation.common import Bound, Context, Result, frame_at, pct, pyplot, save_plot, table
 
 NAME = "hydrostatic"
 TITLE = "Hydrostatic tank"
@@ -58,7 +57,7 @@ def band_errors(x: np.ndarray, p: np.ndarray, bands=BANDS):
     return out
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _interpolator(kernel: str, support: float) -> Interpolator:
     return Interpolator(kernel, 2, support)
 
@@ -109,7 +108,8 @@ def run(ctx: Context) -> Result:
     metrics["max_speed_over_sqrt_gH"] = speed
     d = read_diagnostics(run_dir / "diagnostics.csv")
     metrics["penetrations_max"] = float(d["penetrations"].max())
-    metrics["fluid_outside_tank"] = float(np.sum((x[:, 0] <= 0) | (x[:, 0] >= 2.0) | (x[:, 1] <= 0)))
+    outside = (x[:, 0] <= 0) | (x[:, 0] >= 2.0) | (x[:, 1] <= 0)
+    metrics["fluid_outside_tank"] = float(np.sum(outside))
 
     bounds = [
         Bound("band_mean_error_max", None, 0.02,

@@ -15,13 +15,19 @@ import os
 import platform
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from sphcli import __version__
-from sphcli.validation import (dam_break, dam_break_3d, dam_break_gate, hydrostatic,
-                               taylor_green, viscous)
+from sphcli.validation import (
+    dam_break,
+    dam_break_3d,
+    dam_break_gate,
+    hydrostatic,
+    taylor_green,
+    viscous,
+)
 from sphcli.validation.common import Context, Result, ValidationError, table
 
 # In report order. The 3D and gate benchmarks reuse the 2D runs of the first.
@@ -166,7 +172,7 @@ def run_suite(out: Path, *, quick: bool = False, threads: int = 1,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ctx = Context(out, quick=quick, threads=threads, log=log)
-    started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     commit = source_commit()  # before this run rewrites any tracked report
     t0 = time.perf_counter()
     outcomes = []

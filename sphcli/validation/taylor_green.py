@@ -73,7 +73,8 @@ def run(ctx: Context) -> Result:
         curves.append((n, d["time"], ke, err))
         rows.append([f"{n}^2", pct(metrics[p + "decay_rate_error"], 1),
                      f"{metrics[p + 'ke_ratio_end']:.3f}", f"{100 * metrics[p + 'linf_end']:.1f} %",
-                     f"{100 * metrics[p + 'linf_max']:.1f} %", f"{100 * metrics[p + 'l1_end']:.1f} %"])
+                     f"{100 * metrics[p + 'linf_max']:.1f} %",
+                     f"{100 * metrics[p + 'l1_end']:.1f} %"])
         bounds += [
             Bound(p + "decay_rate_error", -0.10, 0.10,
                   "a right viscous flow decays at 16 pi^2 nu; 10 % separates it from plain WCSPH "

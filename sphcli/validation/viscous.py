@@ -8,9 +8,9 @@ layers of boundary particles with Adami's ghost velocity (no slip).
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -72,7 +72,8 @@ class StartupFlow:
                          pct(centre), f"{100 * l2:.3f} %"])
         metrics["centre_error_max"] = max(abs(metrics[f"t{ts:g}_centre_error"]) for ts in times)
         metrics["l2_error_max"] = max(metrics[f"t{ts:g}_l2_error"] for ts in times)
-        centre_of = "of the exact mid-gap speed" if self.centre_relative else f"of {self.scale_name}"
+        centre_of = ("of the exact mid-gap speed" if self.centre_relative
+                     else f"of {self.scale_name}")
         bounds = [Bound("centre_error_max", None, self.centre_bound, self.why),
                   Bound("l2_error_max", None, self.l2_bound,
                         f"the whole profile, relative to {self.scale_name}: the same wall "
