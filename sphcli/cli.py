@@ -278,6 +278,7 @@ def bench(case_file, threads, steps, overrides, as_json):
 
     CASE_FILE defaults to the packaged dam_break_3d example (see `sphcli cases list`)."""
     from sphcli.bench import format_bench, run_bench
+    from sphcli.runlog import stderr_logging
 
     case_file = case_file or _default_bench_case()
     try:
@@ -288,7 +289,9 @@ def bench(case_file, threads, steps, overrides, as_json):
         _fail(f"--threads: {threads!r}: thread counts must be >= 1")
     case = _load(case_file, tuple(overrides))
     try:
-        res = run_bench(case, counts, steps)
+        # Notices (e.g. compiling a model combination) on stderr; the figures on stdout.
+        with stderr_logging(logging.INFO):
+            res = run_bench(case, counts, steps)
     except ValueError as e:
         _fail(str(e))
     except KeyboardInterrupt:
