@@ -119,6 +119,19 @@ class Solver:
         self.timers = dict.fromkeys(PHASES, 0.0)
         self._groups = None
         self._have_forces = False
+        compiler.notice_if_cold(self.mod, self._passes_used())
+
+    def _passes_used(self) -> list[str]:
+        """The names of the generated passes this solver calls (what a run compiles)."""
+        m = self.model
+        mode = m.search
+        used = [f"density_{mode}", "eos_pass", f"forces_{mode}"]
+        for on, name in ((self._walls, "walls"), (m.transport, "transport"),
+                         (m.radial_gain > 0.0, "radial"), (m.shifting > 0.0, "shift"),
+                         (self._continuity, "divergence")):
+            if on:
+                used.append(f"{name}_{mode}")
+        return used
 
     @property
     def p(self) -> np.ndarray:
