@@ -1,5 +1,13 @@
 """One weakly compressible SPH step over the particle arrays (design: grid -> density ->
-EOS -> forces -> integrate -> collisions -> dt), with per-phase wall-time counters."""
+EOS -> forces -> integrate -> collisions -> dt), with per-phase wall-time counters.
+
+The Solver composes three parts and owns the order in which they act:
+  state       sphcli.particles.ParticleState: the arrays in cell order and the clock (what
+              a checkpoint saves);
+  neighbours  sphcli.neighbours.Neighbours: grid, sort, work split, neighbour lists;
+  passes      sphcli.passes.Passes: the compiled passes and their work arrays.
+Bodies and the integrator act through the pieces below (kick, drift, constrain, ...).
+"""
 from __future__ import annotations
 
 import math
@@ -10,18 +18,17 @@ import numpy as np
 
 from sphcli import compile as compiler
 from sphcli.bodies import BodySet, attached_particle_loads, place_attached
-from sphcli.grid import SEARCH_MODES, NeighbourGrid, permute, permute_columns, wrap_positions
 from sphcli.integrate import (INTEGRATORS, correct, drift, dt_limits, kick, kick_density,
                               max_speeds, shift, transport_kick)
 from sphcli.model import Model
+from sphcli.neighbours import Neighbours, list_capacity
+from sphcli.particles import ParticleState
+from sphcli.passes import Passes
 from sphcli.physics import fused
 
+__all__ = ["PHASES", "BlowUp", "Solver", "list_capacity", "state_bytes"]
+
 PHASES = ("neighbours", "density", "forces", "integrate")
-
-
-def list_capacity(lattice_neighbours: float) -> int:
-    """Initial neighbour-list capacity: twice the lattice's neighbours (grown on overflow)."""
-    return max(16, int(2 * lattice_neighbours) + 8)
 
 
 def state_bytes(dim: int, lattice_neighbours: float, transport: bool = False) -> int:
@@ -38,7 +45,7 @@ class BlowUp(RuntimeError):
 
 
 class Solver:
-    """Owns the particle arrays, kept in cell order; ids map them back to particles."""
+    """Advances a ParticleState; ids map its cell-ordered arrays back to particles."""
 
     def __init__(self, model: Model, pos: np.ndarray, vel: np.ndarray,
                  kind: np.ndarray | None = None, *, threads: int,
@@ -48,46 +55,17 @@ class Solver:
         self.model = model
         self.threads = threads
         numba.set_num_threads(threads)
-        self.mod = compiler.load(model.combination)
-        mode = model.search
-        self._split = SEARCH_MODES[mode].groups
-        self._density = getattr(self.mod, f"density_{mode}")
-        self._forces = getattr(self.mod, f"forces_{mode}")
-        self._radial = getattr(self.mod, f"radial_{mode}")
-        self._walls_pass = getattr(self.mod, f"walls_{mode}")
-        self._shift = getattr(self.mod, f"shift_{mode}")
-        self._divergence = getattr(self.mod, f"divergence_{mode}")
-        self._transport = getattr(self.mod, f"transport_{mode}")
+        self.state = ParticleState.initial(pos, vel, kind, model.rho0,
+                                           transport=model.transport,
+                                           continuity=model.combination.continuity)
+        n = self.state.n
+        self.n = n
+        self.neighbours = Neighbours(model.grid, model.search, n, threads, model.dim,
+                                     model.lattice_neighbours)
+        self.passes = Passes(model, n, walls=bool((self.state.kind != 0).any()))
         self._integrator = INTEGRATORS[integrator]
         self.coeffs = (cfl, force, viscous)
         self.dt_fixed = dt_fixed
-        n = pos.shape[1]
-        self.n = n
-        self.pos = np.ascontiguousarray(pos, dtype=np.float64)
-        self.vel = np.ascontiguousarray(vel, dtype=np.float64)
-        self.kind = (np.zeros(n, dtype=np.int8) if kind is None
-                     else np.ascontiguousarray(kind, dtype=np.int8))
-        self.ids = np.arange(n, dtype=np.int64)
-        # Summation density is recomputed every step; continuity density is state.
-        self._continuity = model.combination.continuity
-        self.rho = np.full(n, model.rho0)
-        self._swap = {name: np.empty_like(getattr(self, name))
-                      for name in ("pos", "vel", "kind", "ids", "rho")}
-        self.acc = np.zeros_like(self.pos)
-        self.dvel = np.zeros_like(self.pos)
-        # Transport velocity: v + dvt carries the particles; dvt is state (the next force
-        # evaluation's correction term needs it), the background push accb is not.
-        if model.transport:
-            self.dvt = np.zeros_like(self.pos)
-            self._swap["dvt"] = np.empty_like(self.pos)
-            self._accb = np.zeros_like(self.pos)
-        # Walls of boundary particles: the velocities the viscous terms see (no slip).
-        self._walls = bool((self.kind != 0).any())
-        if self._walls:
-            self.vv = np.zeros_like(self.pos)
-            self._vsum = np.zeros_like(self.pos)
-            self._psum = np.zeros(n)
-            self._wsum = np.zeros(n)
         # Bodies: collisions for all; boundary particles that belong to one (body_of >= 0,
         # by particle id) are placed from its pose every step, ref their offset from its
         # pivot at t = 0.
@@ -99,100 +77,59 @@ class Solver:
         if self._attached:
             pivots = np.array([b.motion.pivot for b in model.bodies])
             self._ref = np.ascontiguousarray(
-                self.pos - pivots[np.maximum(self.body_of, 0)].T)
-        self.near = np.zeros((2, n))
-        self.aux = np.zeros((fused.N_AUX, n))
-        self.cnt = np.zeros(n, dtype=np.int64)
-        self.nl = np.zeros((n, list_capacity(model.lattice_neighbours)), dtype=np.uint32)
-        self.grid = NeighbourGrid(model.grid, n)
-        g = model.grid
-        self._per = g.periodic
-        self._box = g.box
-        self._lower = np.asarray(g.lower, dtype=np.float64)
-        self.params = model.params
-        self.t = 0.0
-        self.steps = 0
-        self.dt = 0.0
+                self.state.pos - pivots[np.maximum(self.body_of, 0)].T)
         self.penetrations = 0
         self.vmax = 0.0
         self.amax = 0.0
         self.timers = dict.fromkeys(PHASES, 0.0)
-        self._groups = None
         self._have_forces = False
-        compiler.notice_if_cold(self.mod, self._passes_used())
+        compiler.notice_if_cold(self.mod, self.passes.used())
 
-    def _passes_used(self) -> list[str]:
-        """The names of the generated passes this solver calls (what a run compiles)."""
-        m = self.model
-        mode = m.search
-        used = [f"density_{mode}", "eos_pass", f"forces_{mode}"]
-        for on, name in ((self._walls, "walls"), (m.transport, "transport"),
-                         (m.radial_gain > 0.0, "radial"), (m.shifting > 0.0, "shift"),
-                         (self._continuity, "divergence")):
-            if on:
-                used.append(f"{name}_{mode}")
-        return used
+    # -- the state and work arrays, as the run loop, writers and tests read them -----------
+    pos = property(lambda self: self.state.pos)
+    vel = property(lambda self: self.state.vel)
+    rho = property(lambda self: self.state.rho)
+    kind = property(lambda self: self.state.kind)
+    ids = property(lambda self: self.state.ids)
+    dvt = property(lambda self: self.state.dvt)
+    acc = property(lambda self: self.passes.acc)
+    aux = property(lambda self: self.passes.aux)
+    near = property(lambda self: self.passes.near)
+    params = property(lambda self: self.passes.params)
+    mod = property(lambda self: self.passes.mod)
+    grid = property(lambda self: self.neighbours.grid)
+    nl = property(lambda self: self.neighbours.nl)
+    cnt = property(lambda self: self.neighbours.cnt)
 
     @property
     def p(self) -> np.ndarray:
-        return self.aux[fused.AUX_P]
+        return self.passes.aux[fused.AUX_P]
+
+    @property
+    def t(self) -> float:
+        return self.state.t
+
+    @t.setter
+    def t(self, value: float) -> None:  # the run loop snaps t to output times
+        self.state.t = value
+
+    @property
+    def steps(self) -> int:
+        return self.state.steps
+
+    @property
+    def dt(self) -> float:
+        return self.state.dt
 
     # -- phases ---------------------------------------------------------------------------
-    def _sort(self):
-        order = self.grid.sort(self.pos)
-        for name in ("pos", "vel", "dvt") if self.model.transport else ("pos", "vel"):
-            a, out = getattr(self, name), self._swap[name]
-            permute_columns(a, order, out)
-            setattr(self, name, out)
-            self._swap[name] = a
-        for name in ("kind", "ids", "rho") if self._continuity else ("kind", "ids"):
-            a, out = getattr(self, name), self._swap[name]
-            permute(a, order, out)
-            setattr(self, name, out)
-            self._swap[name] = a
-        self._groups = self._split(self.grid.cell_start, self.model.grid.dims, self.threads,
-                                   self.model.dim)
-
-    def _density_eos(self):
-        m = self.model
-        g = self.grid
-        while True:
-            longest = self._density(self.pos, g.cell_start, m.grid.dims, self._per, self._box,
-                                    self._groups, self.params, self.rho, self.near, self.nl,
-                                    self.cnt)
-            if longest <= self.nl.shape[1]:
-                break
-            # More neighbours than the lists hold (strong compression, clustering): grow
-            # them and repeat; nothing was lost but the time of one pass.
-            self.nl = np.zeros((self.n, int(longest * 1.25) + 8), dtype=np.uint32)
-        self.mod.eos_pass(self.rho, self.near, m.eos_params, self.params, self.aux)
-
-    def _accelerations(self):
-        m = self.model
-        g = self.grid
-        vel = self.vel
-        if self._walls:
-            self._walls_pass(self.pos, self.vel, self.kind, self.aux, self.rho, m.gravity,
-                             m.eos_params, g.cell_start, m.grid.dims, self._per, self._box,
-                             self._groups, self.params, self.nl, self.cnt, self._vsum,
-                             self._psum, self._wsum, self.vv)
-            vel = self.vv
-        self._forces(self.pos, vel, self.aux, g.cell_start, m.grid.dims, self._per,
-                     self._box, self._groups, self.params, m.gravity, self.nl, self.cnt,
-                     self.acc)
-        if m.transport:
-            self._transport(self.pos, self.vel, self.dvt, self.aux, g.cell_start, m.grid.dims,
-                            self._per, self._box, self._groups, self.params, self.nl,
-                            self.cnt, self.acc, self._accb)
-
     def compute(self):
         """Neighbours, density, pressure and accelerations at the current positions."""
         t0 = time.perf_counter()
-        self._sort()
+        self.neighbours.sort(self.state)
         t1 = time.perf_counter()
-        self._density_eos()
+        self.passes.density_eos(self.state, self.neighbours)
         t2 = time.perf_counter()
-        self._accelerations()
+        self.passes.accelerations(self.state, self.neighbours)
         t3 = time.perf_counter()
         self.timers["neighbours"] += t1 - t0
         self.timers["density"] += t2 - t1
@@ -207,32 +144,28 @@ class Solver:
         """Continuity density: rho += dt d rho/dt, d rho/dt from the current velocities at
         the current positions (after the kick, before the drift: integrating it with the
         old velocities, as a plain Euler step, makes sound waves grow)."""
-        if not self._continuity:
+        if not self.state.continuity:
             return
-        m = self.model
-        drho = self.aux[fused.AUX_DRHO]
-        self._divergence(self.pos, self.vel, self.grid.cell_start, m.grid.dims, self._per,
-                         self._box, self._groups, self.params, self.nl, self.cnt, drho)
-        kick_density(self.rho, drho, dt)
+        kick_density(self.rho, self.passes.divergence(self.state, self.neighbours), dt)
 
     def velocity_corrections(self, dt: float) -> None:
         """Radial-velocity averaging and dissipation (spec 5.2), after a kick."""
         m = self.model
         if m.radial_gain <= 0.0 and m.dissipation <= 0.0:
             return
+        dvel = self.passes.dvel
         if m.radial_gain > 0.0:
-            self._radial(self.pos, self.vel, self.grid.cell_start, m.grid.dims, self._per,
-                         self._box, self._groups, self.params, self.nl, self.cnt, self.dvel)
+            self.passes.radial(self.state, self.neighbours)
         else:
-            self.dvel[:] = 0.0
-        correct(self.vel, self.dvel, self.kind, 1.0 - m.dissipation * dt)
+            dvel[:] = 0.0
+        correct(self.vel, dvel, self.kind, 1.0 - m.dissipation * dt)
 
     def drift(self, dt: float, kick_dt: float) -> None:
         """x <- x + dt v; with the transport velocity, also + dt dvt, dvt = kick_dt a_b
         (the background pressure's kick over the integrator's last velocity kick)."""
         drift(self.pos, self.vel, dt)
         if self.model.transport:
-            transport_kick(self.dvt, self._accb, self.kind, kick_dt)
+            transport_kick(self.dvt, self.passes.accb, self.kind, kick_dt)
             drift(self.pos, self.dvt, dt)
 
     def shift(self, dt: float) -> None:
@@ -241,17 +174,14 @@ class Solver:
         m = self.model
         if m.shifting <= 0.0:
             return
-        g = self.grid
-        self._shift(self.pos, self.aux, g.cell_start, m.grid.dims, self._per, self._box,
-                    self._groups, self.params, self.nl, self.cnt, self.dvel)
-        shift(self.pos, self.vel, self.dvel, self.kind, m.shifting * m.h * dt)
+        grad = self.passes.concentration_gradient(self.state, self.neighbours)
+        shift(self.pos, self.vel, grad, self.kind, m.shifting * m.h * dt)
 
     def constrain(self, dt: float) -> None:
         """After a drift to t + dt: periodic wrap; bodies to their poses at t + dt (free
         ones kicked by the loads of the last force evaluation), their boundary particles
         placed, and the fluid's collisions with them."""
-        if self._per.any():
-            wrap_positions(self.pos, self._lower, self.model.grid.length, self._per)
+        self.neighbours.wrap(self.pos)
         b = self.bodies
         if b is None:
             return
@@ -290,16 +220,14 @@ class Solver:
         # What the integrator spent on force evaluations is already counted there.
         inner = sum(self.timers[p] for p in ("neighbours", "density", "forces")) - timers_before
         self.timers["integrate"] += time.perf_counter() - t0 - inner
-        self.t += dt
-        self.dt = dt
-        self.steps += 1
+        self.state.t += dt
+        self.state.dt = dt
+        self.state.steps += 1
         return dt
 
     # -- views in particle-id order, for output ---------------------------------------------
     def by_id(self, a: np.ndarray) -> np.ndarray:
-        out = np.empty_like(a)
-        out[..., self.ids] = a
-        return out
+        return self.state.by_id(a)
 
     def frame(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Points (n, dim) and the output fields, in particle-id order."""

@@ -416,7 +416,7 @@ def test_periodic_lattice_uniform_density_and_zero_force(dim, upper, dx, kappa, 
         acc = np.full_like(s.pos, np.nan)
         getattr(s.mod, f"forces_{search}")(
             s.pos, s.vel, s.aux, s.grid.cell_start, model.grid.dims, model.grid.periodic,
-            model.grid.box, s._groups, model.params, np.zeros(dim), s.nl, s.cnt, acc)
+            model.grid.box, s.neighbours.groups, model.params, np.zeros(dim), s.nl, s.cnt, acc)
         k = KERNELS[model.combination.gradient_kernel]
         q = np.linspace(0, 1, 2001)
         gmax = max(abs(k.dfq(float(x)) * x) for x in q) * model.params[fused.P_GNORM] * model.H

@@ -1,0 +1,102 @@
+"""The compiled SPH passes of one model combination, bound to a search mode, with the
+per-particle work arrays they fill (pressure and factors, accelerations, corrections).
+
+Each method is one pass over the neighbour lists (see sphcli/physics/fused.py for what
+they compute); the solver decides when each runs.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from sphcli import compile as compiler
+from sphcli.model import Model
+from sphcli.neighbours import Neighbours
+from sphcli.particles import ParticleState
+from sphcli.physics import fused
+
+# The passes a solver may call, by the name they carry in the generated module
+# (<name>_<search mode>; eos_pass has no mode).
+PAIR_PASSES = ("density", "forces", "radial", "walls", "shift", "transport", "divergence")
+
+
+class Passes:
+    def __init__(self, model: Model, n: int, *, walls: bool):
+        self.model = model
+        self.mod = compiler.load(model.combination)
+        mode = model.search
+        for name in PAIR_PASSES:
+            setattr(self, f"_{name}", getattr(self.mod, f"{name}_{mode}"))
+        self.params = model.params
+        self.walls = walls
+        dim = model.dim
+        self.acc = np.zeros((dim, n))
+        self.dvel = np.zeros((dim, n))  # radial averaging's velocity change, shift's grad C
+        self.near = np.zeros((2, n))
+        self.aux = np.zeros((fused.N_AUX, n))
+        # The background push of the transport velocity (not state: recomputed each step).
+        self.accb = np.zeros((dim, n)) if model.transport else None
+        # Walls of boundary particles: the velocities the viscous terms see (no slip).
+        if walls:
+            self.vv = np.zeros((dim, n))
+            self.vsum = np.zeros((dim, n))
+            self.psum = np.zeros(n)
+            self.wsum = np.zeros(n)
+
+    def used(self) -> list[str]:
+        """The names of the generated functions this combination calls (what a run
+        compiles)."""
+        m = self.model
+        mode = m.search
+        used = [f"density_{mode}", "eos_pass", f"forces_{mode}"]
+        for on, name in ((self.walls, "walls"), (m.transport, "transport"),
+                         (m.radial_gain > 0.0, "radial"), (m.shifting > 0.0, "shift"),
+                         (m.combination.continuity, "divergence")):
+            if on:
+                used.append(f"{name}_{mode}")
+        return used
+
+    # -- the passes -------------------------------------------------------------------------
+    def density_eos(self, s: ParticleState, nb: Neighbours) -> None:
+        """Density (or, with continuity, only the lists and near sums), then pressure."""
+        while True:
+            longest = self._density(s.pos, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
+                                    self.params, s.rho, self.near, nb.nl, nb.cnt)
+            if nb.fits(longest):
+                break
+        self.mod.eos_pass(s.rho, self.near, self.model.eos_params, self.params, self.aux)
+
+    def accelerations(self, s: ParticleState, nb: Neighbours) -> None:
+        """acc: the wall state first (if any), then the pair forces and the body force,
+        then the transport velocity's correction and background push."""
+        m = self.model
+        vel = s.vel
+        if self.walls:
+            self._walls(s.pos, s.vel, s.kind, self.aux, s.rho, m.gravity, m.eos_params,
+                        nb.cell_start, nb.dims, nb.per, nb.box, nb.groups, self.params, nb.nl,
+                        nb.cnt, self.vsum, self.psum, self.wsum, self.vv)
+            vel = self.vv
+        self._forces(s.pos, vel, self.aux, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
+                     self.params, m.gravity, nb.nl, nb.cnt, self.acc)
+        if m.transport:
+            self._transport(s.pos, s.vel, s.dvt, self.aux, nb.cell_start, nb.dims, nb.per,
+                            nb.box, nb.groups, self.params, nb.nl, nb.cnt, self.acc,
+                            self.accb)
+
+    def divergence(self, s: ParticleState, nb: Neighbours) -> np.ndarray:
+        """d rho/dt at the current positions and velocities (into an aux row)."""
+        drho = self.aux[fused.AUX_DRHO]
+        self._divergence(s.pos, s.vel, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
+                         self.params, nb.nl, nb.cnt, drho)
+        return drho
+
+    def radial(self, s: ParticleState, nb: Neighbours) -> np.ndarray:
+        """Radial averaging's velocity changes (into dvel)."""
+        self._radial(s.pos, s.vel, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
+                     self.params, nb.nl, nb.cnt, self.dvel)
+        return self.dvel
+
+    def concentration_gradient(self, s: ParticleState, nb: Neighbours) -> np.ndarray:
+        """grad C for particle shifting (into dvel)."""
+        self._shift(s.pos, self.aux, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
+                    self.params, nb.nl, nb.cnt, self.dvel)
+        return self.dvel
