@@ -25,6 +25,7 @@ from pathlib import Path
 from sphcli import __version__, cachedirs
 from sphcli.kernels import KERNELS
 from sphcli.physics import fused
+from sphcli.physics.pressure import GRADIENT_FORMS
 
 _BEGIN = "# --- bindings ---\n"
 _END = "# --- end bindings ---\n"
@@ -38,7 +39,7 @@ class Combination:
     density_kernel: str
     gradient_kernel: str
     eos_func: str  # a function name in sphcli.physics.eos
-    gradient: int = 0  # sphcli.physics.pressure.GRADIENT_FORMS[...].code
+    gradient: str = "symmetric"  # a name in sphcli.physics.pressure.GRADIENT_FORMS
     monaghan: bool = True
     laminar: bool = False
     pse: bool = False
@@ -51,6 +52,8 @@ class Combination:
         for k in (self.density_kernel, self.gradient_kernel):
             if k not in KERNELS:
                 raise KeyError(f"unknown kernel {k!r}")
+        if self.gradient not in GRADIENT_FORMS:
+            raise KeyError(f"unknown gradient form {self.gradient!r}")
         px, py, pz = (bool(p) for p in self.periodic)
         return (
             f"from sphcli.kernels import {self.density_kernel}_f as W_F, "
@@ -58,7 +61,7 @@ class Combination:
             f"from sphcli.physics.eos import {self.eos_func} as EOS, "
             f"{self.eos_func}_inv as EOS_INV  # noqa: E402\n"
             f"DIM = {int(self.dim)}\n"
-            f"GRADIENT = {int(self.gradient)}\n"
+            f"GRADIENT = {GRADIENT_FORMS[self.gradient].constant}\n"
             f"MONAGHAN = {bool(self.monaghan)}\n"
             f"LAMINAR = {bool(self.laminar)}\n"
             f"PSE = {bool(self.pse)}\n"

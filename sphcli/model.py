@@ -178,7 +178,7 @@ def derive(case: Case) -> Model:
     combo = Combination(
         dim=dim, density_kernel=dens_kernel, gradient_kernel=grad_kernel,
         eos_func=eos_function(f.eos, f.gamma).__name__,
-        gradient=GRADIENT_FORMS[p.gradient].code,
+        gradient=GRADIENT_FORMS[p.gradient].name,
         monaghan=v.monaghan.alpha > 0.0, laminar=v.laminar.nu > 0.0, pse=v.pse.nu_d > 0.0,
         near=near.enabled, buoyancy=case.forces.ambient_density > 0.0,
         continuity=DENSITY_FORMS[p.density].continuity,

@@ -26,9 +26,13 @@ THREADS = min(3, numba.config.NUMBA_NUM_THREADS)
 SEARCHES = ["half", "full"]
 
 
+FORMS = ("symmetric", "difference", "canonical")  # the tests' indices 0, 1, 2
+
+
 def combo(dim, gradient=0, all_terms=False):
     return Combination(dim=dim, density_kernel=KERNEL, gradient_kernel=KERNEL,
-                       eos_func="tait7", gradient=gradient, monaghan=True, laminar=all_terms,
+                       eos_func="tait7", gradient=FORMS[gradient], monaghan=True,
+                       laminar=all_terms,
                        pse=all_terms, near=all_terms, buoyancy=all_terms)
 
 

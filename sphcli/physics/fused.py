@@ -28,12 +28,13 @@ import numba as nb
 import numpy as np
 
 from sphcli.grid import MAX_FULL_SPANS, MAX_HALF_SPANS, full_spans, half_spans, own_span_end
+from sphcli.physics.pressure import CANONICAL, DIFFERENCE, SYMMETRIC
 
 # --- bindings ---
 from sphcli.kernels import wendland_c2_f as W_F, wendland_c2_dfq as G_F  # noqa: E402
 from sphcli.physics.eos import tait7 as EOS, tait7_inv as EOS_INV  # noqa: E402
 DIM = 2
-GRADIENT = 0  # 0 symmetric, 1 difference, 2 canonical (sphcli.physics.pressure)
+GRADIENT = SYMMETRIC
 MONAGHAN = True
 LAMINAR = False
 PSE = False
@@ -255,14 +256,14 @@ def _pair_coeffs(r2, xv, aux, i, j, params):
     q = r * params[P_INV_H]
     gw = params[P_GNORM] * G_F(q)  # grad_i W_ij = gw x_ij
     # Pressure gradient (spec 3): -(1/rho_i) grad p_i.
-    if GRADIENT == 0:  # symmetric: equal and opposite
+    if GRADIENT == SYMMETRIC:  # equal and opposite
         ai = -m * (aux[AUX_PR2, i] + aux[AUX_PR2, j]) * gw
         aj = ai
-    elif GRADIENT == 1:  # difference: grad p_i = (1/rho_i) sum m (p_j - p_i) grad W
+    elif GRADIENT == DIFFERENCE:  # grad p_i = (1/rho_i) sum m (p_j - p_i) grad W
         dp = aux[AUX_P, j] - aux[AUX_P, i]
         ai = -m * dp * aux[AUX_INV_RHO, i] * aux[AUX_INV_RHO, i] * gw
         aj = m * dp * aux[AUX_INV_RHO, j] * aux[AUX_INV_RHO, j] * gw
-    else:  # canonical: grad p_i = sum (m / rho_j) p_j grad W
+    else:  # CANONICAL: grad p_i = sum (m / rho_j) p_j grad W
         f = -m * aux[AUX_INV_RHO, i] * aux[AUX_INV_RHO, j] * gw
         ai = f * aux[AUX_P, j]
         aj = f * aux[AUX_P, i]
