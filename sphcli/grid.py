@@ -19,8 +19,8 @@ indices make LLVM emit gathers for the wraparound check (3-5x slower in 3D).
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numba as nb
 import numpy as np

@@ -6,8 +6,8 @@ corrections skip them, drifts move them.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numba as nb
 

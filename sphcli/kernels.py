@@ -12,8 +12,8 @@ tests integrate every kernel numerically).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numba as nb
 
@@ -260,4 +260,4 @@ def get_kernel(name: str) -> Kernel:
     try:
         return KERNELS[name]
     except KeyError:
-        raise KeyError(f"unknown kernel {name!r} (allowed: {', '.join(sorted(KERNELS))})")
+        raise KeyError(f"unknown kernel {name!r} (allowed: {', '.join(sorted(KERNELS))})") from None

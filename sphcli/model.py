@@ -6,14 +6,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sphcli.bodies import resolve_bodies
 from sphcli.case.schema import Case
 from sphcli.compile import Combination
-from sphcli.bodies import resolve_bodies
 from sphcli.grid import GridSpec, make_grid
 from sphcli.kernels import get_kernel
 from sphcli.physics import fused
-from sphcli.physics.eos import eos_function, eos_params
 from sphcli.physics.density import DENSITY_FORMS
+from sphcli.physics.eos import eos_function, eos_params
 from sphcli.physics.pressure import GRADIENT_FORMS
 
 DEFAULT_G = 9.81

@@ -32,7 +32,7 @@ class ParticleState:
 
     @classmethod
     def initial(cls, pos, vel, kind, rho0: float, *, transport: bool,
-                continuity: bool) -> "ParticleState":
+                continuity: bool) -> ParticleState:
         """Particles at rest density, ids 0..n-1 in the given order."""
         n = pos.shape[1]
         pos = np.ascontiguousarray(pos, dtype=np.float64)

@@ -18,8 +18,17 @@ import numpy as np
 
 from sphcli import compile as compiler
 from sphcli.bodies import BodySet, attached_particle_loads, place_attached
-from sphcli.integrate import (INTEGRATORS, correct, drift, dt_limits, kick, kick_density,
-                              max_speeds, shift, transport_kick)
+from sphcli.integrate import (
+    INTEGRATORS,
+    correct,
+    drift,
+    dt_limits,
+    kick,
+    kick_density,
+    max_speeds,
+    shift,
+    transport_kick,
+)
 from sphcli.model import Model
 from sphcli.neighbours import Neighbours, list_capacity
 from sphcli.particles import ParticleState

@@ -9,8 +9,8 @@ suppresses the tensile instability in confined flows; Adami et al. 2012).
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numba as nb
 import numpy as np

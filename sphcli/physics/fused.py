@@ -28,7 +28,8 @@ import numba as nb
 import numpy as np
 
 from sphcli.grid import MAX_FULL_SPANS, MAX_HALF_SPANS, full_spans, half_spans, own_span_end
-from sphcli.physics.pressure import CANONICAL, DIFFERENCE, SYMMETRIC
+# All three: the generated bindings below set GRADIENT to one of them.
+from sphcli.physics.pressure import CANONICAL, DIFFERENCE, SYMMETRIC  # noqa: F401
 
 # --- bindings ---
 from sphcli.kernels import wendland_c2_f as W_F, wendland_c2_dfq as G_F  # noqa: E402

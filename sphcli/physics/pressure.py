@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-
 # The forms' names in the compiled template (distinct constants; their values mean nothing).
 SYMMETRIC, DIFFERENCE, CANONICAL = range(3)
 
