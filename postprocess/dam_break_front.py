@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sphcli.model import DEFAULT_G
 from sphcli.validation.analytic import FRONT_CSV, HEIGHT_CSV, reference_dir
 
 REFERENCE = reference_dir()
@@ -43,7 +44,8 @@ def main(argv=None) -> int:
     ap.add_argument("-o", "--out", default="dam_break_front.png", help="output PNG file")
     ap.add_argument("--width", type=float, default=1.0,
                     help="column width a in m (default 1, as in cases/dam_break_2d.toml)")
-    ap.add_argument("--g", type=float, default=9.81, help="gravity in m/s^2 (default 9.81)")
+    ap.add_argument("--g", type=float, default=DEFAULT_G,
+                    help=f"gravity in m/s^2 (default {DEFAULT_G:g}, sphcli's default)")
     ap.add_argument("--reference", type=Path, default=REFERENCE,
                     help=f"folder with {FRONT_CSV} and {HEIGHT_CSV} (default: {REFERENCE})")
     args = ap.parse_args(argv)
