@@ -59,6 +59,14 @@ def prepare_frame(
     return _little(pad3(points)), out
 
 
+def check_writer_args(dimension: int, compression: int) -> None:
+    """What every frame writer's constructor accepts (sphcli.io.formats.FrameWriter)."""
+    if dimension not in (2, 3):
+        raise ValueError(f"dimension must be 2 or 3, got {dimension}")
+    if not 0 <= compression <= 9:
+        raise ValueError(f"gzip compression level must be 0..9, got {compression}")
+
+
 def _little(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=a.dtype.newbyteorder("<"))
 
@@ -75,10 +83,7 @@ class VTKHDFWriter:
         attrs: dict[str, str],
         compression: int = 1,
     ):
-        if dimension not in (2, 3):
-            raise ValueError(f"dimension must be 2 or 3, got {dimension}")
-        if not 0 <= compression <= 9:
-            raise ValueError(f"gzip compression level must be 0..9, got {compression}")
+        check_writer_args(dimension, compression)
         self.dimension = dimension
         self.compression = compression
         run_dir = pathlib.Path(run_dir)

@@ -14,7 +14,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .vtkhdf import prepare_frame
+from .vtkhdf import check_writer_args, prepare_frame
 
 PVD_NAME = "particles.pvd"
 VTU_DIR = "vtu"
@@ -99,8 +99,7 @@ class VTUWriter:
     def __init__(self, run_dir: pathlib.Path, dimension: int, attrs: dict[str, str],
                  compression: int = 0):
         # compression is accepted for interface parity; VTU output is always uncompressed.
-        if dimension not in (2, 3):
-            raise ValueError(f"dimension must be 2 or 3, got {dimension}")
+        check_writer_args(dimension, compression)
         self.dimension = dimension
         self.run_dir = pathlib.Path(run_dir)
         (self.run_dir / VTU_DIR).mkdir(parents=True, exist_ok=True)

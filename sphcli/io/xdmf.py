@@ -22,7 +22,7 @@ from xml.sax.saxutils import quoteattr
 import h5py
 import numpy as np
 
-from .vtkhdf import prepare_frame
+from .vtkhdf import check_writer_args, prepare_frame
 
 XDMF_NAME = "particles.xdmf"
 H5_NAME = "particles.h5"
@@ -52,10 +52,7 @@ class XDMFWriter:
 
     def __init__(self, run_dir: pathlib.Path, dimension: int, attrs: dict[str, str],
                  compression: int = 0):
-        if dimension not in (2, 3):
-            raise ValueError(f"dimension must be 2 or 3, got {dimension}")
-        if not 0 <= compression <= 9:
-            raise ValueError(f"gzip compression level must be 0..9, got {compression}")
+        check_writer_args(dimension, compression)
         self.dimension = dimension
         self.compression = compression
         self.run_dir = pathlib.Path(run_dir)
