@@ -182,7 +182,8 @@ class Simulation:
         self.last_frame_t = math.nan
         self.output_s = 0.0  # wall time in frame and sample hooks, after setup
         self.wall0 = time.perf_counter()
-        self.setup_s = math.nan  # wall time to the first frame: compilation / cache loading
+        self.setup_s = math.nan  # wall time to the end of the first step: compilation, loading
+        self.steps0 = 0  # steps before the timed stepping (the first one)
         self._k_sample = 0  # the next sample is at _k_sample * sample_every
         self._stats: dict | None = None
 
@@ -229,6 +230,18 @@ class Simulation:
             self._k_sample += 1
         self.output_s += time.perf_counter() - t0
 
+    def _start_stepping(self) -> None:
+        """Everything up to the end of the first step is setup: compiling or loading the
+        kernels (the first force evaluation compiles the pair passes, the first step the
+        integrator's and the bodies' functions), the first frame. Rates, the ETA and the
+        per-step times are measured from here."""
+        self.setup_s = time.perf_counter() - self.wall0
+        self.output_s = 0.0
+        self.steps0 = self.solver.steps
+        self.solver.timers = dict.fromkeys(PHASES, 0.0)
+        for o in self.outputs:
+            o.on_stepping(self)
+
     def run(self) -> str:
         status = "completed"
         with _StopRequest() as stop:
@@ -239,12 +252,6 @@ class Simulation:
                 solver.compute()
                 self._frame(stop)
                 self._sample()
-                # Everything up to the first frame (compiling or loading the kernels) is setup.
-                self.setup_s = time.perf_counter() - self.wall0
-                self.output_s = 0.0
-                solver.timers = dict.fromkeys(PHASES, 0.0)
-                for o in self.outputs:
-                    o.on_stepping(self)
                 k_out = 1
                 every, t_end = self.every, self.t_end
                 while solver.t < t_end * (1 - 1e-12):
@@ -258,6 +265,8 @@ class Simulation:
                     if self.sample_every is not None:
                         target = min(frame_t, self._k_sample * self.sample_every)
                     solver.step(dt_max=target - solver.t)
+                    if not math.isfinite(self.setup_s):
+                        self._start_stepping()
                     if target - solver.t <= 1e-9 * max(every, solver.dt):
                         solver.t = target  # snap: output and probe times are hit exactly
                         if target == frame_t:
@@ -303,7 +312,7 @@ class Simulation:
             wall = time.perf_counter() - self.wall0
             setup = self.setup_s
             stepping = wall - setup if math.isfinite(setup) else wall
-            n_steps = self.steps
+            n_steps = self.steps - self.steps0  # the timed steps (after the first)
             per = 1e3 / max(n_steps, 1)
             timers = self.solver.timers if self.solver is not None else {}
             self._stats = {
