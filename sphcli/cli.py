@@ -138,8 +138,8 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
     except (Interrupted, KeyboardInterrupt):
         click.echo(f"sphcli: interrupted; the frames written so far are in {run_dir}", err=True)
         sys.exit(EXIT_INTERRUPTED)
-    except OSError as e:
-        _fail(f"{run_dir}: {e.strerror or e}", EXIT_FAILED)
+    except OSError as e:  # name the path that failed (a cache, say), not only the run's
+        _fail(f"{e.filename or run_dir}: {e.strerror or e}", EXIT_FAILED)
     except BlowUp as e:
         _fail(f"simulation failed: {e}", EXIT_FAILED)
 

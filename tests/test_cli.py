@@ -238,6 +238,18 @@ def test_too_many_threads(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_unwritable_run_dir_exits_1_naming_the_path(tmp_path):
+    """An OSError while writing (here: the run directory's parent is a regular file, which
+    stops root too) is exit 1 with one line naming the path that failed."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a directory\n")
+    proc = sphcli("run", CASE_2D, *TINY, "-o", blocker / "run")
+    assert proc.returncode == 1, proc.stderr
+    line = error_line(proc)
+    assert line.startswith(f"{blocker / 'run'}: "), line
+    assert blocker.read_text() == "not a directory\n"
+
+
 def test_missing_case_file(tmp_path):
     proc = sphcli("run", tmp_path / "nope.toml", "-o", tmp_path / "out")
     assert proc.returncode == 2
