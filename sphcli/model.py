@@ -11,7 +11,7 @@ from sphcli.case.schema import Case
 from sphcli.compile import Combination
 from sphcli.grid import GridSpec, make_grid
 from sphcli.kernels import get_kernel
-from sphcli.physics import fused
+from sphcli.physics import layout
 from sphcli.physics.density import DENSITY_FORMS
 from sphcli.physics.eos import eos_function, eos_params
 from sphcli.physics.pressure import GRADIENT_FORMS
@@ -39,7 +39,7 @@ class Model:
     v_ref: float
     gravity: np.ndarray
     eos_params: np.ndarray
-    params: np.ndarray  # the passes' parameter array (sphcli.physics.fused.P_*)
+    params: np.ndarray  # the passes' parameter array (sphcli.physics.layout.P_*)
     nu_eff: float  # kinematic viscosity the viscous dt limit sees
     dissipation: float  # kappa of v <- v (1 - kappa dt)
     radial_gain: float
@@ -66,7 +66,7 @@ class Model:
 
     @property
     def alpha(self) -> float:
-        return float(self.params[fused.P_ALPHA_C0_H] / (self.c0 * self.h))
+        return float(self.params[layout.P_ALPHA_C0_H] / (self.c0 * self.h))
 
 
 def lattice_offsets(dim: int, kappa: float) -> np.ndarray:
@@ -146,23 +146,23 @@ def derive(case: Case) -> Model:
         q = lattice_offsets(dim, p.h_over_dx)[1:]
         d0 = float(((1.0 - q) ** 2).sum())
 
-    params = np.zeros(fused.N_PARAMS)
-    params[fused.P_MASS] = mass
-    params[fused.P_INV_H] = 1.0 / H
-    params[fused.P_H2] = H * H
-    params[fused.P_WNORM] = w_norm
-    params[fused.P_GNORM] = get_kernel(grad_kernel).sigma[dim] / H ** (dim + 2)
-    params[fused.P_ALPHA_C0_H] = v.monaghan.alpha * c0 * h
-    params[fused.P_ETA2] = 0.01 * h * h
-    params[fused.P_NU2] = 2.0 * v.laminar.nu
-    params[fused.P_NUD] = v.pse.nu_d
-    params[fused.P_KNEAR] = near.k
-    params[fused.P_KNN] = near.k_near
-    params[fused.P_D0] = d0 or 0.0
-    params[fused.P_RHO_AMB] = case.forces.ambient_density
-    params[fused.P_GAIN] = v.radial_averaging.gain
+    params = np.zeros(layout.N_PARAMS)
+    params[layout.P_MASS] = mass
+    params[layout.P_INV_H] = 1.0 / H
+    params[layout.P_H2] = H * H
+    params[layout.P_WNORM] = w_norm
+    params[layout.P_GNORM] = get_kernel(grad_kernel).sigma[dim] / H ** (dim + 2)
+    params[layout.P_ALPHA_C0_H] = v.monaghan.alpha * c0 * h
+    params[layout.P_ETA2] = 0.01 * h * h
+    params[layout.P_NU2] = 2.0 * v.laminar.nu
+    params[layout.P_NUD] = v.pse.nu_d
+    params[layout.P_KNEAR] = near.k
+    params[layout.P_KNN] = near.k_near
+    params[layout.P_D0] = d0 or 0.0
+    params[layout.P_RHO_AMB] = case.forces.ambient_density
+    params[layout.P_GAIN] = v.radial_averaging.gain
     tv = case.transport
-    params[fused.P_PB] = (tv.background_pressure if tv.background_pressure is not None
+    params[layout.P_PB] = (tv.background_pressure if tv.background_pressure is not None
                           else f.rho0 * c0 * c0) if tv.enabled else 0.0
 
     periodic = tuple(case.domain.periodic or (False,) * dim)

@@ -1,7 +1,7 @@
 """The compiled SPH passes of one model combination, bound to a search mode, with the
 per-particle work arrays they fill (pressure and factors, accelerations, corrections).
 
-Each method is one pass over the neighbour lists (see sphcli/physics/fused.py for what
+Each method is one pass over the neighbour lists (see sphcli/physics/template.py for what
 they compute); the solver decides when each runs.
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ from sphcli import compile as compiler
 from sphcli.model import Model
 from sphcli.neighbours import Neighbours
 from sphcli.particles import ParticleState
-from sphcli.physics import fused
+from sphcli.physics import layout
 
 # The passes a solver may call, by the name they carry in the generated module
 # (<name>_<search mode>; eos_pass has no mode).
@@ -32,7 +32,7 @@ class Passes:
         self.acc = np.zeros((dim, n))
         self.dvel = np.zeros((dim, n))  # radial averaging's velocity change, shift's grad C
         self.near = np.zeros((2, n))
-        self.aux = np.zeros((fused.N_AUX, n))
+        self.aux = np.zeros((layout.N_AUX, n))
         # The background push of the transport velocity (not state: recomputed each step).
         self.accb = np.zeros((dim, n)) if model.transport else None
         # Walls of boundary particles: the velocities the viscous terms see (no slip).
@@ -84,7 +84,7 @@ class Passes:
 
     def divergence(self, s: ParticleState, nb: Neighbours) -> np.ndarray:
         """d rho/dt at the current positions and velocities (into an aux row)."""
-        drho = self.aux[fused.AUX_DRHO]
+        drho = self.aux[layout.AUX_DRHO]
         self._divergence(s.pos, s.vel, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
                          self.params, nb.nl, nb.cnt, drho)
         return drho

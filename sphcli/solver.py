@@ -33,7 +33,7 @@ from sphcli.model import Model
 from sphcli.neighbours import Neighbours, list_capacity
 from sphcli.particles import ParticleState
 from sphcli.passes import Passes
-from sphcli.physics import fused
+from sphcli.physics import layout
 
 __all__ = ["PHASES", "BlowUp", "Solver", "list_capacity", "state_bytes"]
 
@@ -45,7 +45,7 @@ def state_bytes(dim: int, lattice_neighbours: float, transport: bool = False) ->
     swap buffer), acc, dvel; rho (and swap), near (2), aux; ids (and swap), cnt, the grid's
     cells and order; kind (and swap); the neighbour list (uint32); with the transport
     velocity, dvt (and swap) and the background push."""
-    return (8 * ((9 if transport else 6) * dim + 2 + 2 + fused.N_AUX) + 8 * (2 + 1 + 2) + 2
+    return (8 * ((9 if transport else 6) * dim + 2 + 2 + layout.N_AUX) + 8 * (2 + 1 + 2) + 2
             + 4 * list_capacity(lattice_neighbours))
 
 
@@ -112,7 +112,7 @@ class Solver:
 
     @property
     def p(self) -> np.ndarray:
-        return self.passes.aux[fused.AUX_P]
+        return self.passes.aux[layout.AUX_P]
 
     @property
     def t(self) -> float:

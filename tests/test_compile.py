@@ -121,11 +121,52 @@ def test_dependency_sources_follow_imports_transitively():
     assert compiler.dependency_digest(src.split("\n", 2)[2]) in src
 
 
+def test_every_pair_pass_has_both_drivers_in_the_generated_module():
+    """The drivers are generated from sphcli.physics.drivers' table: each pass the solver
+    calls exists in both search modes, defined once, after the bodies it calls."""
+    from sphcli.passes import PAIR_PASSES
+    from sphcli.physics.drivers import PAIR_PASSES as GENERATED
+
+    src = compiler._specialised_source(compiler.DEFAULT)
+    assert {p.name for p in GENERATED} | {"density"} == set(PAIR_PASSES)
+    for name in PAIR_PASSES:
+        for mode in ("half", "full"):
+            assert src.count(f"\ndef {name}_{mode}(") == 1, f"{name}_{mode}"
+    for p in GENERATED:
+        body = p.body.split("(")[0]
+        assert src.index(f"def {body}(") < src.index(f"def {p.name}_half(")
+
+
+def test_fused_gives_the_layout_without_compiling_and_the_default_passes_on_use(tmp_path):
+    """Importing sphcli.physics.fused for the array layout writes nothing; a pass named on it
+    loads the default combination's generated module."""
+    code = textwrap.dedent("""
+        import os, pathlib, sys
+        from sphcli.physics import fused, layout
+        folder = pathlib.Path(os.environ["SPHCLI_CACHE_DIR"])
+        assert fused.P_GAIN == layout.P_GAIN and fused.N_AUX == layout.N_AUX
+        assert not folder.exists() or not any(folder.rglob("*.py")), "import compiled"
+        assert fused.radial_full.__module__.startswith("sphcli_fused_")
+        assert any((folder / "compiled").glob("sphcli_fused_*.py"))
+        try:
+            fused.no_such_pass
+        except AttributeError as e:
+            assert "no_such_pass" in str(e)
+        else:
+            sys.exit("no AttributeError")
+    """)
+    env = dict(os.environ, SPHCLI_CACHE_DIR=str(tmp_path / "cache"),
+               NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+
+
 def test_other_cached_functions_call_only_their_own_module():
     """numba's cache of a cache=True function tracks its own file only. Outside the
     generated passes (keyed on their imports by sphcli.compile), a jitted module must not
     call jitted functions of another sphcli module, or an edit there would be missed."""
-    template = {PACKAGE / "physics" / "fused.py"}
+    template = {PACKAGE / "physics" / "template.py"}
     cached_jit = re.compile(r"njit\([^)]*cache=True")
     for path in sorted(PACKAGE.rglob("*.py")):
         text = path.read_text()
