@@ -1,7 +1,7 @@
 """The compiled SPH passes of one model combination, bound to a search mode, with the
 per-particle work arrays they fill (pressure and factors, accelerations, corrections).
 
-Each method is one pass over the neighbour lists (see sphcli/physics/template.py for what
+Each method is one pass over the neighbour lists (see sphcli/physics/terms/ for what
 they compute); the solver decides when each runs.
 """
 from __future__ import annotations

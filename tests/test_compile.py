@@ -137,6 +137,30 @@ def test_every_pair_pass_has_both_drivers_in_the_generated_module():
         assert src.index(f"def {body}(") < src.index(f"def {p.name}_half(")
 
 
+def test_every_term_file_is_compiled_and_reads_on_its_own():
+    """A term file left out of TERMS would be silently missing from the passes; each one
+    imports what it uses (from base for the bindings), so it imports as it is."""
+    from sphcli.physics.terms import TERMS
+
+    folder = PACKAGE / "physics" / "terms"
+    on_disk = {p.stem for p in folder.glob("*.py")} - {"__init__", "base"}
+    assert on_disk == set(TERMS)
+    src = compiler._specialised_source(compiler.DEFAULT)
+    for name in TERMS:
+        importlib.import_module(f"sphcli.physics.terms.{name}")
+        code = (folder / f"{name}.py").read_text().partition("# --- term ---\n")[2]
+        assert code.strip() and code.strip() in src, name
+    assert "sphcli.physics.terms.base import" not in src  # base is the module itself
+
+
+def test_a_term_without_its_marker_is_refused(monkeypatch, tmp_path):
+    (tmp_path / "base.py").write_text((PACKAGE / "physics" / "terms" / "base.py").read_text())
+    (tmp_path / "density.py").write_text("import numpy as np\n")
+    monkeypatch.setattr(compiler, "_TERMS_DIR", tmp_path)
+    with pytest.raises(ValueError, match=r"density\.py: no '# --- term ---' line"):
+        compiler._specialised_source(compiler.DEFAULT)
+
+
 def test_fused_gives_the_layout_without_compiling_and_the_default_passes_on_use(tmp_path):
     """Importing sphcli.physics.fused for the array layout writes nothing; a pass named on it
     loads the default combination's generated module."""
@@ -166,7 +190,7 @@ def test_other_cached_functions_call_only_their_own_module():
     """numba's cache of a cache=True function tracks its own file only. Outside the
     generated passes (keyed on their imports by sphcli.compile), a jitted module must not
     call jitted functions of another sphcli module, or an edit there would be missed."""
-    template = {PACKAGE / "physics" / "template.py"}
+    template = set((PACKAGE / "physics" / "terms").glob("*.py"))
     cached_jit = re.compile(r"njit\([^)]*cache=True")
     for path in sorted(PACKAGE.rglob("*.py")):
         text = path.read_text()

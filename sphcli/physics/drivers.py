@@ -1,7 +1,7 @@
 """The parallel drivers of the list-walking pair passes, generated as source text.
 
 Every pass after the density pass walks the neighbour lists the same way; only the
-per-particle body it calls (an inline function of the template, taking a ``scatter`` flag)
+per-particle body it calls (an inline function of a term file, taking a ``scatter`` flag)
 and the arrays it sets differ. Each pass comes in two drivers, one per search mode:
 
   <name>_half  half lists (each pair once, listed at one end): the body adds each pair's
@@ -13,9 +13,10 @@ and the arrays it sets differ. Each pass comes in two drivers, one per search mo
                groups[g] .. groups[g + 1] and writes only their particles (scatter=False).
 
 ``sphcli.compile`` appends ``drivers_source()`` to the generated module of a combination,
-after the template's bodies, so the drivers are compiled with the same bindings. To add a
-pass: write its body ``_x_i(..., i, cnt, nl, box, params, ..., scatter)`` in the template,
-add a ``PairPass`` below, and call ``x_<mode>`` from sphcli.passes.
+after the terms' bodies, so the drivers are compiled with the same bindings. To add a
+pass: write its body ``_x_i(..., i, cnt, nl, box, params, ..., scatter)`` in a term file
+(sphcli/physics/terms/), add a ``PairPass`` below, and call ``x_<mode>`` from sphcli.passes
+(its PAIR_PASSES and ``used``).
 """
 from __future__ import annotations
 

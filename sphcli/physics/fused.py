@@ -1,7 +1,8 @@
-"""The default model combination's compiled passes (2D, Wendland C2, Tait; the template's
-own bindings, ``sphcli.compile.DEFAULT``), and the layout of the arrays they share.
+"""The default model combination's compiled passes (2D, Wendland C2, Tait; the bindings
+of sphcli/physics/terms/base.py, ``sphcli.compile.DEFAULT``), and the layout of the arrays
+they share.
 
-The passes live in a module generated from sphcli/physics/template.py (see sphcli.compile);
+The passes live in a module generated from sphcli/physics/terms/ (see sphcli.compile);
 this module loads it on first use of a pass (``fused.forces_half``), so importing it for
 the array layout (``fused.P_GAIN``, ``fused.AUX_P``) compiles and writes nothing.
 """

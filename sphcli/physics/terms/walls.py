@@ -1,0 +1,57 @@
+"""Walls of boundary particles (Adami, Hu & Adams 2012): their velocity and pressure.
+
+A term of the compiled passes (see sphcli/physics/terms/__init__.py): the text below the
+marker goes into the generated module; the imports above it name what it uses.
+"""
+import numpy as np
+
+from sphcli.physics.layout import AUX_INV_RHO, AUX_P, AUX_PR2, P_INV_H
+from sphcli.physics.terms.base import DIM, EOS_INV, W_F, _inline, _sep, _xyz
+
+
+# --- term ---
+# ---- walls of boundary particles (Adami, Hu & Adams 2012) ------------------------------------
+@_inline
+def _wall_sums_i(pos, vel, kind, aux, rho, gravity, i, cnt, nl, box, params, vsum, psum, wsum,
+                 scatter):
+    """Kernel-weighted sums over the fluid neighbours of boundary particles: velocity, and
+    pressure extrapolated hydrostatically to the wall particle, p_f + rho_f g . (x_w - x_f)."""
+    xi, yi, zi = _xyz(pos, i)
+    for t in range(cnt[i]):
+        j = nl[i, t]
+        if kind[i] == kind[j]:
+            continue
+        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
+        w = W_F(np.sqrt(dx * dx + dy * dy + dz * dz) * params[P_INV_H])
+        gr = gravity[0] * dx + gravity[1] * dy  # g . (x_i - x_j)
+        if DIM == 3:
+            gr += gravity[2] * dz
+        if kind[i] != 0:  # i wall, j fluid: r_wf = x_i - x_j
+            wsum[i] += w
+            psum[i] += w * (aux[AUX_P, j] + rho[j] * gr)
+            for k in range(DIM):
+                vsum[k, i] += w * vel[k, j]
+        elif scatter:  # i fluid, j wall: r_wf = x_j - x_i
+            wsum[j] += w
+            psum[j] += w * (aux[AUX_P, i] - rho[i] * gr)
+            for k in range(DIM):
+                vsum[k, j] += w * vel[k, i]
+
+
+@_inline
+def _wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, vv, i):
+    """What a particle shows the fluid: its own velocity if fluid; for a wall particle next
+    to fluid, the ghost velocity 2 v_wall - <v_fluid>, which puts the no-slip condition on
+    the wall surface rather than half a spacing inside it, and the pressure of the fluid
+    extrapolated to it (with the density of that pressure), which holds the fluid up
+    without the summation deficit of the outer wall layers."""
+    wall = kind[i] != 0 and wsum[i] > 0.0
+    for k in range(DIM):
+        vv[k, i] = 2.0 * vel[k, i] - vsum[k, i] / wsum[i] if wall else vel[k, i]
+    if wall:
+        p = psum[i] / wsum[i]
+        r = EOS_INV(p, eos_params)
+        inv = 1.0 / r
+        aux[AUX_P, i] = p
+        aux[AUX_INV_RHO, i] = inv
+        aux[AUX_PR2, i] = p * inv * inv
