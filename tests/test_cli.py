@@ -6,7 +6,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import re
 import signal
 import subprocess
@@ -20,6 +19,7 @@ from sphcli import __version__
 from sphcli.case import load_case, load_case_text
 from sphcli.io import read_diagnostics, read_pvd, read_vtkhdf
 from timeouts import scaled
+from ttyrun import run_on_tty
 
 REPO = Path(__file__).resolve().parents[1]
 CASE_2D = REPO / "cases" / "dam_break_2d.toml"
@@ -363,33 +363,10 @@ def test_bench_default_case_subprocess(tmp_path):
 
 # --- progress bar -----------------------------------------------------------------------
 
-def _run_on_tty(args) -> str:
-    import pty
-
-    master, slave = pty.openpty()
-    try:
-        p = subprocess.Popen([sys.executable, "-m", "sphcli.cli", *map(str, args)],
-                             stdout=subprocess.DEVNULL, stderr=slave, stdin=subprocess.DEVNULL)
-        os.close(slave)
-        chunks = []
-        while True:
-            try:
-                data = os.read(master, 4096)
-            except OSError:  # EIO: the child closed the terminal
-                break
-            if not data:
-                break
-            chunks.append(data)
-        assert p.wait(timeout=scaled(120)) == 0
-    finally:
-        os.close(master)
-    return b"".join(chunks).decode(errors="replace")
-
-
 def test_progress_bar_only_on_a_tty(tmp_path):
-    err = _run_on_tty(["run", CASE_2D, *TINY, "-o", tmp_path / "a"])
+    err = run_on_tty(["run", CASE_2D, *TINY, "-o", tmp_path / "a"])
     assert "\r" in err and "steps/s" in err and "ETA" in err and "0.1000/0.1 s" in err
-    err = _run_on_tty(["run", CASE_2D, *TINY, "-o", tmp_path / "b", "-q"])
+    err = run_on_tty(["run", CASE_2D, *TINY, "-o", tmp_path / "b", "-q"])
     assert err.strip() == ""
 
 

@@ -22,6 +22,7 @@ from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
 
 from sphcli.io import FORMATS, WRITERS, FrameWriter, VTKHDFWriter, output_note
 from sphcli.io.export import ExportError, export_run, parse_frames
+from ttyrun import run_on_tty
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE_2D = ROOT / "cases" / "dam_break_2d.toml"
@@ -370,29 +371,8 @@ def test_run_log_prints_the_note(tiny_run):
 
 
 def test_progress_only_on_a_tty(tiny_run, tmp_path):
-    import os
-    import pty
-
     d, _ = tiny_run
-    master, slave = pty.openpty()
-    try:
-        p = subprocess.Popen([sys.executable, "-m", "sphcli.cli", "export", str(d), "-o",
-                              str(tmp_path / "tty")], stdout=subprocess.DEVNULL, stderr=slave,
-                             stdin=subprocess.DEVNULL)
-        os.close(slave)
-        chunks = []
-        while True:
-            try:
-                data = os.read(master, 4096)
-            except OSError:  # EIO: the child closed the terminal
-                break
-            if not data:
-                break
-            chunks.append(data)
-        assert p.wait(timeout=300) == 0
-    finally:
-        os.close(master)
-    on_tty = b"".join(chunks).decode(errors="replace")
+    on_tty = run_on_tty(["export", d, "-o", tmp_path / "tty"], timeout=300)
     assert "exporting" in on_tty and "100%" in on_tty and "exported 6 frames" in on_tty
     piped = sphcli("export", d, "-o", tmp_path / "pipe")
     assert piped.returncode == 0
