@@ -22,6 +22,7 @@ import pytest
 
 from sphcli.io import read_diagnostics, read_pvd, read_vtkhdf
 from timeouts import scaled
+from vtkcheck import vtk_point_counts
 
 REPO = Path(__file__).resolve().parents[1]
 CASE_2D = REPO / "cases" / "dam_break_2d.toml"
@@ -70,7 +71,6 @@ def test_run_json_records_the_failure(failed_run):
 
 
 def test_frames_written_before_the_failure_are_intact(failed_run):
-    from vtkmodules.vtkIOHDF import vtkHDFReader
 
     out, _ = failed_run
     info = json.loads((out / "run.json").read_text())
@@ -102,14 +102,7 @@ def test_frames_written_before_the_failure_are_intact(failed_run):
     assert diag["time"][-1] == pytest.approx(t_fail)
     assert all(math.isfinite(e) for e in diag["kinetic_energy"][:-1])
     # VTK's own reader (what ParaView uses) opens every frame.
-    reader = vtkHDFReader()
-    reader.SetFileName(str(out / "particles.vtkhdf"))
-    reader.UpdateInformation()
-    assert reader.GetNumberOfSteps() == frames
-    for k in range(frames):
-        reader.SetStep(k)
-        reader.Update()
-        assert reader.GetOutput().GetNumberOfPoints() == 200
+    assert vtk_point_counts(out / "particles.vtkhdf") == [200] * frames
 
 
 def test_the_same_step_with_summation_density_stays_finite(tmp_path):

@@ -20,6 +20,7 @@ from sphcli.case import load_case, load_case_text
 from sphcli.io import read_diagnostics, read_pvd, read_vtkhdf
 from timeouts import scaled
 from ttyrun import run_on_tty
+from vtkcheck import vtk_point_counts
 
 REPO = Path(__file__).resolve().parents[1]
 CASE_2D = REPO / "cases" / "dam_break_2d.toml"
@@ -383,7 +384,6 @@ def _frames_on_disk(path: Path) -> int:
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_keeps_frames(tmp_path, sig):
-    from vtkmodules.vtkIOHDF import vtkHDFReader
 
     out = tmp_path / "run"
     # The shipped case to t = 1.5 takes ~45 s: it is stopped long before the end.
@@ -422,11 +422,4 @@ def test_interrupt_keeps_frames(tmp_path, sig):
     assert len(diag["time"]) == frames
     assert len(read_pvd(out / "particles.pvd")) == frames
 
-    reader = vtkHDFReader()
-    reader.SetFileName(str(out / "particles.vtkhdf"))
-    reader.UpdateInformation()
-    assert reader.GetNumberOfSteps() == frames
-    for k in range(frames):
-        reader.SetStep(k)
-        reader.Update()
-        assert reader.GetOutput().GetNumberOfPoints() == 5000
+    assert vtk_point_counts(out / "particles.vtkhdf") == [5000] * frames
