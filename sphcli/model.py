@@ -11,9 +11,9 @@ from sphcli.case.schema import Case
 from sphcli.compile import Combination
 from sphcli.grid import GridSpec, make_grid
 from sphcli.kernels import get_kernel
-from sphcli.physics import layout
 from sphcli.physics.density import DENSITY_FORMS
 from sphcli.physics.eos import eos_function, eos_params
+from sphcli.physics.layout import EOSParams, PassParams
 from sphcli.physics.pressure import GRADIENT_FORMS
 
 DEFAULT_G = 9.81
@@ -38,13 +38,13 @@ class Model:
     c0: float
     v_ref: float
     gravity: np.ndarray
-    eos_params: np.ndarray
-    params: np.ndarray  # the passes' parameter array (sphcli.physics.layout.P_*)
+    eos_params: EOSParams
+    params: PassParams  # what the passes read (sphcli.physics.layout)
     nu_eff: float  # kinematic viscosity the viscous dt limit sees
     dissipation: float  # kappa of v <- v (1 - kappa dt)
     radial_gain: float
     shifting: float  # Skillen's A (0: off)
-    transport: bool  # transport-velocity formulation; its p_b is params[P_PB]
+    transport: bool  # transport-velocity formulation; its p_b is params.p_b
     bodies: tuple  # sphcli.bodies.BodySpec: the [container] box first, then [[bodies]]
     grid: GridSpec
     search: str
@@ -66,7 +66,7 @@ class Model:
 
     @property
     def alpha(self) -> float:
-        return float(self.params[layout.P_ALPHA_C0_H] / (self.c0 * self.h))
+        return float(self.params.alpha_c0_h / (self.c0 * self.h))
 
 
 def lattice_offsets(dim: int, kappa: float) -> np.ndarray:
@@ -146,24 +146,15 @@ def derive(case: Case) -> Model:
         q = lattice_offsets(dim, p.h_over_dx)[1:]
         d0 = float(((1.0 - q) ** 2).sum())
 
-    params = np.zeros(layout.N_PARAMS)
-    params[layout.P_MASS] = mass
-    params[layout.P_INV_H] = 1.0 / H
-    params[layout.P_H2] = H * H
-    params[layout.P_WNORM] = w_norm
-    params[layout.P_GNORM] = get_kernel(grad_kernel).sigma[dim] / H ** (dim + 2)
-    params[layout.P_ALPHA_C0_H] = v.monaghan.alpha * c0 * h
-    params[layout.P_ETA2] = 0.01 * h * h
-    params[layout.P_NU2] = 2.0 * v.laminar.nu
-    params[layout.P_NUD] = v.pse.nu_d
-    params[layout.P_KNEAR] = near.k
-    params[layout.P_KNN] = near.k_near
-    params[layout.P_D0] = d0 or 0.0
-    params[layout.P_RHO_AMB] = case.forces.ambient_density
-    params[layout.P_GAIN] = v.radial_averaging.gain
     tv = case.transport
-    params[layout.P_PB] = (tv.background_pressure if tv.background_pressure is not None
-                          else f.rho0 * c0 * c0) if tv.enabled else 0.0
+    params = PassParams.make(
+        mass=mass, inv_h=1.0 / H, h2=H * H, w_norm=w_norm,
+        g_norm=get_kernel(grad_kernel).sigma[dim] / H ** (dim + 2),
+        alpha_c0_h=v.monaghan.alpha * c0 * h, eta2=0.01 * h * h, nu2=2.0 * v.laminar.nu,
+        nu_d=v.pse.nu_d, k_near=near.k, k_nn=near.k_near, d0=d0 or 0.0,
+        rho_amb=case.forces.ambient_density, gain=v.radial_averaging.gain,
+        p_b=(tv.background_pressure if tv.background_pressure is not None
+             else f.rho0 * c0 * c0) if tv.enabled else 0.0)
 
     periodic = tuple(case.domain.periodic or (False,) * dim)
     try:

@@ -168,7 +168,7 @@ def test_fused_gives_the_layout_without_compiling_and_the_default_passes_on_use(
         import os, pathlib, sys
         from sphcli.physics import fused, layout
         folder = pathlib.Path(os.environ["SPHCLI_CACHE_DIR"])
-        assert fused.P_GAIN == layout.P_GAIN and fused.N_AUX == layout.N_AUX
+        assert fused.PassParams is layout.PassParams and fused.N_AUX == layout.N_AUX
         assert not folder.exists() or not any(folder.rglob("*.py")), "import compiled"
         assert fused.radial_full.__module__.startswith("sphcli_fused_")
         assert any((folder / "compiled").glob("sphcli_fused_*.py"))

@@ -13,6 +13,7 @@ from sphcli.grid import SEARCH_MODES, NeighbourGrid, make_grid
 from sphcli.kernels import KERNELS
 from sphcli.model import derive
 from sphcli.physics import fused
+from sphcli.physics.layout import PassParams
 from sphcli.solver import Solver
 from sphcli.state import initial_particles
 
@@ -50,14 +51,11 @@ def random_cloud(combo, seed):
     aux[mod.AUX_PR2] = p / rho**2
     mass = 1000.0 * (H / 2.6) ** dim
     h = 0.5 * H
-    params = np.zeros(mod.N_PARAMS)
-    params[mod.P_MASS] = mass
-    params[mod.P_INV_H] = 1.0 / H
-    params[mod.P_H2] = H * H
-    params[mod.P_WNORM] = KERNELS[combo.density_kernel].norm(dim, H)
-    params[mod.P_GNORM] = KERNELS[combo.gradient_kernel].sigma[dim] / H ** (dim + 2)
-    params[mod.P_ALPHA_C0_H] = 0.5 * 30.0 * h  # alpha = 0.5, c0 = 30
-    params[mod.P_ETA2] = 0.01 * h * h
+    params = PassParams.make(
+        mass=mass, inv_h=1.0 / H, h2=H * H, w_norm=KERNELS[combo.density_kernel].norm(dim, H),
+        g_norm=KERNELS[combo.gradient_kernel].sigma[dim] / H ** (dim + 2),
+        alpha_c0_h=0.5 * 30.0 * h,  # alpha = 0.5, c0 = 30
+        eta2=0.01 * h * h)
     gravity = np.zeros(dim)
     gravity[-1] = -9.81
     return mod, spec, grid.cell_start, pos, vel, aux, params, gravity, mass
@@ -144,7 +142,7 @@ def pair_scale(solver):
     c = solver.aux[fused.AUX_PR2][i] + solver.aux[fused.AUX_PR2][j]
     c -= md.alpha * md.c0 * md.h * np.minimum(xv, 0) / ((r2 + 0.01 * md.h**2)
                                                         * 0.5 * (solver.rho[i] + solver.rho[j]))
-    gw = md.params[fused.P_GNORM] * np.array([k.dfq(float(q)) for q in np.sqrt(r2) / md.H])
+    gw = md.params.g_norm * np.array([k.dfq(float(q)) for q in np.sqrt(r2) / md.H])
     return md.mass * np.abs(md.mass * (c * gw)[:, None] * xij).sum()
 
 

@@ -17,6 +17,7 @@ from sphcli.grid import SEARCH_MODES, NeighbourGrid, make_grid
 from sphcli.kernels import KERNELS
 from sphcli.model import derive
 from sphcli.physics import fused
+from sphcli.physics.layout import PassParams
 from sphcli.solver import Solver
 from sphcli.state import initial_particles
 
@@ -51,13 +52,9 @@ class State:
         self.pos = np.ascontiguousarray(pos[:, order])
         n = self.n = self.pos.shape[1]
         self.mass = mass if mass is not None else 1000.0 * (H / 2.6) ** dim
-        p = self.params = np.zeros(mod.N_PARAMS)
-        p[mod.P_MASS] = self.mass
-        p[mod.P_INV_H] = 1.0 / H
-        p[mod.P_H2] = H * H
-        p[mod.P_WNORM] = KERNELS[KERNEL].norm(dim, H)
-        p[mod.P_GNORM] = KERNELS[KERNEL].sigma[dim] / H ** (dim + 2)
-        p[mod.P_ETA2] = 0.01 * (0.5 * H) ** 2
+        p = self.params = PassParams.make(
+            mass=self.mass, inv_h=1.0 / H, h2=H * H, w_norm=KERNELS[KERNEL].norm(dim, H),
+            g_norm=KERNELS[KERNEL].sigma[dim] / H ** (dim + 2), eta2=0.01 * (0.5 * H) ** 2)
         self.groups = SEARCH_MODES[search].groups(self.cs, self.spec.dims, THREADS, dim)
         self.rho = np.full(n, np.nan)
         self.near = np.zeros((2, n))
@@ -179,8 +176,8 @@ def brute_acc(s, vel, gradient):
     r = np.sqrt(r2)
     assert np.sum(r == 0) == 2  # the coincident pair, both ways
     q = r / s.H
-    gw = pr[mod.P_GNORM] * np.array([k.dfq(float(t)) for t in q])  # grad_i W = gw x_ij
-    w = pr[mod.P_WNORM] * np.array([k.f(float(t)) for t in q])
+    gw = pr.g_norm * np.array([k.dfq(float(t)) for t in q])  # grad_i W = gw x_ij
+    w = pr.w_norm * np.array([k.f(float(t)) for t in q])
     P, inv = aux[mod.AUX_P], aux[mod.AUX_INV_RHO]
     rho_bar = 0.5 * (1 / inv[i] + 1 / inv[j])
     if gradient == 0:
@@ -191,15 +188,15 @@ def brute_acc(s, vel, gradient):
         c = -inv[i] * m * inv[j] * P[j] * gw
     xv = (xij * vij).sum(-1)
     h = 0.5 * s.H
-    mu = h * xv / (r2 + pr[mod.P_ETA2])
-    alpha_c0 = pr[mod.P_ALPHA_C0_H] / h
+    mu = h * xv / (r2 + pr.eta2)
+    alpha_c0 = pr.alpha_c0_h / h
     c = c - m * np.where(xv < 0, -alpha_c0 * mu / rho_bar, 0.0) * gw
     u = 1 - q
     c = c + 0.5 * ((aux[mod.AUX_PNEAR, i] + aux[mod.AUX_PNEAR, j]) * u
                    + (aux[mod.AUX_PNN, i] + aux[mod.AUX_PNN, j]) * u * u) / np.where(
                        r > 0, r, np.inf)
-    b = m * pr[mod.P_NU2] * gw * r2 / (rho_bar * (r2 + pr[mod.P_ETA2]))
-    b = b - pr[mod.P_NUD] * m / rho_bar * w
+    b = m * pr.nu2 * gw * r2 / (rho_bar * (r2 + pr.eta2))
+    b = b - pr.nu_d * m / rho_bar * w
     term = c[:, None] * xij + b[:, None] * vij
     n = x.shape[0]
     acc = np.stack([np.bincount(i, weights=term[:, a], minlength=n) for a in range(s.dim)])
@@ -213,7 +210,7 @@ def brute_acc(s, vel, gradient):
 def test_forms_match_spec_formulas(gradient, search):
     s, vel, rho, p, rng = random_state(2, search, gradient)
     s.set_pressure(p, rho)
-    s.params[s.mod.P_ALPHA_C0_H] = 0.5 * 30.0 * 0.5 * s.H
+    s.params = s.params._replace(alpha_c0_h=0.5 * 30.0 * 0.5 * s.H)
     ref, scale = brute_acc(s, vel, gradient)
     assert np.all(np.abs(s.acc(vel) - ref) <= 1e-12 * scale)
 
@@ -222,10 +219,8 @@ def test_forms_match_spec_formulas(gradient, search):
 def test_all_terms_match_spec_formulas(search):
     s, vel, rho, p, rng = random_state(2, search, all_terms=True)
     isolate(s, "laminar", rng)  # every coefficient zero; then all of them set
-    pr, m = s.params, s.mod
-    pr[m.P_ALPHA_C0_H] = 0.5 * 30.0 * 0.5 * s.H
-    pr[m.P_NU2] = 2 * NU
-    pr[m.P_NUD] = NU_D
+    m = s.mod
+    s.params = s.params._replace(alpha_c0_h=0.5 * 30.0 * 0.5 * s.H, nu2=2.0 * NU, nu_d=NU_D)
     s.set_pressure(p, rho)
     s.aux[m.AUX_PNEAR] = rng.uniform(-50.0, 100.0, s.n)
     s.aux[m.AUX_PNN] = rng.uniform(0.0, 100.0, s.n)
@@ -240,26 +235,25 @@ NU_D = 50.0  # PSE rate (1/s)
 
 def isolate(s, term, rng):
     """Leave only `term` acting: pressure zero, every other coefficient zero."""
-    m, pr = s.mod, s.params
-    for k in (m.P_ALPHA_C0_H, m.P_NU2, m.P_NUD, m.P_KNEAR, m.P_KNN, m.P_D0, m.P_RHO_AMB,
-              m.P_GAIN):
-        pr[k] = 0.0
+    m = s.mod
+    s.params = s.params._replace(alpha_c0_h=0.0, nu2=0.0, nu_d=0.0, k_near=0.0, k_nn=0.0,
+                                 d0=0.0, rho_amb=0.0, gain=0.0)
     s.aux[m.AUX_P] = 0.0
     s.aux[m.AUX_PR2] = 0.0
     s.aux[m.AUX_PNEAR] = 0.0
     s.aux[m.AUX_PNN] = 0.0
     if term == "monaghan":
-        pr[m.P_ALPHA_C0_H] = 0.5 * 30.0 * 0.5 * s.H
+        s.params = s.params._replace(alpha_c0_h=0.5 * 30.0 * 0.5 * s.H)
     elif term == "laminar":
-        pr[m.P_NU2] = 2.0 * NU
+        s.params = s.params._replace(nu2=2.0 * NU)
     elif term == "pse":
-        pr[m.P_NUD] = NU_D
+        s.params = s.params._replace(nu_d=NU_D)
     elif term == "near":
         # P_i = k (D_i - D0) of either sign, P_near_i = k_near D_near_i >= 0
         s.aux[m.AUX_PNEAR] = rng.uniform(-50.0, 100.0, s.n)
         s.aux[m.AUX_PNN] = rng.uniform(0.0, 100.0, s.n)
     elif term == "radial":
-        pr[m.P_GAIN] = 0.7
+        s.params = s.params._replace(gain=0.7)
     else:
         raise KeyError(term)
 
@@ -284,7 +278,7 @@ def test_pair_terms_equal_and_opposite(term, dim, search):
     other = State(s.mod, s.pos, np.zeros(dim), np.ones(dim), s.H,
                   "full" if search == "half" else "half")
     other.aux[:] = s.aux
-    other.params[:] = s.params
+    other.params = s.params
     b = other.radial(vel) if term == "radial" else other.acc(vel)
     assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
 
@@ -342,7 +336,7 @@ def test_radial_averaging_isolated_pair(search):
         vel = np.ascontiguousarray(rng.standard_normal((2, 2)) * rng.choice([1e-3, 1.0, 1e3]))
         for gain in (0.0, 0.3, 1.0):
             isolate(s, "radial", rng)
-            s.params[mod.P_GAIN] = gain
+            s.params = s.params._replace(gain=float(gain))
             dv = s.radial(vel)
             assert np.all(dv[:, 0] == -dv[:, 1])  # equal and opposite
             x = s.pos[:, 0] - s.pos[:, 1]
@@ -368,10 +362,10 @@ def test_radial_averaging_isolated_pair(search):
 def test_buoyancy_vanishes_at_ambient_density(search):
     s, vel, rho, p, rng = random_state(2, search, all_terms=True)
     isolate(s, "laminar", rng)
-    s.params[s.mod.P_NU2] = 0.0  # nothing but the body force
+    s.params = s.params._replace(nu2=0.0)  # nothing but the body force
     g = np.array([0.3, -9.81])
     rho_amb = 998.2
-    s.params[s.mod.P_RHO_AMB] = rho_amb
+    s.params = s.params._replace(rho_amb=rho_amb)
     s.set_pressure(np.zeros(s.n), np.full(s.n, rho_amb))
     a = s.acc(vel, g)
     assert np.abs(a).max() <= 2 * EPS * np.abs(g).max()
@@ -431,9 +425,9 @@ def test_near_pressure_and_buoyancy_vanish_inside_a_lattice_at_rest(search):
     wall = np.minimum(x, L - x).min(axis=0)  # distance to the nearest face
     inside = wall > 2 * H + model.dx
     assert inside.sum() >= 49
-    d0 = model.params[fused.P_D0]
+    d0 = model.params.d0
     np.testing.assert_allclose(s.near[0, inside], d0, rtol=1e-13)
-    k, kn = model.params[fused.P_KNEAR], model.params[fused.P_KNN]
+    k, kn = model.params.k_near, model.params.k_nn
     assert np.abs(s.aux[fused.AUX_PNEAR, inside]).max() <= 1e-12 * k * d0
     scale = k * d0 + kn * s.near[1].max() + 9.81
     assert np.abs(s.acc[:, inside]).max() <= 1e3 * EPS * scale

@@ -21,6 +21,7 @@ from sphcli.grid import (
     phase_groups,
 )
 from sphcli.kernels import KERNELS
+from sphcli.physics.layout import PassParams
 from timeouts import scaled
 
 EPS = np.finfo(np.float64).eps
@@ -71,13 +72,9 @@ def binned(pos, lower, upper, H, periodic=None):
 
 def pass_params(mod, dim, H, mass=1.0, kernel=KERNEL):
     """A params array with what the density pass reads (and the kernel gradient norm)."""
-    params = np.zeros(mod.N_PARAMS)
-    params[mod.P_MASS] = mass
-    params[mod.P_INV_H] = 1.0 / H
-    params[mod.P_H2] = H * H
-    params[mod.P_WNORM] = KERNELS[kernel].norm(dim, H)
-    params[mod.P_GNORM] = KERNELS[kernel].sigma[dim] / H ** (dim + 2)
-    return params
+    return PassParams.make(mass=mass, inv_h=1.0 / H, h2=H * H,
+                           w_norm=KERNELS[kernel].norm(dim, H),
+                           g_norm=KERNELS[kernel].sigma[dim] / H ** (dim + 2))
 
 
 def run_density(mod, search, ps, cs, spec, gr, params, cap=4):
@@ -325,7 +322,7 @@ _CRASH_SCRIPT = textwrap.dedent("""
     pos, lower, upper, H = T.cloud({kind!r}, 3)
     spec, cs, order, ps = T.binned(pos, lower, upper, H)
     params = T.pass_params(mod, 3, H)
-    params[mod.P_ETA2] = 1e-4
+    params = params._replace(eta2=1e-4)
     gh = T.phase_groups(cs, spec.dims, 2, 3)
     gf = T.cell_groups(cs, spec.dims, 2, 3)
     a = T.run_density(mod, "full", ps, cs, spec, gf, params)[0]
@@ -365,8 +362,7 @@ def random_state(dim, seed=5, kind="uniform"):
     c0, alpha, h = 30.0, 0.1, 0.5 * H
     mod = load(combo(dim))
     params = pass_params(mod, dim, H, mass)
-    params[mod.P_ALPHA_C0_H] = alpha * c0 * h
-    params[mod.P_ETA2] = 0.01 * h * h
+    params = params._replace(alpha_c0_h=alpha * c0 * h, eta2=0.01 * h * h)
     gravity = np.zeros(dim)
     gravity[-1] = -9.81
     return mod, spec, cs, ps, vel, rho, pr2, params, gravity, H
@@ -407,11 +403,11 @@ def brute_forces(ps, vel, rho, pr2, params, gravity, H, mod):
     xv = (xij * vij).sum(-1)
     c = pr2[i] + pr2[j]
     h = 0.5 * H
-    alpha_c0 = params[mod.P_ALPHA_C0_H] / h
+    alpha_c0 = params.alpha_c0_h / h
     mu = h * xv / (r2 + 0.01 * h * h)
     pi_ij = np.where(xv < 0, -alpha_c0 * mu / (0.5 * (rho[i] + rho[j])), 0.0)
     gw = k.sigma[ps.shape[0]] / H ** (ps.shape[0] + 2) * vec(k.dfq, np.sqrt(r2) / H)
-    term = -params[mod.P_MASS] * (c + pi_ij)[:, None] * gw[:, None] * xij
+    term = -params.mass * (c + pi_ij)[:, None] * gw[:, None] * xij
     n = x.shape[0]
     acc = np.stack([np.bincount(i, weights=term[:, a], minlength=n) for a in range(x.shape[1])])
     scale = np.stack([np.bincount(i, weights=np.abs(term[:, a]), minlength=n)
@@ -450,7 +446,7 @@ def test_monaghan_term_only_for_approaching_pairs():
     pos = np.ascontiguousarray([[0.5, 0.53], [0.5, 0.5]])
     spec, cs, order, ps = binned(pos, [0, 0], [1, 1], H)
     params = pass_params(mod, dim, H)
-    params[[mod.P_ALPHA_C0_H, mod.P_ETA2]] = [1.0, 1e-6]
+    params = params._replace(alpha_c0_h=1.0, eta2=1e-6)
     rho = np.full(2, 1000.0)
     pr2 = np.zeros(2)
     gr = phase_groups(cs, spec.dims, 1, 2)

@@ -24,6 +24,7 @@ from sphcli.grid import (
 from sphcli.kernels import KERNELS
 from sphcli.model import ModelError, derive
 from sphcli.physics import fused
+from sphcli.physics.layout import PassParams
 from sphcli.solver import Solver
 from sphcli.state import initial_particles
 
@@ -231,15 +232,11 @@ def test_derive_rejects_too_short_periodic_box():
 
 # ---- passes ------------------------------------------------------------------------------
 def params_for(mod, dim, H, mass):
-    params = np.zeros(mod.N_PARAMS)
-    params[mod.P_MASS] = mass
-    params[mod.P_INV_H] = 1.0 / H
-    params[mod.P_H2] = H * H
-    params[mod.P_WNORM] = KERNELS[KERNEL].norm(dim, H)
-    params[mod.P_GNORM] = KERNELS[KERNEL].sigma[dim] / H ** (dim + 2)
+    params = PassParams.make(mass=mass, inv_h=1.0 / H, h2=H * H,
+                             w_norm=KERNELS[KERNEL].norm(dim, H),
+                             g_norm=KERNELS[KERNEL].sigma[dim] / H ** (dim + 2))
     h = 0.5 * H
-    params[mod.P_ALPHA_C0_H] = 0.1 * 30.0 * h
-    params[mod.P_ETA2] = 0.01 * h * h
+    params = params._replace(alpha_c0_h=0.1 * 30.0 * h, eta2=0.01 * h * h)
     return params
 
 
@@ -319,10 +316,10 @@ def brute_forces(ps, vel, rho, p, params, spec, H):
     pr2 = p / rho**2
     h = 0.5 * H
     mu = h * xv / (r2 + 0.01 * h * h)
-    pi_ij = np.where(xv < 0, -(params[fused.P_ALPHA_C0_H] / h) * mu / (0.5 * (rho[i] + rho[j])),
+    pi_ij = np.where(xv < 0, -(params.alpha_c0_h / h) * mu / (0.5 * (rho[i] + rho[j])),
                      0.0)
-    gw = params[fused.P_GNORM] * np.array([k.dfq(float(q)) for q in np.sqrt(r2) / H])
-    term = -params[fused.P_MASS] * (pr2[i] + pr2[j] + pi_ij)[:, None] * gw[:, None] * xij
+    gw = params.g_norm * np.array([k.dfq(float(q)) for q in np.sqrt(r2) / H])
+    term = -params.mass * (pr2[i] + pr2[j] + pi_ij)[:, None] * gw[:, None] * xij
     n = ps.shape[1]
     acc = np.stack([np.bincount(i, weights=term[:, a], minlength=n) for a in range(ps.shape[0])])
     scale = np.stack([np.bincount(i, weights=np.abs(term[:, a]), minlength=n)
@@ -428,7 +425,7 @@ def test_periodic_lattice_uniform_density_and_zero_force(dim, upper, dx, kappa, 
             model.grid.box, s.neighbours.groups, model.params, np.zeros(dim), s.nl, s.cnt, acc)
         k = KERNELS[model.combination.gradient_kernel]
         q = np.linspace(0, 1, 2001)
-        gmax = max(abs(k.dfq(float(x)) * x) for x in q) * model.params[fused.P_GNORM] * model.H
+        gmax = max(abs(k.dfq(float(x)) * x) for x in q) * model.params.g_norm * model.H
         term = model.mass * 2 * p0 / model.rho0**2 * gmax
         assert np.all(np.isfinite(acc))
         assert np.abs(acc).max() <= 1e3 * EPS * term, np.abs(acc).max() / term

@@ -33,12 +33,12 @@ def transport_reference(mod, pos, vel, dvt, aux, params, H):
     i, j = np.nonzero((r2 < H * H) & (r2 > 0))
     q = np.sqrt(r2[i, j]) / H
     k = KERNELS[COMBO.gradient_kernel]
-    gw = params[mod.P_GNORM] * np.array([k.dfq(float(s)) for s in q])
+    gw = params.g_norm * np.array([k.dfq(float(s)) for s in q])
     grad = gw[:, None] * d[i, j]
     inv = aux[mod.AUX_INV_RHO]
-    m = params[mod.P_MASS]
+    m = params.mass
     accb = np.zeros_like(x)
-    np.add.at(accb, i, (-params[mod.P_PB] * m * (inv[i] ** 2 + inv[j] ** 2))[:, None] * grad)
+    np.add.at(accb, i, (-params.p_b * m * (inv[i] ** 2 + inv[j] ** 2))[:, None] * grad)
     di = (dvt.T[i] * grad).sum(-1) * inv[i]
     dj = (dvt.T[j] * grad).sum(-1) * inv[j]
     corr = np.zeros_like(x)
@@ -50,7 +50,7 @@ def transport_reference(mod, pos, vel, dvt, aux, params, H):
 def test_transport_pass_matches_formula_and_balances(search):
     mod, spec, cs, pos, vel, aux, params, g, m = random_cloud(COMBO, seed=5)
     n = pos.shape[1]
-    params[mod.P_PB] = 1.0e5
+    params = params._replace(p_b=1.0e5)
     rng = np.random.default_rng(3)
     dvt = np.ascontiguousarray(0.01 * rng.standard_normal(pos.shape))
     gr = SEARCH_MODES[search].groups(cs, spec.dims, THREADS, pos.shape[0])
@@ -62,7 +62,7 @@ def test_transport_pass_matches_formula_and_balances(search):
     accb = np.full_like(pos, np.nan)
     getattr(mod, f"transport_{search}")(pos, vel, dvt, aux, cs, spec.dims, spec.periodic,
                                         spec.box, gr, params, nl, cnt, acc, accb)
-    H = 1.0 / params[mod.P_INV_H]
+    H = 1.0 / params.inv_h
     ref_b, ref_c = transport_reference(mod, pos, vel, dvt, aux, params, H)
     # Same sums in another order: agreement to round-off of the largest terms.
     for got, ref in ((accb, ref_b), (acc, ref_c)):

@@ -1,11 +1,12 @@
 """Equations of state (spec section 4), registered by name.
 
-Each model is a numba function ``p = f(rho, params)`` with params a float64 array
-[rho0, stiffness, gamma, clamp, p_background]: stiffness is B = rho0 c0^2 / gamma for Tait
-and k = c0^2 for the linear pseudo-pressure; clamp = 1 zeroes negative pressure (tensile
-instability at free surfaces); p_background is added last (a uniform pressure changes
-nothing in the symmetric gradient's continuum limit but keeps the pressure positive, which
-suppresses the tensile instability in confined flows; Adami et al. 2012).
+Each model is a numba function ``p = f(rho, params)`` with params an
+sphcli.physics.layout.EOSParams (rho0, stiffness, gamma, clamp, background): stiffness is
+B = rho0 c0^2 / gamma for Tait and k = c0^2 for the linear pseudo-pressure; clamp 1 zeroes
+negative pressure (tensile instability at free surfaces); background is added last (a
+uniform pressure changes nothing in the symmetric gradient's continuum limit but keeps the
+pressure positive, which suppresses the tensile instability in confined flows; Adami et
+al. 2012).
 """
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numba as nb
-import numpy as np
+
+from sphcli.physics.layout import EOSParams
 
 _inline = nb.njit(cache=True, inline="always", fastmath=True)
 
@@ -21,38 +23,38 @@ _inline = nb.njit(cache=True, inline="always", fastmath=True)
 @_inline
 def tait(rho, params):
     """Tait: p = B ((rho / rho0)^gamma - 1)."""
-    p = params[1] * ((rho / params[0]) ** params[2] - 1.0)
-    if params[3] != 0.0 and p < 0.0:
+    p = params.stiffness * ((rho / params.rho0) ** params.gamma - 1.0)
+    if params.clamp != 0.0 and p < 0.0:
         p = 0.0
-    return p + params[4]
+    return p + params.background
 
 
 @_inline
 def tait7(rho, params):
     """Tait with gamma = 7 by repeated squaring (pow is slow in the hot path)."""
-    x = rho / params[0]
+    x = rho / params.rho0
     x2 = x * x
     x3 = x2 * x
-    p = params[1] * (x3 * x3 * x - 1.0)
-    if params[3] != 0.0 and p < 0.0:
+    p = params.stiffness * (x3 * x3 * x - 1.0)
+    if params.clamp != 0.0 and p < 0.0:
         p = 0.0
-    return p + params[4]
+    return p + params.background
 
 
 @_inline
 def linear(rho, params):
     """Linear pseudo-pressure (the article's): p = k (rho - rho0)."""
-    p = params[1] * (rho - params[0])
-    if params[3] != 0.0 and p < 0.0:
+    p = params.stiffness * (rho - params.rho0)
+    if params.clamp != 0.0 and p < 0.0:
         p = 0.0
-    return p + params[4]
+    return p + params.background
 
 
 @_inline
 def tait_inv(p, params):
     """The density of pressure p under tait (for wall pressures set from the fluid)."""
-    x = 1.0 + (p - params[4]) / params[1]
-    return params[0] * (x if x > 0.0 else 0.0) ** (1.0 / params[2])
+    x = 1.0 + (p - params.background) / params.stiffness
+    return params.rho0 * (x if x > 0.0 else 0.0) ** (1.0 / params.gamma)
 
 
 @_inline
@@ -62,7 +64,7 @@ def tait7_inv(p, params):
 
 @_inline
 def linear_inv(p, params):
-    return params[0] + (p - params[4]) / params[1]
+    return params.rho0 + (p - params.background) / params.stiffness
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,7 @@ class EOSModel:
     name: str
     doc: str
     func: Callable
-    # stiffness(rho0, c0, gamma) -> the params[1] this model expects
+    # stiffness(rho0, c0, gamma) -> the params.stiffness this model expects
     stiffness: Callable[[float, float, float], float]
 
 
@@ -94,6 +96,7 @@ def eos_function(name: str, gamma: float):
 
 
 def eos_params(name: str, rho0: float, c0: float, gamma: float, clamp: bool,
-               background: float = 0.0) -> np.ndarray:
+               background: float = 0.0) -> EOSParams:
     k = EOS_MODELS[name].stiffness(rho0, c0, gamma)
-    return np.array([rho0, k, gamma, 1.0 if clamp else 0.0, background], dtype=np.float64)
+    return EOSParams(float(rho0), float(k), float(gamma), 1.0 if clamp else 0.0,
+                     float(background))

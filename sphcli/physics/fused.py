@@ -4,7 +4,7 @@ they share.
 
 The passes live in a module generated from sphcli/physics/terms/ (see sphcli.compile);
 this module loads it on first use of a pass (``fused.forces_half``), so importing it for
-the array layout (``fused.P_GAIN``, ``fused.AUX_P``) compiles and writes nothing.
+the layout (``fused.PassParams``, ``fused.AUX_P``) compiles and writes nothing.
 """
 from sphcli.physics.layout import *  # noqa: F403  (the layout constants, re-exported)
 

@@ -9,7 +9,7 @@ the block with a combination's own; imported as it is, it is the default combina
 import numba as nb
 import numpy as np
 
-# The whole array layout: callers of a generated module read mod.N_PARAMS, mod.P_*, mod.AUX_*
+# The whole layout: callers of a generated module read mod.PassParams, mod.AUX_* and the like
 # from it (each term imports the names it uses itself).
 from sphcli.physics.layout import *  # noqa: F403
 # All three: the generated bindings below set GRADIENT to one of them.

@@ -1,21 +1,16 @@
-"""Summation density and the neighbour lists: the grid visitation of the density pass.
+"""Summation density and the neighbour lists: the density pass's per-particle parts (its
+drivers, which visit the grid, are generated: sphcli/physics/drivers.py).
 
 A term of the compiled passes (see sphcli/physics/terms/__init__.py): the text below the
 marker goes into the generated module; the imports above it name what it uses.
 """
-import numba as nb
 import numpy as np
 
-from sphcli.grid import MAX_FULL_SPANS, MAX_HALF_SPANS, full_spans, half_spans, own_span_end
-from sphcli.physics.layout import P_H2, P_INV_H, P_MASS, P_WNORM
 from sphcli.physics.terms.base import (
     CONTINUITY,
-    DIM,
     NEAR,
     W_F,
-    _cell_xyz,
     _inline,
-    _par,
     _sep,
     _xyz,
 )
@@ -47,7 +42,7 @@ def _density_i(pos, i, cnt, nl, box, params, rho, near, scatter):
     """Kernel sums over i's listed neighbours; with scatter (half lists) each pair's share
     is also added to j."""
     xi, yi, zi = _xyz(pos, i)
-    invH = params[P_INV_H]
+    invH = params.inv_h
     s = 0.0
     d1 = 0.0
     d2 = 0.0
@@ -75,89 +70,36 @@ def _density_i(pos, i, cnt, nl, box, params, rho, near, scatter):
         near[1, i] += d2
 
 
-@_par
-def density_half(pos, cell_start, dims, per, box, groups, params, rho, near, nl, cnt):
-    """Summation density and half neighbour lists: each pair once, listed at the particle
-    that visits it; even slabs then odd slabs in parallel, thread g taking the slabs
-    groups[phase, g] .. groups[phase, g + 1] of that parity. Returns the longest list
-    (the caller grows nl and repeats if it exceeds nl's capacity)."""
-    H2 = params[P_H2]
-    nx = dims[0]
-    ny = dims[1]
-    per_slab = nx * ny if DIM == 3 else nx
-    nthreads = groups.shape[1] - 1
-    cap = nl.shape[1]
-    if not CONTINUITY:
-        rho[:] = 0.0
-    if NEAR:
-        near[:] = 0.0
-    spans = np.empty((nthreads, MAX_HALF_SPANS, 2), dtype=np.int64)
-    longest = np.zeros(nthreads, dtype=np.int64)
-    for phase in range(2):
-        for g in nb.prange(nthreads):
-            sp = spans[g]
-            for k in range(groups[phase, g], groups[phase, g + 1]):
-                c0 = (phase + 2 * k) * per_slab
-                for c in range(c0, c0 + per_slab):
-                    ix, iy, iz = _cell_xyz(c, nx, ny)
-                    ns = half_spans(cell_start, c, ix, iy, iz, dims, per, sp)
-                    e0 = own_span_end(cell_start, c, ix, nx)
-                    for i in range(cell_start[c], cell_start[c + 1]):
-                        xi, yi, zi = _xyz(pos, i)
-                        m = _collect(pos, xi, yi, zi, i + 1, e0, box, H2, nl, i, 0, cap)
-                        for q in range(ns):
-                            m = _collect(pos, xi, yi, zi, sp[q, 0], sp[q, 1], box, H2, nl, i,
-                                         m, cap)
-                        longest[g] = max(longest[g], _reported(m, cap))
-                        cnt[i] = min(m, cap)
-                        _density_i(pos, i, cnt, nl, box, params, rho, near, True)
-    if not CONTINUITY:
-        w0 = W_F(0.0)  # the self term
-        wm = params[P_WNORM] * params[P_MASS]
-        for i in nb.prange(rho.size):
-            rho[i] = (rho[i] + w0) * wm
-    return longest.max()
+@_inline
+def _list_half(pos, i, e0, sp, ns, box, H2, nl, cap):
+    """i's half list: the later particles of its own cell (up to e0, the end of its own
+    span) and the ns spans sp of the half stencil. Returns the count (see _reported)."""
+    xi, yi, zi = _xyz(pos, i)
+    m = _collect(pos, xi, yi, zi, i + 1, e0, box, H2, nl, i, 0, cap)
+    for q in range(ns):
+        m = _collect(pos, xi, yi, zi, sp[q, 0], sp[q, 1], box, H2, nl, i, m, cap)
+    return m
 
 
-@_par
-def density_full(pos, cell_start, dims, per, box, groups, params, rho, near, nl, cnt):
-    """Summation density and full neighbour lists, gathered: thread g takes the cells
-    groups[g] .. groups[g + 1] and writes only their particles."""
-    H2 = params[P_H2]
-    nx = dims[0]
-    ny = dims[1]
-    nthreads = groups.size - 1
-    cap = nl.shape[1]
-    spans = np.empty((nthreads, MAX_FULL_SPANS, 2), dtype=np.int64)
-    longest = np.zeros(nthreads, dtype=np.int64)
-    for g in nb.prange(nthreads):
-        sp = spans[g]
-        for c in range(groups[g], groups[g + 1]):
-            ix, iy, iz = _cell_xyz(c, nx, ny)
-            ns = full_spans(cell_start, ix, iy, iz, dims, per, sp)
-            for i in range(cell_start[c], cell_start[c + 1]):
-                xi, yi, zi = _xyz(pos, i)
-                m = 0
-                for q in range(ns):
-                    # Split the span around i itself: the list holds neighbours only.
-                    a = sp[q, 0]
-                    b = sp[q, 1]
-                    if a <= i < b:
-                        m = _collect(pos, xi, yi, zi, a, i, box, H2, nl, i, m, cap)
-                        m = _collect(pos, xi, yi, zi, i + 1, b, box, H2, nl, i, m, cap)
-                    else:
-                        m = _collect(pos, xi, yi, zi, a, b, box, H2, nl, i, m, cap)
-                longest[g] = max(longest[g], _reported(m, cap))
-                cnt[i] = min(m, cap)
-                if not CONTINUITY:
-                    rho[i] = 0.0
-                if NEAR:
-                    near[0, i] = 0.0
-                    near[1, i] = 0.0
-                _density_i(pos, i, cnt, nl, box, params, rho, near, False)
-    if not CONTINUITY:
-        w0 = W_F(0.0)  # the self term
-        wm = params[P_WNORM] * params[P_MASS]
-        for i in nb.prange(rho.size):
-            rho[i] = (rho[i] + w0) * wm
-    return longest.max()
+@_inline
+def _list_full(pos, i, sp, ns, box, H2, nl, cap):
+    """i's full list: every particle of the ns spans sp of the full stencil but i."""
+    xi, yi, zi = _xyz(pos, i)
+    m = 0
+    for q in range(ns):
+        # Split the span around i itself: the list holds neighbours only.
+        a = sp[q, 0]
+        b = sp[q, 1]
+        if a <= i < b:
+            m = _collect(pos, xi, yi, zi, a, i, box, H2, nl, i, m, cap)
+            m = _collect(pos, xi, yi, zi, i + 1, b, box, H2, nl, i, m, cap)
+        else:
+            m = _collect(pos, xi, yi, zi, a, b, box, H2, nl, i, m, cap)
+    return m
+
+
+@_inline
+def _density_end(rho, w0, wm, i):
+    """The self term w0 = f(0) and the mass: rho_i = wm (f(0) + sum_j f(q_ij)), with
+    wm = w_norm m."""
+    rho[i] = (rho[i] + w0) * wm

@@ -5,7 +5,6 @@ marker goes into the generated module; the imports above it name what it uses.
 """
 import numpy as np
 
-from sphcli.physics.layout import P_GNORM, P_INV_H, P_MASS
 from sphcli.physics.terms.base import DIM, G_F, _inline, _sep, _xyz
 
 
@@ -23,8 +22,8 @@ def _divergence_i(pos, vel, i, cnt, nl, box, params, drho, scatter):
         xv = dx * (ui - vel[0, j]) + dy * (vi - vel[1, j])
         if DIM == 3:
             xv += dz * (wi - vel[2, j])
-        q = np.sqrt(dx * dx + dy * dy + dz * dz) * params[P_INV_H]
-        d = params[P_MASS] * params[P_GNORM] * G_F(q) * xv
+        q = np.sqrt(dx * dx + dy * dy + dz * dz) * params.inv_h
+        d = params.mass * params.g_norm * G_F(q) * xv
         s += d
         if scatter:
             drho[j] += d

@@ -11,9 +11,6 @@ from sphcli.physics.layout import (
     AUX_PNEAR,
     AUX_PNN,
     AUX_PR2,
-    P_D0,
-    P_KNEAR,
-    P_KNN,
 )
 from sphcli.physics.terms.base import EOS, NEAR, _par
 
@@ -32,5 +29,5 @@ def eos_pass(rho, near, eos_params, params, aux):
         aux[AUX_INV_RHO, i] = inv
         aux[AUX_PR2, i] = p * inv * inv
         if NEAR:
-            aux[AUX_PNEAR, i] = params[P_KNEAR] * (near[0, i] - params[P_D0])
-            aux[AUX_PNN, i] = params[P_KNN] * near[1, i]
+            aux[AUX_PNEAR, i] = params.k_near * (near[0, i] - params.d0)
+            aux[AUX_PNN, i] = params.k_nn * near[1, i]

@@ -11,15 +11,6 @@ from sphcli.physics.layout import (
     AUX_PNEAR,
     AUX_PNN,
     AUX_PR2,
-    P_ALPHA_C0_H,
-    P_ETA2,
-    P_GNORM,
-    P_INV_H,
-    P_MASS,
-    P_NU2,
-    P_NUD,
-    P_RHO_AMB,
-    P_WNORM,
 )
 from sphcli.physics.pressure import DIFFERENCE, SYMMETRIC
 from sphcli.physics.terms.base import (
@@ -44,10 +35,10 @@ from sphcli.physics.terms.base import (
 def _pair_coeffs(r2, xv, aux, i, j, params):
     """(a_i, a_j, b, gw): the pair's acceleration is a_i x_ij + b v_ij on i and
     -(a_j x_ij + b v_ij) on j; grad_i W_ij = gw x_ij."""
-    m = params[P_MASS]
+    m = params.mass
     r = np.sqrt(r2)
-    q = r * params[P_INV_H]
-    gw = params[P_GNORM] * G_F(q)  # grad_i W_ij = gw x_ij
+    q = r * params.inv_h
+    gw = params.g_norm * G_F(q)  # grad_i W_ij = gw x_ij
     # Pressure gradient (spec 3): -(1/rho_i) grad p_i.
     if GRADIENT == SYMMETRIC:  # equal and opposite
         ai = -m * (aux[AUX_PR2, i] + aux[AUX_PR2, j]) * gw
@@ -64,19 +55,19 @@ def _pair_coeffs(r2, xv, aux, i, j, params):
     inv_rho_bar = 2.0 * aux[AUX_INV_RHO, i] * aux[AUX_INV_RHO, j] / (
         aux[AUX_INV_RHO, i] + aux[AUX_INV_RHO, j])
     if MONAGHAN or LAMINAR:
-        inv_r2e = 1.0 / (r2 + params[P_ETA2])
+        inv_r2e = 1.0 / (r2 + params.eta2)
     if MONAGHAN:
         # Pi_ij = -alpha c0 mu_ij / rho_bar, mu_ij = h v.x / (r^2 + eta^2), approaching only
         xn = xv if xv < 0.0 else 0.0
-        v = m * params[P_ALPHA_C0_H] * xn * inv_r2e * inv_rho_bar * gw
+        v = m * params.alpha_c0_h * xn * inv_r2e * inv_rho_bar * gw
         ai += v
         aj += v
     if LAMINAR:
         # Morris et al. (1997): m 2 nu (x . grad W) / (rho_bar (r^2 + eta^2)) v_ij
-        b += m * params[P_NU2] * gw * r2 * inv_rho_bar * inv_r2e
+        b += m * params.nu2 * gw * r2 * inv_rho_bar * inv_r2e
     if PSE:
         # Shear diffusion: nu_d (m / rho) (v_j - v_i) W_ij, rho the pair mean (symmetric)
-        b -= params[P_NUD] * m * params[P_WNORM] * W_F(q) * inv_rho_bar
+        b -= params.nu_d * m * params.w_norm * W_F(q) * inv_rho_bar
     if NEAR:
         u = 1.0 - q if q < 1.0 else 0.0
         mag = 0.5 * ((aux[AUX_PNEAR, i] + aux[AUX_PNEAR, j]) * u
@@ -92,7 +83,7 @@ def _body_force(acc, i, gravity, aux, params):
     """Gravity, with buoyancy against an ambient density: g (rho - rho_amb) / rho."""
     f = 1.0
     if BUOYANCY:
-        f = 1.0 - params[P_RHO_AMB] * aux[AUX_INV_RHO, i]
+        f = 1.0 - params.rho_amb * aux[AUX_INV_RHO, i]
     for k in range(DIM):
         acc[k, i] = gravity[k] * f
 

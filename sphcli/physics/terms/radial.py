@@ -5,7 +5,6 @@ marker goes into the generated module; the imports above it name what it uses.
 """
 import numpy as np
 
-from sphcli.physics.layout import P_GAIN, P_INV_H
 from sphcli.physics.terms.base import DIM, _inline, _sep, _xyz
 
 
@@ -17,7 +16,7 @@ def _radial_i(pos, vel, i, cnt, nl, box, params, dvel, scatter):
     gain (1 - r/H): dv_i = -gain (1 - q) (v_ij . x_ij) x_ij / (2 r^2), dv_j = -dv_i."""
     xi, yi, zi = _xyz(pos, i)
     ui, vi, wi = _xyz(vel, i)
-    gain = params[P_GAIN]
+    gain = params.gain
     for t in range(cnt[i]):
         j = nl[i, t]
         dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
@@ -25,7 +24,7 @@ def _radial_i(pos, vel, i, cnt, nl, box, params, dvel, scatter):
         xv = dx * (ui - vel[0, j]) + dy * (vi - vel[1, j])
         if DIM == 3:
             xv += dz * (wi - vel[2, j])
-        q = np.sqrt(r2) * params[P_INV_H]
+        q = np.sqrt(r2) * params.inv_h
         c = -0.5 * gain * (1.0 - q) * xv / r2 if (xv < 0.0 and r2 > 0.0) else 0.0
         dvel[0, i] += c * dx
         dvel[1, i] += c * dy

@@ -5,7 +5,7 @@ marker goes into the generated module; the imports above it name what it uses.
 """
 import numpy as np
 
-from sphcli.physics.layout import AUX_INV_RHO, P_GNORM, P_INV_H, P_MASS, P_PB
+from sphcli.physics.layout import AUX_INV_RHO
 from sphcli.physics.terms.base import DIM, G_F, _inline, _sep, _xyz
 
 
@@ -21,8 +21,8 @@ def _transport_i(pos, vel, dvt, aux, i, cnt, nl, box, params, acc, accb, scatter
     xi, yi, zi = _xyz(pos, i)
     ui, vi, wi = _xyz(vel, i)
     ti, si, ri = _xyz(dvt, i)
-    m = params[P_MASS]
-    pb = params[P_PB]
+    m = params.mass
+    pb = params.p_b
     inv_i = aux[AUX_INV_RHO, i]
     bx = 0.0
     by = 0.0
@@ -33,8 +33,8 @@ def _transport_i(pos, vel, dvt, aux, i, cnt, nl, box, params, acc, accb, scatter
     for t in range(cnt[i]):
         j = nl[i, t]
         dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
-        q = np.sqrt(dx * dx + dy * dy + dz * dz) * params[P_INV_H]
-        gw = params[P_GNORM] * G_F(q)
+        q = np.sqrt(dx * dx + dy * dy + dz * dz) * params.inv_h
+        gw = params.g_norm * G_F(q)
         inv_j = aux[AUX_INV_RHO, j]
         cb = -pb * m * (inv_i * inv_i + inv_j * inv_j) * gw
         # (dvt . x_ij) / rho for both ends

@@ -5,7 +5,7 @@ marker goes into the generated module; the imports above it name what it uses.
 """
 import numpy as np
 
-from sphcli.physics.layout import AUX_INV_RHO, AUX_P, AUX_PR2, P_INV_H
+from sphcli.physics.layout import AUX_INV_RHO, AUX_P, AUX_PR2
 from sphcli.physics.terms.base import DIM, EOS_INV, W_F, _inline, _sep, _xyz
 
 
@@ -22,7 +22,7 @@ def _wall_sums_i(pos, vel, kind, aux, rho, gravity, i, cnt, nl, box, params, vsu
         if kind[i] == kind[j]:
             continue
         dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
-        w = W_F(np.sqrt(dx * dx + dy * dy + dz * dz) * params[P_INV_H])
+        w = W_F(np.sqrt(dx * dx + dy * dy + dz * dz) * params.inv_h)
         gr = gravity[0] * dx + gravity[1] * dy  # g . (x_i - x_j)
         if DIM == 3:
             gr += gravity[2] * dz
