@@ -19,6 +19,7 @@ def _sums(pos, vel, rho, kind, gravity, rho0):
     v2max = 0.0
     drho = 0.0
     comp = -1.0
+    nonfinite = 0  # max() drops NaN: counted apart, so that a NaN state shows as NaN
     for i in nb.prange(n):
         if kind[i] != 0:
             continue
@@ -35,6 +36,11 @@ def _sums(pos, vel, rho, kind, gravity, rho0):
         v2max = max(v2max, v2)
         drho = max(drho, abs(rho[i] / rho0 - 1.0))
         comp = max(comp, rho[i] / rho0 - 1.0)
+        nonfinite += 0 if (math.isfinite(v2) and math.isfinite(rho[i])) else 1
+    if nonfinite:
+        v2max = math.nan
+        drho = math.nan
+        comp = math.nan
     return ke, pe, px, py, pz, v2max, drho, comp
 
 
@@ -52,7 +58,8 @@ def frame_diagnostics(pos, vel, rho, kind, mass: float, gravity: np.ndarray,
     dominated by the summation deficit at free surfaces (rho < rho0 there, from t = 0); the
     compression is what weak compressibility bounds (about 1 % at Mach 0.1).
     Over the fluid particles only (boundary particles move as prescribed). Masses are
-    equal, so sums are scaled once."""
+    equal, so sums are scaled once. A non-finite velocity or density makes the extremes
+    NaN (a max() reduction alone would drop it and show a blown-up state as at rest)."""
     ke, pe, px, py, pz, v2max, drho, comp = _sums(pos, vel, rho, kind, gravity, rho0)
     dim = pos.shape[0]
     out = {"kinetic_energy": mass * ke, "potential_energy": mass * pe,

@@ -201,8 +201,11 @@ class Simulation:
                       integrator=c.time.integrator, cfl=c.time.cfl, force=c.time.force,
                       viscous=c.time.viscous, dt_fixed=c.time.dt, body_of=init.body_of)
 
-    def _frame(self, stop) -> None:
-        """on_frame for every output (the state computed at a frame time)."""
+    def _frame(self, stop, checked: bool = False) -> None:
+        """on_frame for every output (the state computed at a frame time). The state is
+        checked first (sphcli.guards): a frame never holds a blown-up state."""
+        if not checked:
+            self.solver.check()
         t0 = time.perf_counter()
         for o in self.outputs:
             o.on_frame(self)
@@ -283,6 +286,7 @@ class Simulation:
                 status = "interrupted"
             except BlowUp as e:
                 status = f"failed: {e}"
+                self._last_good_frame()
             except BaseException as e:  # a bug or an I/O error: record it, then let it through
                 status = f"failed: {type(e).__name__}: {e}"
                 raise
@@ -292,6 +296,20 @@ class Simulation:
                 self.signum = stop.signum
                 self._end()
         return status
+
+    def _last_good_frame(self) -> None:
+        """After a blow-up: the last state that passed the guard (the step before the
+        failure) as a final frame, unless it is the last frame already."""
+        s = self.solver
+        if s is None or not s.guard.restore(s):
+            log.warning("no state passed the blow-up check: no frame is written")
+            return
+        if s.t == self.last_frame_t:
+            return
+        s.compute()
+        self._frame(False, checked=True)
+        log.warning(f"the last good state (step {s.steps}, t = {s.t:.6g} s) is the final "
+                    f"frame")
 
     def _end(self) -> None:
         """on_end for every output, each even if an earlier one raised (the first error
@@ -509,8 +527,10 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
     wall, psps = s["wall_time_s"], s["particle_steps_per_s"]
     result = RunResult(run_dir, status, sim.steps, sim.frames, sim.t, wall, n, psps)
     # A run that did not reach time.end is worth a warning (it shows with -q, too).
+    # A failure's message is the error line that follows: not repeated here.
+    shown = "failed" if status.startswith("failed") else status
     log.log(logging.INFO if status == "completed" else logging.WARNING,
-            f"{status}: t = {sim.t:.6g} s in {sim.steps} steps, {sim.frames} frames, "
+            f"{shown}: t = {sim.t:.6g} s in {sim.steps} steps, {sim.frames} frames, "
             f"{wall:.1f} s wall, {psps / 1e6:.2f} M particle-steps/s -> {run_dir}")
     if status == "interrupted":
         raise Interrupted(str(run_dir))

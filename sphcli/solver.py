@@ -18,6 +18,7 @@ import numpy as np
 
 from sphcli import compile as compiler
 from sphcli.bodies import BodySet, attached_particle_loads, place_attached
+from sphcli.guards import BlowUp, Guard
 from sphcli.integrate import (
     INTEGRATORS,
     correct,
@@ -49,10 +50,6 @@ def state_bytes(dim: int, lattice_neighbours: float, transport: bool = False) ->
             + 4 * list_capacity(lattice_neighbours))
 
 
-class BlowUp(RuntimeError):
-    """The state stopped being finite: the run cannot go on."""
-
-
 class Solver:
     """Advances a ParticleState; ids map its cell-ordered arrays back to particles."""
 
@@ -75,6 +72,9 @@ class Solver:
         self._integrator = INTEGRATORS[integrator]
         self.coeffs = (cfl, force, viscous)
         self.dt_fixed = dt_fixed
+        # Blow-up detection (sphcli.guards): checked at the start of every step and before
+        # every frame; it keeps a copy of the last state that passed.
+        self.guard = Guard(model, dt_fixed, self.coeffs)
         # Bodies: collisions for all; boundary particles that belong to one (body_of >= 0,
         # by particle id) are placed from its pose every step, ref their offset from its
         # pivot at t = 0.
@@ -205,11 +205,15 @@ class Solver:
         self.penetrations = b.collide(self.pos, self.vel, self.kind)
 
     # -- the step ---------------------------------------------------------------------------
-    def next_dt(self) -> float:
+    def check(self) -> None:
+        """Raise BlowUp (naming the particles, the dt in force and the likely cause) if the
+        computed state is out of the model's bounds (sphcli.guards)."""
         self.vmax, self.amax = max_speeds(self.vel, self.acc, self.kind)
-        if not (math.isfinite(self.vmax) and math.isfinite(self.amax)):
-            raise BlowUp(f"non-finite velocity or acceleration at step {self.steps}, "
-                         f"t = {self.t:.6g} s")
+        self.guard.check(self, self.vmax, self.amax)
+
+    def next_dt(self) -> float:
+        self.check()
+        self.guard.snapshot(self)
         if self.dt_fixed is not None:
             return self.dt_fixed
         m = self.model
