@@ -29,6 +29,7 @@ name them in the error. The guard also keeps a copy of the last state that passe
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -43,7 +44,10 @@ __all__ = ["BlowUp", "DENSITY_EXCESS", "SPEED_C0", "Guard", "speed_bound"]
 SPEED_C0 = 5.0  # multiples of c0 in the speed bound (see the module docstring)
 DENSITY_EXCESS = 0.5  # the largest rho / rho0 - 1 of the fluid (local Mach 1)
 MAX_NAMED = 3  # particles named in the error message
-SNAPSHOT_EVERY = 1  # steps between copies of the last good state (see Guard.snapshot)
+# Steps between copies of the last good state (see Guard.snapshot): a copy costs about as
+# much as the check (the bodies' state is copied in Python), so every 5th step keeps both
+# near 1 % of a step; the final frame of a failed run is then 1 to 5 steps before the failure.
+SNAPSHOT_EVERY = 5
 
 
 class BlowUp(RuntimeError):
@@ -51,38 +55,41 @@ class BlowUp(RuntimeError):
 
 
 @nb.njit(cache=True, parallel=True)
-def count_bad(pos, vel, rho, acc, kind, v2max, rho_hi):
-    """Particles with a non-finite position, velocity or density, and fluid particles with
-    a non-finite acceleration, |v|^2 > v2max, rho > rho_hi or rho <= 0."""
+def scan(pos, vel, rho, acc, kind, v2max, rho_hi):
+    """One pass over the state: (max |v|^2 of all particles, max |a|^2 of the fluid, the
+    count of particles out of bounds). Out of bounds: a non-finite position, velocity or
+    density; for the fluid also a non-finite acceleration, |v|^2 > v2max, rho > rho_hi or
+    rho <= 0. The maxima are what the time-step limits need (it replaces
+    sphcli.integrate.max_speeds in the step); they are meaningful only if the count is 0."""
     dim = pos.shape[0]
     bad = 0
+    vm = 0.0
+    am = 0.0
     for i in nb.prange(pos.shape[1]):
         b = 0
         v2 = 0.0
+        a2 = 0.0
+        x = 0.0
         for k in range(dim):
-            if not (math.isfinite(pos[k, i]) and math.isfinite(vel[k, i])):
-                b = 1
             v2 += vel[k, i] * vel[k, i]
+            a2 += acc[k, i] * acc[k, i]
+            x += pos[k, i] * 0.0  # nan for a non-finite coordinate (inf * 0 is nan)
         r = rho[i]
-        if not math.isfinite(r):
+        # Written so that NaN fails: every comparison with NaN is false.
+        if not (x == 0.0 and v2 < math.inf and abs(r) < math.inf):
             b = 1
         if kind[i] == 0:
-            for k in range(dim):
-                if not math.isfinite(acc[k, i]):
-                    b = 1
-            # Written so that NaN fails: a comparison with NaN is false.
-            if not (v2 <= v2max and 0.0 < r <= rho_hi):
+            if not (a2 < math.inf and v2 <= v2max and 0.0 < r <= rho_hi):
                 b = 1
+            am = max(am, a2)
+        vm = max(vm, v2)
         bad += b
-    return bad
+    return vm, am, bad
 
 
-@nb.njit(cache=True, parallel=True)
-def copy_into(dst, src):
-    """dst[...] = src for (rows, n) float arrays, in parallel over the columns."""
-    for i in nb.prange(src.shape[1]):
-        for k in range(src.shape[0]):
-            dst[k, i] = src[k, i]
+def count_bad(pos, vel, rho, acc, kind, v2max, rho_hi) -> int:
+    """The particles out of bounds (see scan)."""
+    return scan(pos, vel, rho, acc, kind, v2max, rho_hi)[2]
 
 
 def speed_bound(c0: float, gravity: np.ndarray, diagonal: float) -> float:
@@ -172,16 +179,19 @@ class Guard:
         self._since = SNAPSHOT_EVERY  # steps since the last snapshot
 
     # -- the check ------------------------------------------------------------------------
-    def check(self, solver, vmax: float, amax: float) -> None:
-        """Raise BlowUp if the solver's state is out of bounds; else remember the dt limits
-        of this state (the message of a later failure names them)."""
+    def check(self, solver) -> tuple[float, float]:
+        """(max |v| of all particles, max |a| of the fluid) of the solver's state, in the
+        same pass that checks it: raise BlowUp if it is out of bounds; else remember the
+        dt limits of this state (the message of a later failure names them)."""
         s = solver.state
-        if count_bad(s.pos, s.vel, s.rho, solver.acc, s.kind, self.v2max, self.rho_hi) == 0:
-            m = self.model
-            self.vmax = vmax
-            self.limits = dt_limits(m.h, m.c0, vmax, amax, m.nu_eff, *self.coeffs)
-            return
-        raise BlowUp(self.describe(solver))
+        v2, a2, bad = scan(s.pos, s.vel, s.rho, solver.acc, s.kind, self.v2max, self.rho_hi)
+        if bad:
+            raise BlowUp(self.describe(solver))
+        m = self.model
+        self.vmax = vmax = math.sqrt(v2)
+        amax = math.sqrt(a2)
+        self.limits = dt_limits(m.h, m.c0, vmax, amax, m.nu_eff, *self.coeffs)
+        return vmax, amax
 
     def describe(self, solver) -> str:
         """The error: when, which particles and why, the dt in force and the likely cause."""
@@ -248,9 +258,10 @@ class Guard:
 
     # -- the last good state ----------------------------------------------------------------
     def snapshot(self, solver) -> None:
-        """Copy the state that just passed the check (every SNAPSHOT_EVERY steps): the
+        """Copy the state that just passed the check (every SNAPSHOT_EVERY-th call): the
         particle arrays (in their current slot order, with ids), the clock, the bodies.
-        Preallocated buffers, one parallel copy per array."""
+        Preallocated buffers (np.copyto: a parallel kernel's start costs more at these
+        sizes)."""
         self._since += 1
         if self._since < SNAPSHOT_EVERY:
             return
@@ -260,15 +271,10 @@ class Guard:
         if g is None:
             g = self.good = {name: np.empty_like(getattr(s, name)) for name in _ARRAYS(s)}
         for name in _ARRAYS(s):
-            a = getattr(s, name)
-            if a.ndim == 2:
-                copy_into(g[name], a)
-            else:
-                np.copyto(g[name], a)
+            np.copyto(g[name], getattr(s, name))
         g["clock"] = (s.t, s.steps, s.dt, solver.penetrations)
         b = solver.bodies
-        g["bodies"] = None if b is None else {k: copy.deepcopy(getattr(b, k))
-                                              for k in _BODY_STATE}
+        g["bodies"] = None if b is None else {k: _copied(getattr(b, k)) for k in _BODY_STATE}
 
     def restore(self, solver) -> bool:
         """Put the last good state back into the solver (False if there is none); its
@@ -282,8 +288,24 @@ class Guard:
         s.t, s.steps, s.dt, solver.penetrations = g["clock"]
         if g["bodies"] is not None:
             for k, val in g["bodies"].items():
-                setattr(solver.bodies, k, copy.deepcopy(val))
+                setattr(solver.bodies, k, _copied(val))
         return True
+
+
+def _copied(value):
+    """A copy of a body's state value that shares nothing mutable with it: arrays, lists
+    and dataclass instances (a Pose) are copied, numbers and None kept (copy.deepcopy does
+    the same at a few times the cost, which counts at every step)."""
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, list):
+        return [_copied(v) for v in value]
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        out = copy.copy(value)
+        for f in dataclasses.fields(value):
+            setattr(out, f.name, _copied(getattr(value, f.name)))
+        return out
+    return value
 
 
 def _ARRAYS(s) -> tuple[str, ...]:  # noqa: N802 - a constant that depends on the state

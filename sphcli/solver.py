@@ -26,7 +26,6 @@ from sphcli.integrate import (
     dt_limits,
     kick,
     kick_density,
-    max_speeds,
     shift,
     transport_kick,
 )
@@ -208,8 +207,7 @@ class Solver:
     def check(self) -> None:
         """Raise BlowUp (naming the particles, the dt in force and the likely cause) if the
         computed state is out of the model's bounds (sphcli.guards)."""
-        self.vmax, self.amax = max_speeds(self.vel, self.acc, self.kind)
-        self.guard.check(self, self.vmax, self.amax)
+        self.vmax, self.amax = self.guard.check(self)
 
     def next_dt(self) -> float:
         self.check()

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from sphcli.diagnostics import frame_diagnostics
-from sphcli.guards import DENSITY_EXCESS, SPEED_C0, count_bad, speed_bound
+from sphcli.guards import DENSITY_EXCESS, SNAPSHOT_EVERY, SPEED_C0, count_bad, speed_bound
 from sphcli.io import read_diagnostics, read_pvd, read_vtkhdf
 from timeouts import scaled
 from vtkcheck import vtk_point_counts
@@ -34,7 +34,7 @@ from vtkcheck import vtk_point_counts
 REPO = Path(__file__).resolve().parents[1]
 CASE_2D = REPO / "cases" / "dam_break_2d.toml"
 END = 1.0
-EVERY = 0.05
+EVERY = 0.04  # not a multiple of the snapshot cadence (5 dt): a frame of its own
 DT = 0.01
 N = 200
 # 200 particles, H = 0.2 m, c0 = 62.6 m/s: dt = 26 x the CFL limit 0.25 h / c0.
@@ -94,10 +94,11 @@ def test_run_json_records_the_failure(failed_run):
     assert info["status"][len("failed: "):] == _error_line(proc)[len("sphcli: error: "
                                                                      "simulation failed: "):]
     assert "signal" not in info
-    # run.json's end is the final frame: the last good state, one step before the failure.
+    # run.json's end is the final frame: the last good state, 1 to SNAPSHOT_EVERY steps
+    # before the failure.
     step = int(HEAD.search(info["status"]).group(1))
-    assert info["steps"] == step - 1
-    assert info["t_end"] == pytest.approx((step - 1) * DT, rel=1e-9)
+    assert step - SNAPSHOT_EVERY <= info["steps"] <= step - 1
+    assert info["t_end"] == pytest.approx(info["steps"] * DT, rel=1e-9)
 
 
 def test_frames_are_finite_and_the_last_is_the_last_good_state(failed_run):
@@ -107,7 +108,7 @@ def test_frames_are_finite_and_the_last_is_the_last_good_state(failed_run):
     run = read_vtkhdf(out / "particles.vtkhdf")
     assert run.n_frames == frames
     scheduled = [EVERY * k for k in range(frames) if EVERY * k < t_good - 1e-9]
-    # The scheduled frames, then the last good state (which is not on the schedule here).
+    # The scheduled frames, then the last good state (one of them if it falls on one).
     assert len(scheduled) == frames - 1 >= 2
     assert list(run.times) == pytest.approx(scheduled + [t_good])
     for k in range(frames):
