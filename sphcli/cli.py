@@ -95,6 +95,8 @@ def cli():
               help="Override one dotted case key, VALUE as TOML (repeatable), "
                    "e.g. --set time.end=0.5.")
 @click.option("--overwrite", is_flag=True, help="Replace the results in an existing run directory.")
+@click.option("--force", is_flag=True,
+              help="Run even if the estimated output is larger than the free disk.")
 @click.option("-q", "--quiet", is_flag=True,
               help="Only warnings and errors on stderr, no progress (run.log is written "
                    "as without -q).")
@@ -105,7 +107,7 @@ def cli():
               metavar="SECONDS",
               help="Wall time between progress lines when stderr is not a terminal (batch "
                    "jobs; a bar is drawn on a terminal); also env SPHCLI_PROGRESS_EVERY.")
-def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
+def run(case_file, out, end_time, threads, overrides, overwrite, force, quiet, verbose,
         progress_every):
     """Run CASE_FILE and write its frames, diagnostics and provenance to a run directory
     (messages also go to RUN_DIR/run.log)."""
@@ -130,7 +132,7 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
             run_case(case, run_dir, threads=threads, overwrite=overwrite,
                      progress=not quiet and sys.stderr.isatty(),
                      progress_every=progress_every, log_level=min(level, logging.INFO),
-                     source=str(Path(case_file).resolve()))
+                     source=str(Path(case_file).resolve()), force=force)
     except OutputExists as e:
         _fail(str(e))
     except ValueError as e:
@@ -156,9 +158,12 @@ def check(case_file, overrides, as_json):
     case = _load(case_file, tuple(overrides))
     try:
         rep = check_report(case)
-    except ValueError as e:
+    except ValueError as e:  # a ModelError, or a ResourceError: too big for this machine
         _fail(f"{case_file}: {e}")
     click.echo(_dumps(rep, indent=2) if as_json else format_check(rep))
+    if as_json:  # the text report ends with them; with --json, stderr says them too
+        for w in rep["warnings"]:
+            click.echo(f"sphcli: warning: {w}", err=True)
 
 
 @cli.command()

@@ -10,13 +10,17 @@ import numpy as np
 from sphcli.case import Case
 from sphcli.integrate import dt_limits
 from sphcli.model import derive
-from sphcli.solver import state_bytes
-from sphcli.state import count_particles
+from sphcli.resources import (
+    ResourceError,
+    available_memory,
+    case_memory,
+    count_particles,
+    memory_error,
+    output_estimate,
+    output_warning,
+)
 
-
-def _frame_bytes(dim: int) -> int:
-    # points (3 doubles), velocity (3), density, pressure, id, connectivity+offset ids.
-    return 8 * (3 + 3 + 1 + 1 + 1 + 2)
+MACH_WARN = 0.3  # weakly compressible SPH: density errors ~ Mach^2 stay small below it
 
 
 def lattice_neighbour_counts(dim: int, kappa: float) -> tuple[int, int]:
@@ -71,9 +75,43 @@ def selected_models(case: Case) -> dict[str, str]:
     }
 
 
-def check_report(case: Case) -> dict:
+def check_warnings(case: Case, m, lim: dict) -> list[str]:
+    """What `check` warns of: a fixed dt above a stability limit, a Mach number too high
+    or one that cannot be derived."""
+    out = []
+    t = case.time
+    if t.dt is not None:
+        name = min(lim, key=lim.get)
+        if t.dt > lim[name]:
+            out.append(f"time.dt = {t.dt:g} s is {t.dt / lim[name]:.3g} x the {name} limit "
+                       f"{lim[name]:.3e} s (estimated with |v| = v_ref, |a| = |g|): the run "
+                       f"will likely blow up; remove time.dt (adaptive stepping) or set it "
+                       f"below {lim[name]:.3g} s")
+    if m.v_ref <= 0.0:
+        out.append(f"the Mach number cannot be derived: no gravity and no fluid.v_ref, so "
+                   f"fluid.c0 = {m.c0:g} m/s is not checked against the flow's speed; set "
+                   f"fluid.v_ref to the largest speed expected")
+    elif m.mach > MACH_WARN:
+        out.append(f"Mach {m.mach:.3g} (v_ref {m.v_ref:.4g} m/s, c0 {m.c0:.4g} m/s) is above "
+                   f"{MACH_WARN:g}: weakly compressible SPH needs density errors ~ Mach^2 to "
+                   f"stay small; raise fluid.c0 or lower fluid.mach")
+    if not (np.isfinite(m.eos_params).all() and np.isfinite(m.params).all()):
+        out.append(f"fluid.c0 = {m.c0:g} m/s: the equation of state's stiffness rho0 c0^2 "
+                   f"overflows (not finite): every pressure will be inf or nan")
+    return out
+
+
+def check_report(case: Case, run_dir: Path | None = None) -> dict:
+    """The numbers of `sphcli check`. Raises ResourceError (before building any particle)
+    if the run would need more memory than this machine has available."""
     m = derive(case)
-    n = count_particles(case)
+    count = count_particles(case, m)
+    n = count.n
+    mem = case_memory(case, m, count.low)
+    avail = available_memory()
+    msg = memory_error(count, mem, avail)
+    if msg:
+        raise ResourceError(msg)
     g = float(np.linalg.norm(m.gravity))
     t = case.time
     # Before the run, |v|max and |a|max are estimated by v_ref and |g|.
@@ -82,8 +120,11 @@ def check_report(case: Case) -> dict:
     steps = math.ceil(t.end / dt)
     if t.max_steps:
         steps = min(steps, t.max_steps)
-    frames = int(math.floor(t.end / case.output.every + 1e-9)) + 1
-    per_frame = n * _frame_bytes(m.dim) * len(case.output.formats)
+    frames, output_bytes = output_estimate(case, n)
+    warnings = check_warnings(case, m, lim)
+    note, _ = output_warning(case, n, run_dir or Path("runs") / case.meta.name)
+    if note:
+        warnings.append(note)
     nb_lt, nb_le = lattice_neighbour_counts(m.dim, case.particles.h_over_dx)
     return {
         "case": case.meta.name, "dimension": m.dim, "particles": n, "dx": m.dx, "H": m.H,
@@ -95,9 +136,14 @@ def check_report(case: Case) -> dict:
         "eos": case.fluid.eos, "monaghan_alpha": m.alpha,
         "dt_limits": lim, "dt": dt, "dt_fixed": t.dt is not None,
         "estimated_steps": steps, "estimated_particle_steps": steps * n,
-        "frames": frames, "memory_bytes": n * state_bytes(m.dim, m.lattice_neighbours, m.transport),
-        "output_bytes_uncompressed": frames * per_frame,
+        "frames": frames, "memory_bytes": mem.total,
+        "memory": {"baseline_bytes": mem.base, "per_particle_bytes": mem.per_particle,
+                   "per_particle": mem.parts, "grid_bytes": mem.grid,
+                   "compiling": mem.cold, "available_bytes": avail},
+        "particles_exact": count.exact,
+        "output_bytes_uncompressed": output_bytes,
         "models": selected_models(case),
+        "warnings": warnings,
     }
 
 
@@ -130,11 +176,17 @@ def format_check(r: dict) -> str:
         f"  steps (estimated)    {r['estimated_steps']} "
         f"({format_si(r['estimated_particle_steps'], 'particle-steps')})",
         f"  frames               {r['frames']}",
-        f"  memory               {format_si(r['memory_bytes'], 'B')}",
+        f"  memory               {format_si(r['memory_bytes'], 'B')} peak (baseline "
+        f"{format_si(r['memory']['baseline_bytes'], 'B')}"
+        f"{' with compiling the passes' if r['memory']['compiling'] else ''} + "
+        f"{r['memory']['per_particle_bytes']} B/particle + cell grid); "
+        + (f"{format_si(r['memory']['available_bytes'], 'B')} available"
+           if r['memory']['available_bytes'] is not None else "available unknown"),
         f"  output               {format_si(r['output_bytes_uncompressed'], 'B')} uncompressed",
         "models",
     ]
     lines += [f"  {k:<20} {v}" for k, v in r["models"].items()]
+    lines += [f"warning: {w}" for w in r["warnings"]]
     return "\n".join(lines)
 
 

@@ -35,6 +35,7 @@ from sphcli.io import WRITERS, DiagnosticsCSV, output_note
 from sphcli.io.bodies import BodiesWriter
 from sphcli.model import Model, derive
 from sphcli.probes import ProbeSampler
+from sphcli.resources import check_resources
 from sphcli.runlog import LOG_FILE, Progress, callback_logging, progress_every_default, run_logging
 from sphcli.solver import PHASES, BlowUp, Solver
 from sphcli.state import initial_state
@@ -460,7 +461,7 @@ class RunJSON(Output):
 def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False,
              progress: bool = False, log: Callable[[str], None] | None = None,
              source: str = "", progress_every: float | None = None,
-             log_level: int = logging.INFO) -> RunResult:
+             log_level: int = logging.INFO, force: bool = False) -> RunResult:
     """Run a validated case into run_dir. Raises OutputExists before writing anything,
     Interrupted after a clean stop (SIGINT/SIGTERM; run.json says "interrupted"), BlowUp if
     the state became non-finite (run.json says "failed: ...").
@@ -468,15 +469,21 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     progress: draw the terminal bar on stderr. progress_every: seconds of wall time between
     progress lines (default SPHCLI_PROGRESS_EVERY or 30 s). log: also hand each message
     (INFO and above) to this function. log_level: what RUN_DIR/run.log records (INFO, or
-    DEBUG for per-frame lines). Logging handlers are added for the run only."""
+    DEBUG for per-frame lines). Logging handlers are added for the run only.
+    Raises ResourceError (before writing anything) if the run needs more memory than is
+    available, or would write more than the free disk (unless force)."""
     model: Model = derive(case)  # may raise ValueError: before any output is touched
     if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
         raise ValueError(f"threads = {threads}: allowed 1 to {numba.config.NUMBA_NUM_THREADS} "
                          f"on this machine")
     if progress_every is None:
         progress_every = progress_every_default()
+    notes: list[str] = []  # a large output: said once the run's log is open
+    check_resources(case, model, run_dir, force=force, warn=notes.append)
     prepare_run_dir(run_dir, overwrite)
     with run_logging(run_dir, log_level), callback_logging(log):
+        for note in notes:
+            logging.getLogger(__name__).warning(note)
         return _run(case, model, run_dir, threads=threads, bar=progress,
                     progress_every=progress_every, source=source)
 

@@ -46,8 +46,10 @@ def estimate(study: Study, member: Member) -> dict:
 
     try:
         rep = check_report(load_case(study.case, member.overrides))
-    except (CaseError, ValueError) as e:
+    except (CaseError, ValueError) as e:  # a bad case, or too big (ResourceError)
         return {"error": str(e)}
+    except MemoryError:  # the estimate itself must never take the sweep down
+        return {"error": "not enough memory to estimate this member"}
     return {k: rep[k] for k in ("particles", "estimated_steps", "estimated_particle_steps",
                                 "memory_bytes", "output_bytes_uncompressed")}
 
