@@ -149,7 +149,7 @@ def check_report(case: Case, run_dir: Path | None = None) -> dict:
 
 def format_si(x: float, unit: str) -> str:
     """x with an SI prefix (k, M, G) and three significant digits: `4.2 MB`."""
-    for f, p in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+    for f, p in ((1e15, "P"), (1e12, "T"), (1e9, "G"), (1e6, "M"), (1e3, "k")):
         if abs(x) >= f:
             return f"{x / f:.3g} {p}{unit}"
     return f"{x:.3g} {unit}"

@@ -236,7 +236,7 @@ def memory_error(n: ParticleCount, est: MemoryEstimate, avail: int | None) -> st
 
     if avail is None or est.total <= avail:
         return None
-    count = f"{n.n}" if n.exact else f"{n.low} to {n.n}"
+    count = f"{n.n}" if n.low == n.n else f"{n.low} to {n.n}"
     return (f"particles.dx: {count} particles need about {est.describe(n.n)} of memory, "
             f"more than the {format_si(avail, 'B')} available on this machine (allowed: a "
             f"larger particles.dx, or a machine with more memory)")
