@@ -35,6 +35,7 @@ nav:
   - Quick start: quickstart.md
   - Case files: case-files.md
   - Command line: cli.md
+  - Troubleshooting: troubleshooting.md
   - Outputs: outputs.md
   - Opening results in ParaView: paraview.md
   - Physics and models: physics.md

@@ -35,18 +35,9 @@ from sphcli.particles import ParticleState
 from sphcli.passes import Passes
 from sphcli.physics import layout
 
-__all__ = ["PHASES", "BlowUp", "Solver", "list_capacity", "state_bytes"]
+__all__ = ["PHASES", "BlowUp", "Solver", "list_capacity"]
 
 PHASES = ("neighbours", "density", "forces", "integrate")
-
-
-def state_bytes(dim: int, lattice_neighbours: float, transport: bool = False) -> int:
-    """Memory per particle of a Solver's arrays (for `sphcli check`): pos, vel (each with a
-    swap buffer), acc, dvel; rho (and swap), near (2), aux; ids (and swap), cnt, the grid's
-    cells and order; kind (and swap); the neighbour list (uint32); with the transport
-    velocity, dvt (and swap) and the background push."""
-    return (8 * ((9 if transport else 6) * dim + 2 + 2 + layout.N_AUX) + 8 * (2 + 1 + 2) + 2
-            + 4 * list_capacity(lattice_neighbours))
 
 
 class Solver:

@@ -328,7 +328,9 @@ class Body:
 @dataclass(frozen=True)
 class Time:
     end: float = _req("Simulated end time.", "s", gt=0.0)
-    dt: float | None = _f(None, "Fixed time step. Omitted: adaptive.", "s", gt=0.0)
+    dt: float | None = _f(
+        None, "Fixed time step. Omitted: adaptive. Above the CFL limit C_cfl h / c0 the run "
+        "blows up (`sphcli check` warns; the run stops with exit 1).", "s", gt=0.0)
     cfl: float = _f(0.25, "CFL coefficient C_cfl in dt <= C_cfl h / (c0 + |v|max).", "-",
                     gt=0.0, max=1.0)
     force: float = _f(0.25, "Force coefficient C_f in dt <= C_f sqrt(h / |a|max).", "-",
@@ -354,7 +356,10 @@ class Probe:
 
 @dataclass(frozen=True)
 class Output:
-    every: float = _f(0.05, "Simulated time between frames (hit exactly).", "s", gt=0.0)
+    every: float = _f(
+        0.05, "Simulated time between frames (hit exactly). Over 10 000 frames, `check` and "
+        "`run` warn with the output size; `run` refuses an output larger than the free disk "
+        "unless given `--force`.", "s", gt=0.0)
     formats: tuple[str, ...] = _f(("vtkhdf",), "Particle snapshot formats.",
                                   choices=_format_names)
     compression: int = _f(1, "gzip level of the HDF5 datasets (0: none).", "-", min=0, max=9)
