@@ -269,8 +269,8 @@ class Guard:
         s = solver.state
         g = self.good
         if g is None:
-            g = self.good = {name: np.empty_like(getattr(s, name)) for name in _ARRAYS(s)}
-        for name in _ARRAYS(s):
+            g = self.good = {name: np.empty_like(getattr(s, name)) for name in _arrays(s)}
+        for name in _arrays(s):
             np.copyto(g[name], getattr(s, name))
         g["clock"] = (s.t, s.steps, s.dt, solver.penetrations)
         b = solver.bodies
@@ -283,7 +283,7 @@ class Guard:
         if g is None:
             return False
         s = solver.state
-        for name in _ARRAYS(s):
+        for name in _arrays(s):
             np.copyto(getattr(s, name), g[name])
         s.t, s.steps, s.dt, solver.penetrations = g["clock"]
         if g["bodies"] is not None:
@@ -308,7 +308,8 @@ def _copied(value):
     return value
 
 
-def _ARRAYS(s) -> tuple[str, ...]:  # noqa: N802 - a constant that depends on the state
+def _arrays(s) -> tuple[str, ...]:
+    """The state arrays a snapshot copies."""
     return ("pos", "vel", "rho", "kind", "ids") + (("dvt",) if s.dvt is not None else ())
 
 
