@@ -60,7 +60,7 @@ def scan(pos, vel, rho, acc, kind, v2max, rho_hi):
     count of particles out of bounds). Out of bounds: a non-finite position, velocity or
     density; for the fluid also a non-finite acceleration, |v|^2 > v2max, rho > rho_hi or
     rho <= 0. The maxima are what the time-step limits need (it replaces
-    sphcli.integrate.max_speeds in the step); they are meaningful only if the count is 0."""
+    the former max-speed pass of the step); they are meaningful only if the count is 0."""
     dim = pos.shape[0]
     bad = 0
     vm = 0.0

@@ -75,24 +75,6 @@ def shift(pos, vel, grad, kind, coeff):
                 pos[k, i] -= f * grad[k, i]
 
 
-@_par
-def max_speeds(vel, acc, kind):
-    """(max |v| over all particles, max |a| over the fluid)."""
-    dim = vel.shape[0]
-    v2 = 0.0
-    a2 = 0.0
-    for i in nb.prange(vel.shape[1]):
-        sv = 0.0
-        sa = 0.0
-        for k in range(dim):
-            sv += vel[k, i] * vel[k, i]
-            sa += acc[k, i] * acc[k, i]
-        v2 = max(v2, sv)
-        if kind[i] == 0:
-            a2 = max(a2, sa)
-    return math.sqrt(v2), math.sqrt(a2)
-
-
 def symplectic_euler(s, dt: float) -> None:
     """Kick-drift (symplectic Euler): v_{n+1} = v_n + dt a_n, x_{n+1} = x_n + dt v_{n+1}."""
     s.kick(dt)

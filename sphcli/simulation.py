@@ -299,8 +299,8 @@ class Simulation:
         return status
 
     def _last_good_frame(self) -> None:
-        """After a blow-up: the last state that passed the guard (the step before the
-        failure) as a final frame, unless it is the last frame already."""
+        """After a blow-up: the last state the guard copied (1 to SNAPSHOT_EVERY steps
+        before the failure) as a final frame, unless it is the last frame already."""
         s = self.solver
         if s is None or not s.guard.restore(s):
             log.warning("no state passed the blow-up check: no frame is written")
@@ -464,7 +464,7 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
              log_level: int = logging.INFO, force: bool = False) -> RunResult:
     """Run a validated case into run_dir. Raises OutputExists before writing anything,
     Interrupted after a clean stop (SIGINT/SIGTERM; run.json says "interrupted"), BlowUp if
-    the state became non-finite (run.json says "failed: ...").
+    the state left the model's bounds (sphcli.guards; run.json says "failed: ...").
 
     progress: draw the terminal bar on stderr. progress_every: seconds of wall time between
     progress lines (default SPHCLI_PROGRESS_EVERY or 30 s). log: also hand each message
