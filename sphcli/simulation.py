@@ -35,6 +35,7 @@ from sphcli.io import WRITERS, DiagnosticsCSV, output_note
 from sphcli.io.bodies import BodiesWriter
 from sphcli.model import Model, derive
 from sphcli.probes import ProbeSampler
+from sphcli.resources import check_resources
 from sphcli.runlog import LOG_FILE, Progress, callback_logging, progress_every_default, run_logging
 from sphcli.solver import PHASES, BlowUp, Solver
 from sphcli.state import initial_state
@@ -201,8 +202,11 @@ class Simulation:
                       integrator=c.time.integrator, cfl=c.time.cfl, force=c.time.force,
                       viscous=c.time.viscous, dt_fixed=c.time.dt, body_of=init.body_of)
 
-    def _frame(self, stop) -> None:
-        """on_frame for every output (the state computed at a frame time)."""
+    def _frame(self, stop, checked: bool = False) -> None:
+        """on_frame for every output (the state computed at a frame time). The state is
+        checked first (sphcli.guards): a frame never holds a blown-up state."""
+        if not checked:
+            self.solver.check()
         t0 = time.perf_counter()
         for o in self.outputs:
             o.on_frame(self)
@@ -283,6 +287,7 @@ class Simulation:
                 status = "interrupted"
             except BlowUp as e:
                 status = f"failed: {e}"
+                self._last_good_frame()
             except BaseException as e:  # a bug or an I/O error: record it, then let it through
                 status = f"failed: {type(e).__name__}: {e}"
                 raise
@@ -292,6 +297,20 @@ class Simulation:
                 self.signum = stop.signum
                 self._end()
         return status
+
+    def _last_good_frame(self) -> None:
+        """After a blow-up: the last state the guard copied (1 to SNAPSHOT_EVERY steps
+        before the failure) as a final frame, unless it is the last frame already."""
+        s = self.solver
+        if s is None or not s.guard.restore(s):
+            log.warning("no state passed the blow-up check: no frame is written")
+            return
+        if s.t == self.last_frame_t:
+            return
+        s.compute()
+        self._frame(False, checked=True)
+        log.warning(f"the last good state (step {s.steps}, t = {s.t:.6g} s) is the final "
+                    f"frame")
 
     def _end(self) -> None:
         """on_end for every output, each even if an earlier one raised (the first error
@@ -442,23 +461,29 @@ class RunJSON(Output):
 def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False,
              progress: bool = False, log: Callable[[str], None] | None = None,
              source: str = "", progress_every: float | None = None,
-             log_level: int = logging.INFO) -> RunResult:
+             log_level: int = logging.INFO, force: bool = False) -> RunResult:
     """Run a validated case into run_dir. Raises OutputExists before writing anything,
     Interrupted after a clean stop (SIGINT/SIGTERM; run.json says "interrupted"), BlowUp if
-    the state became non-finite (run.json says "failed: ...").
+    the state left the model's bounds (sphcli.guards; run.json says "failed: ...").
 
     progress: draw the terminal bar on stderr. progress_every: seconds of wall time between
     progress lines (default SPHCLI_PROGRESS_EVERY or 30 s). log: also hand each message
     (INFO and above) to this function. log_level: what RUN_DIR/run.log records (INFO, or
-    DEBUG for per-frame lines). Logging handlers are added for the run only."""
+    DEBUG for per-frame lines). Logging handlers are added for the run only.
+    Raises ResourceError (before writing anything) if the run needs more memory than is
+    available, or would write more than the free disk (unless force)."""
     model: Model = derive(case)  # may raise ValueError: before any output is touched
     if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
         raise ValueError(f"threads = {threads}: allowed 1 to {numba.config.NUMBA_NUM_THREADS} "
                          f"on this machine")
     if progress_every is None:
         progress_every = progress_every_default()
+    notes: list[str] = []  # a large output: said once the run's log is open
+    check_resources(case, model, run_dir, force=force, warn=notes.append)
     prepare_run_dir(run_dir, overwrite)
     with run_logging(run_dir, log_level), callback_logging(log):
+        for note in notes:
+            logging.getLogger(__name__).warning(note)
         return _run(case, model, run_dir, threads=threads, bar=progress,
                     progress_every=progress_every, source=source)
 
@@ -509,8 +534,10 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
     wall, psps = s["wall_time_s"], s["particle_steps_per_s"]
     result = RunResult(run_dir, status, sim.steps, sim.frames, sim.t, wall, n, psps)
     # A run that did not reach time.end is worth a warning (it shows with -q, too).
+    # A failure's message is the error line that follows: not repeated here.
+    shown = "failed" if status.startswith("failed") else status
     log.log(logging.INFO if status == "completed" else logging.WARNING,
-            f"{status}: t = {sim.t:.6g} s in {sim.steps} steps, {sim.frames} frames, "
+            f"{shown}: t = {sim.t:.6g} s in {sim.steps} steps, {sim.frames} frames, "
             f"{wall:.1f} s wall, {psps / 1e6:.2f} M particle-steps/s -> {run_dir}")
     if status == "interrupted":
         raise Interrupted(str(run_dir))
