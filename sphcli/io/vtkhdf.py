@@ -7,16 +7,25 @@ while the run goes on (VTK cannot open a file another process holds open for wri
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import os
 import pathlib
+import sys
 
 import h5py
 import numpy as np
+
+from .atomic import output_error
 
 FILENAME = "particles.vtkhdf"
 TOPOLOGIES = ("Vertices", "Lines", "Polygons", "Strips")
 CHUNK_BYTES = 1 << 19  # ~512 KiB chunks: measured as fast as 256 KiB-1 MiB; cheap frame slicing
 SMALL_CHUNK = 1024  # rows of the per-step datasets (one row per frame)
 CACHE_BYTES = 32 << 20  # chunk cache so the partly filled last chunk is not re-read per dataset
+# Disk reserved before each frame (_reserve): 5/4 of the frame's uncompressed rows plus this,
+# for HDF5's metadata and a new chunk of each per-step dataset (17 x 8-32 KiB every 1024 frames).
+RESERVE_BYTES = 512 << 10
 
 
 def pad3(a: np.ndarray) -> np.ndarray:
@@ -160,46 +169,117 @@ class VTKHDFWriter:
                 fields[name] = fields[name].astype(dtype, copy=False)
         n = points.shape[0]
         s, p = self._n_steps, self._n_points
-        ids = np.arange(n + 1, dtype=np.int64)
+        # The frame's rows are written and flushed first, NSteps advanced last: a reader (or
+        # a run that dies) never sees a counted frame whose data is not on disk. Each dataset
+        # is flushed explicitly: HDF5 writes a dataset's cached chunks when it is closed, and
+        # h5py ignores errors there (a full disk then passed silently as frames of zeros).
         # locking=False: a reader that holds the file open (ParaView, a postprocess script,
-        # `sphcli info`) must never make the run fail; frames stay consistent for readers
-        # because NSteps is updated last.
-        with h5py.File(self.path, "a", rdcc_nbytes=CACHE_BYTES, locking=False) as f:
-            root = f["VTKHDF"]
-            if self._layout is None:
-                self._big(root, "Points", points.dtype, (3,), n)
-                for name, (dtype, tail) in layout.items():
-                    self._big(root["PointData"], name, dtype, tail, n)
-                self._big(root["Vertices"], "Connectivity", np.dtype(np.int64), (), n)
-                self._big(root["Vertices"], "Offsets", np.dtype(np.int64), (), n + 1)
-                self._layout = layout
-            _put(root["NumberOfPoints"], s, n)
-            _put(root["Points"], p, points)
-            for name, a in fields.items():
-                _put(root["PointData"][name], p, a)
-            verts = root["Vertices"]
-            _put(verts["NumberOfCells"], s, n)
-            _put(verts["NumberOfConnectivityIds"], s, n)
-            _put(verts["Connectivity"], p, ids[:n])
-            _put(verts["Offsets"], p + s, ids)  # N+1 offsets per step
-            for topo in TOPOLOGIES[1:]:
-                g = root[topo]
-                _put(g["NumberOfCells"], s, 0)
-                _put(g["NumberOfConnectivityIds"], s, 0)
-                _put(g["Offsets"], s, 0)  # one 0 offset per step
-            steps = root["Steps"]
-            _put(steps["Values"], s, float(time))
-            _put(steps["Step"], s, int(step))
-            _put(steps["PartOffsets"], s, s)
-            _put(steps["NumberOfParts"], s, 1)
-            _put(steps["PointOffsets"], s, p)
-            _put(steps["CellOffsets"], s, np.array([[p, 0, 0, 0]]))
-            _put(steps["ConnectivityIdOffsets"], s, np.array([[p, 0, 0, 0]]))
-            f.flush()
-            # Last, so a reader never sees a step whose data is not written yet.
-            steps.attrs.modify("NSteps", np.int64(s + 1))
+        # `sphcli info`) must never make the run fail.
+        created = self._layout is None
+        need = RESERVE_BYTES + (5 * (points.nbytes + sum(a.nbytes for a in fields.values())
+                                     + 16 * (n + 1))) // 4
+        try:
+            _reserve(self.path, need)
+        except OSError as e:
+            raise output_error(e, self.path, f"frame {s} not written: no room for its "
+                                             f"{need / 2**20:.2f} MiB; the {s} frames before "
+                                             f"it are complete") from e
+        failure: BaseException | None = None
+        with _unraisable() as ignored:
+            try:
+                self._write_frame(s, p, n, time, step, points, fields, layout, ignored)
+            except (OSError, RuntimeError) as e:
+                # No rollback in this process: after a failed write HDF5's state is not to
+                # be trusted (measured: cutting the datasets back zeroed the frame before).
+                # NSteps was not advanced, so every reader sees the s complete frames; the
+                # rows past them are overwritten by the next writer (a resume) or ignored.
+                failure = e.with_traceback(None)  # its frames hold the failed handle
+        if failure is not None:
+            raise output_error(failure, self.path, f"frame {s} not written; the {s} frames "
+                                                   f"before it are complete") from failure
+        if created:
+            self._layout = layout
         self._n_steps += 1
         self._n_points += n
+
+    def _write_frame(self, s, p, n, time, step, points, fields, layout, ignored) -> None:
+        ids = np.arange(n + 1, dtype=np.int64)
+        with h5py.File(self.path, "a", rdcc_nbytes=CACHE_BYTES, locking=False) as f:
+            root = f["VTKHDF"]
+            written: list[h5py.Dataset] = []
+            try:
+                if self._layout is None:
+                    self._big(root, "Points", points.dtype, (3,), n)
+                    for name, (dtype, tail) in layout.items():
+                        self._big(root["PointData"], name, dtype, tail, n)
+                    self._big(root["Vertices"], "Connectivity", np.dtype(np.int64), (), n)
+                    self._big(root["Vertices"], "Offsets", np.dtype(np.int64), (), n + 1)
+                self._put_frame(written, root, s, p, n, time, step, points, fields, ids)
+                for ds in written:
+                    ds.flush()
+                f.flush()
+                if ignored:  # a dataset closed early and could not write its cache
+                    raise ignored[0]
+                # Last, so a reader never sees a step whose data is not written yet.
+                root["Steps"].attrs.modify("NSteps", np.int64(s + 1))
+                f.flush()
+            finally:
+                written.clear()  # close the datasets before the file
+                del root
+        if ignored:
+            raise ignored[0]
+
+    def _datasets(self, root) -> list[tuple[h5py.Dataset, str]]:
+        """Every dataset a frame appends to, with what its length counts: "step" (one row
+        per frame), "point" (one per point), "offset" (N+1 per frame: Vertices/Offsets)."""
+        out = [(root["NumberOfPoints"], "step")]
+        if "Points" in root:
+            out.append((root["Points"], "point"))
+        out += [(ds, "point") for ds in root["PointData"].values()]
+        verts = root["Vertices"]
+        out += [(verts["NumberOfCells"], "step"), (verts["NumberOfConnectivityIds"], "step")]
+        if "Connectivity" in verts:
+            out += [(verts["Connectivity"], "point"), (verts["Offsets"], "offset")]
+        for topo in TOPOLOGIES[1:]:
+            g = root[topo]
+            out += [(g[k], "step") for k in ("NumberOfCells", "NumberOfConnectivityIds",
+                                              "Offsets")]
+        steps = root["Steps"]
+        out += [(steps[k], "step") for k in ("Values", "Step", "PartOffsets", "NumberOfParts",
+                                             "PointOffsets", "CellOffsets",
+                                             "ConnectivityIdOffsets")]
+        return out
+
+    def _put_frame(self, out, root, s, p, n, time, step, points, fields, ids) -> None:
+        """Write frame s (n points from point row p) into every dataset; append them to out
+        (kept open so that they can be flushed, and their errors seen, before NSteps moves)."""
+
+        def put(ds, start, value):
+            _put(ds, start, value)
+            out.append(ds)
+
+        put(root["NumberOfPoints"], s, n)
+        put(root["Points"], p, points)
+        for name, a in fields.items():
+            put(root["PointData"][name], p, a)
+        verts = root["Vertices"]
+        put(verts["NumberOfCells"], s, n)
+        put(verts["NumberOfConnectivityIds"], s, n)
+        put(verts["Connectivity"], p, ids[:n])
+        put(verts["Offsets"], p + s, ids)  # N+1 offsets per step
+        for topo in TOPOLOGIES[1:]:
+            g = root[topo]
+            put(g["NumberOfCells"], s, 0)
+            put(g["NumberOfConnectivityIds"], s, 0)
+            put(g["Offsets"], s, 0)  # one 0 offset per step
+        steps = root["Steps"]
+        put(steps["Values"], s, float(time))
+        put(steps["Step"], s, int(step))
+        put(steps["PartOffsets"], s, s)
+        put(steps["NumberOfParts"], s, 1)
+        put(steps["PointOffsets"], s, p)
+        put(steps["CellOffsets"], s, np.array([[p, 0, 0, 0]]))
+        put(steps["ConnectivityIdOffsets"], s, np.array([[p, 0, 0, 0]]))
 
     def close(self) -> None:
         """Nothing to do: the file is closed after every frame."""
@@ -209,6 +289,43 @@ class VTKHDFWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _reserve(path: pathlib.Path, nbytes: int) -> None:
+    """Allocate nbytes of disk past the end of the file before HDF5 writes a frame into it.
+
+    HDF5 appends at its end-of-allocation (the file's length when it was closed) and cuts
+    the file back to what it used when it closes it, so the frame's data lands in blocks the
+    file system has already given: a full disk, a quota or a file size limit (ENOSPC,
+    EDQUOT, EFBIG) fails here, before the file is touched, instead of inside HDF5, whose
+    state after a failed write is not to be trusted (frames of zeros, a crash at exit)."""
+    fd = os.open(path, os.O_WRONLY)
+    try:
+        os.posix_fallocate(fd, os.fstat(fd).st_size, nbytes)
+    except OSError as e:
+        if e.errno not in (errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+            raise  # else a file system that cannot reserve: HDF5's own errors remain
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def _unraisable():
+    """Collect the exceptions raised where Python cannot raise them (h5py's object
+    destructors: a dataset that fails to write its chunk cache when closed) instead of
+    printing them; the caller decides what they mean."""
+    seen: list[BaseException] = []
+    hook = sys.unraisablehook
+
+    def collect(u):
+        if u.exc_value is not None:
+            seen.append(u.exc_value)
+
+    sys.unraisablehook = collect
+    try:
+        yield seen
+    finally:
+        sys.unraisablehook = hook
 
 
 def _put(ds: h5py.Dataset, start: int, value) -> None:
