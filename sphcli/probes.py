@@ -225,8 +225,18 @@ class ProbeSampler:
             where[:self.dim] = pr.position
             row += [repr(x) for x in PROBE_KINDS[pr.kind].values(self, pr, where, fluid, whole)]
         self._w.writerow(row)
-        self._fh.flush()
+        try:
+            self._fh.flush()
+        except OSError as e:
+            from sphcli.io.atomic import output_error
+
+            raise output_error(e, self._fh.name, "sample not written") from e
 
     def close(self) -> None:
         if not self._fh.closed:
-            self._fh.close()
+            try:
+                self._fh.close()
+            except OSError as e:
+                from sphcli.io.atomic import output_error
+
+                raise output_error(e, self._fh.name, "last sample not written") from e

@@ -126,12 +126,42 @@ def callback_logging(fn: Callable[[str], None] | None, level: int = logging.INFO
     return _handler(_CallbackHandler(fn, level))
 
 
+class _RunLogHandler(logging.FileHandler):
+    """RUN_DIR/run.log. A write that fails (a full disk) is said once on stderr and the file
+    given up, instead of logging's traceback per message; the run's own error says more."""
+
+    def handleError(self, record):
+        if self.stream is not None:
+            exc = sys.exc_info()[1]
+            why = getattr(exc, "strerror", None) or exc
+            sys.stderr.write(f"sphcli: warning: {self.baseFilename}: {why}; the rest of the "
+                             f"run's messages are not in it\n")
+            try:
+                self.stream.close()
+            except OSError:
+                pass
+            self.stream = None
+            self.setLevel(logging.CRITICAL + 1)  # nothing more to this file
+
+    def flush(self):
+        try:
+            super().flush()
+        except OSError:
+            pass
+
+    def close(self):
+        try:
+            super().close()
+        except OSError:
+            self.stream = None
+
+
 @contextlib.contextmanager
 def run_logging(run_dir: Path, level: int = logging.INFO) -> Iterator[logging.Handler]:
     """Context: RUN_DIR/run.log receives sphcli's messages at `level` and above, and the
     Python warnings (numpy's, say) shown meanwhile. The warnings are shown as before too:
     they reach only this file's handler, not the other handlers of the "sphcli" logger."""
-    h = logging.FileHandler(Path(run_dir) / LOG_FILE, mode="w", encoding="utf-8")
+    h = _RunLogHandler(Path(run_dir) / LOG_FILE, mode="w", encoding="utf-8")
     h.setLevel(level)
     h.setFormatter(logging.Formatter(FILE_FORMAT, datefmt="%Y-%m-%d %H:%M:%S"))
     shown = warnings.showwarning

@@ -32,6 +32,7 @@ from sphcli import __version__
 from sphcli.case import Case, case_to_toml
 from sphcli.diagnostics import diagnostics_columns, frame_diagnostics
 from sphcli.io import WRITERS, DiagnosticsCSV, output_note
+from sphcli.io.atomic import output_error, remove_quietly, write_atomic
 from sphcli.io.bodies import BodiesWriter
 from sphcli.model import Model, derive
 from sphcli.probes import ProbeSampler
@@ -73,10 +74,16 @@ def prepare_run_dir(run_dir: Path, overwrite: bool) -> None:
     run_dir.mkdir(parents=True, exist_ok=True)
 
 
-def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
-    os.replace(tmp, path)
+def _write_json(path: Path, data: dict, indent: int | None = 2) -> None:
+    """Atomically (sphcli.io.atomic.write_atomic); an OutputWriteError naming path."""
+    write_atomic(path, json.dumps(data, indent=indent, default=float) + "\n")
+
+
+def io_error_text(e: BaseException) -> str:
+    """"FILE: what went wrong" of an OSError (the file it names, if any)."""
+    if isinstance(e, OSError) and e.strerror:
+        return f"{e.filename}: {e.strerror}" if e.filename else e.strerror
+    return str(e)
 
 
 @dataclass
@@ -283,6 +290,9 @@ class Simulation:
                 status = "interrupted"
             except BlowUp as e:
                 status = f"failed: {e}"
+            except OSError as e:  # an output could not be written (a full disk): no frame lost
+                status = f"failed: I/O error: {io_error_text(e)}"
+                raise
             except BaseException as e:  # a bug or an I/O error: record it, then let it through
                 status = f"failed: {type(e).__name__}: {e}"
                 raise
@@ -295,13 +305,21 @@ class Simulation:
 
     def _end(self) -> None:
         """on_end for every output, each even if an earlier one raised (the first error
-        is raised after all)."""
+        is raised after all, unless the run failed already: then it is only logged, and the
+        run's own error goes on). An I/O error on closing makes the status "failed: I/O
+        error: ..." for the outputs after it (run.json is the last)."""
+        failed = self.status.startswith("failed")
         first = None
         for o in self.outputs:
             try:
                 o.on_end(self)
             except Exception as e:  # noqa: BLE001 - close the rest, then report it
+                if failed:
+                    log.warning(f"while closing the outputs: {io_error_text(e)}")
+                    continue
                 first = first or e
+                if isinstance(e, OSError) and not self.status.startswith("failed"):
+                    self.status = f"failed: I/O error: {io_error_text(e)}"
         if first is not None:
             raise first
 
@@ -422,14 +440,46 @@ class ProgressOutput(Output):
 
 class RunJSON(Output):
     """run.json: the provenance at the start (status "running"), how the run ended and its
-    timings at the end (written last, atomically)."""
+    timings at the end (written last, atomically).
+
+    So that the end can be recorded on a full disk, RESERVE_BYTES are set aside at the start
+    (RUN_DIR/.sphcli-reserve) and freed just before the last write; if that write still
+    fails, a compact run.json with the outcome alone is tried, and failing that stderr says
+    that run.json is stale."""
+
+    RESERVE = ".sphcli-reserve"
+    RESERVE_BYTES = 256 << 10
 
     def __init__(self, path: Path, info: dict):
         self.path = path
         self.info = info
         _write_json(path, info)
+        self.reserve = path.parent / self.RESERVE
+        try:
+            with open(self.reserve, "wb") as f:
+                os.posix_fallocate(f.fileno(), 0, self.RESERVE_BYTES)
+        except OSError as e:
+            remove_quietly(self.reserve)
+            raise output_error(e, self.reserve, "no room to start the run") from e
 
     def on_end(self, sim):
+        remove_quietly(self.reserve)
+        try:
+            self._on_end(sim)
+        except OSError as e:
+            brief = {k: self.info.get(k) for k in ("case", "status", "steps", "frames",
+                                                   "t_end", "started", "finished")}
+            try:
+                _write_json(self.path, brief, indent=None)
+                log.warning(f"{self.path}: only the outcome is recorded ({io_error_text(e)})")
+            except OSError as e2:
+                sys.stderr.write(f"sphcli: error: {self.path}: the run's end is not recorded "
+                                 f"({io_error_text(e2)}): it still says \"running\"; the "
+                                 f"run ended: {sim.status}\n")
+            if not sim.status.startswith("failed"):
+                raise
+
+    def _on_end(self, sim):
         self.info.update({"status": sim.status, "steps": sim.steps, "frames": sim.frames,
                           "t_end": sim.t, **sim.stats(),
                           "finished": _dt.datetime.now(_dt.UTC)
@@ -475,6 +525,7 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
         "mass": model.mass, "output_every": case.output.every,
         "output_formats": list(case.output.formats), "command": sys.argv,
         "started": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "pid": os.getpid(), "host": platform.node(),
         "status": "running",
     }
     run_json = RunJSON(run_dir / "run.json", info)

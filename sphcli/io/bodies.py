@@ -10,6 +10,7 @@ import pathlib
 import h5py
 import numpy as np
 
+from .atomic import OutputWriteError, output_error
 from .vtu import write_pvd, write_vtu
 
 VTK_POLYGON = 7
@@ -70,8 +71,18 @@ class BodiesWriter:
         self._pvd = {s.name: [] for s in bodies.specs if s.polytope is not None}
 
     def write(self, time: float, step: int) -> None:
+        try:
+            self._write(time, step)
+        except OutputWriteError:
+            raise
+        except (OSError, RuntimeError) as e:
+            raise output_error(e, self.run_dir / "bodies.h5",
+                               f"bodies at t = {time:g} s not written") from e
+
+    def _write(self, time: float, step: int) -> None:
         b = self.bodies
         force, torque = b.frame_loads()
+        written = []  # kept open to be flushed: h5py drops errors in a dataset's destructor
         for k, s in enumerate(b.specs):
             p = b.poses[k]
             orient = [p.angle] if self.dim == 2 else list(_quaternion(p.R))
@@ -88,9 +99,16 @@ class BodiesWriter:
                 ds = g[name]
                 ds.resize(n + 1, axis=0)
                 ds[n] = value
+                written.append(ds)
             if s.name in self._pvd:
                 self._surface(k, s, time, step)
-        self._csv_fh.flush()
+        try:
+            self._csv_fh.flush()
+        except OSError as e:
+            raise output_error(e, self.run_dir / "bodies.csv", "row not written") from e
+        for ds in written:
+            ds.flush()
+        written.clear()
         self._h5.flush()
 
     def _surface(self, k, s, time, step):

@@ -8,6 +8,7 @@ import pathlib
 
 import numpy as np
 
+from .atomic import output_error
 from .read import read_csv
 
 
@@ -29,12 +30,18 @@ class DiagnosticsCSV:
         unknown = row.keys() - set(self.columns)
         if unknown:
             raise KeyError(f"unknown diagnostics columns: {sorted(unknown)}")
-        self._csv.writerow([_fmt(row.get(c, "")) for c in self.columns])
+        try:
+            self._csv.writerow([_fmt(row.get(c, "")) for c in self.columns])
+        except OSError as e:
+            raise output_error(e, self.path, "row not written") from e
 
     def close(self) -> None:
         if self._file is not None:
-            self._file.close()
-            self._file = None
+            f, self._file = self._file, None
+            try:
+                f.close()
+            except OSError as e:
+                raise output_error(e, self.path, "last row not written") from e
 
     def __enter__(self):
         return self

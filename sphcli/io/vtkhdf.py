@@ -182,8 +182,7 @@ class VTKHDFWriter:
             _reserve(self.path, need)
         except OSError as e:
             raise output_error(e, self.path, f"frame {s} not written: no room for its "
-                                             f"{need / 2**20:.2f} MiB; the {s} frames before "
-                                             f"it are complete") from e
+                                             f"{need / 2**20:.2f} MiB; {_before(s)}") from e
         failure: BaseException | None = None
         with _unraisable() as ignored:
             try:
@@ -195,8 +194,8 @@ class VTKHDFWriter:
                 # rows past them are overwritten by the next writer (a resume) or ignored.
                 failure = e.with_traceback(None)  # its frames hold the failed handle
         if failure is not None:
-            raise output_error(failure, self.path, f"frame {s} not written; the {s} frames "
-                                                   f"before it are complete") from failure
+            raise output_error(failure, self.path,
+                               f"frame {s} not written; {_before(s)}") from failure
         if created:
             self._layout = layout
         self._n_steps += 1
@@ -289,6 +288,11 @@ class VTKHDFWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _before(s: int) -> str:
+    return {0: "no frame before it", 1: "the frame before it is complete"}.get(
+        s, f"the {s} frames before it are complete")
 
 
 def _reserve(path: pathlib.Path, nbytes: int) -> None:

@@ -14,6 +14,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from .atomic import output_error, remove_quietly
 from .vtkhdf import check_writer_args, prepare_frame
 
 PVD_NAME = "particles.pvd"
@@ -32,11 +33,17 @@ def _vtk_type(a: np.ndarray) -> str:
 
 
 def _replace_write(path: pathlib.Path, chunks) -> None:
+    """Write under path.tmp, then rename; on failure (a full disk) remove path.tmp, leave
+    path as it was and raise an OutputWriteError naming path."""
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        for c in chunks:
-            f.write(c)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            for c in chunks:
+                f.write(c)
+        os.replace(tmp, path)
+    except OSError as e:
+        remove_quietly(tmp)
+        raise output_error(e, path, "not written; the files before it are complete") from e
 
 
 def write_vtu(path: pathlib.Path, points: np.ndarray, fields: dict[str, np.ndarray],
