@@ -1,8 +1,9 @@
 """The command line: thin wrappers that parse arguments, call one library function and map
 typed errors to exit codes (documented in docs/cli.md):
 
-  0 success; 1 the simulation failed (non-finite state); 2 bad input (case file, option,
-  existing output); 130 interrupted (Ctrl-C / SIGTERM; the frames written so far are intact).
+  0 success; 1 the simulation failed (non-finite state) or an output could not be written
+  (a full disk); 2 bad input (case file, option, existing output, a run directory another
+  live run is writing); 130 interrupted (Ctrl-C / SIGTERM; the frames written so far are intact).
 """
 from __future__ import annotations
 
@@ -110,6 +111,7 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
     """Run CASE_FILE and write its frames, diagnostics and provenance to a run directory
     (messages also go to RUN_DIR/run.log)."""
     from sphcli.runlog import level_of, stderr_logging
+    from sphcli.io.lock import RunLocked
     from sphcli.simulation import Interrupted, OutputExists, run_case
     from sphcli.solver import BlowUp
 
@@ -131,7 +133,7 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
                      progress=not quiet and sys.stderr.isatty(),
                      progress_every=progress_every, log_level=min(level, logging.INFO),
                      source=str(Path(case_file).resolve()))
-    except OutputExists as e:
+    except (OutputExists, RunLocked) as e:
         _fail(str(e))
     except ValueError as e:
         _fail(f"{case_file}: {e}")

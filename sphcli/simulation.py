@@ -33,6 +33,8 @@ from sphcli.case import Case, case_to_toml
 from sphcli.diagnostics import diagnostics_columns, frame_diagnostics
 from sphcli.io import WRITERS, DiagnosticsCSV, output_note
 from sphcli.io.atomic import output_error, remove_quietly, write_atomic
+from sphcli.io.lock import RunLock, RunLocked  # noqa: F401 - RunLocked: run_case raises it
+from sphcli.io.runfiles import CASE_HEADER, remove_sphcli_files, sphcli_files
 from sphcli.io.bodies import BodiesWriter
 from sphcli.model import Model, derive
 from sphcli.probes import ProbeSampler
@@ -42,13 +44,16 @@ from sphcli.state import initial_state
 
 log = logging.getLogger(__name__)
 
-# What sphcli writes into a run directory: only these are removed by --overwrite.
+# What sphcli writes at the top of a run directory, by name; inside vtu/, bodies/ and
+# export/ the names its writers produce (sphcli.io.runfiles.FOLDERS). Only these are
+# removed by --overwrite, never another file.
 RUN_FILES = ("case.toml", "run.json", LOG_FILE, "diagnostics.csv", "particles.vtkhdf",
-             "particles.pvd", "vtu", "bodies.csv", "bodies.h5", "bodies", "probes.csv", "export")
+             "particles.pvd", "bodies.csv", "bodies.h5", "probes.csv", ".sphcli-reserve")
 
 
 class OutputExists(Exception):
-    """The run directory holds results and --overwrite was not given."""
+    """The run directory holds results and --overwrite was not given, or it is not a
+    directory, or the run would replace its own case file."""
 
 
 class Interrupted(Exception):
@@ -60,17 +65,31 @@ def versions() -> dict[str, str]:
             "python": platform.python_version()}
 
 
+def check_run_dir(run_dir: Path, case_file: str | Path | None = None) -> None:
+    """Refuse, before anything is written, a run directory that is a file, or whose
+    outputs would replace the case file being run (-o the case file's own folder)."""
+    if run_dir.exists() and not run_dir.is_dir():
+        raise OutputExists(f"{run_dir}: exists and is not a directory")
+    if case_file:
+        case_file = Path(case_file).resolve()
+        ours = {(run_dir / f).resolve() for f in RUN_FILES}
+        if case_file in ours:
+            raise OutputExists(
+                f"{run_dir}: the run would write {case_file.name} over the case file being "
+                f"run ({case_file}); choose another run directory with -o (e.g. -o "
+                f"{run_dir / 'run'})")
+
+
 def prepare_run_dir(run_dir: Path, overwrite: bool) -> None:
-    """Refuse to touch earlier results unless asked; with overwrite remove only our files."""
+    """Refuse to touch earlier results unless asked; with overwrite remove only the files
+    sphcli wrote (sphcli.io.runfiles), by name. Call it holding the run's lock."""
+    check_run_dir(run_dir)
     if run_dir.exists():
-        if not run_dir.is_dir():
-            raise OutputExists(f"{run_dir}: exists and is not a directory")
-        ours = [run_dir / f for f in RUN_FILES if (run_dir / f).exists()]
+        ours = sphcli_files(run_dir, RUN_FILES)
         if ours and not overwrite:
             raise OutputExists(f"{run_dir}: holds results of an earlier run "
                                f"(use --overwrite to replace them, or -o to choose another)")
-        for p in ours:
-            shutil.rmtree(p) if p.is_dir() else p.unlink()
+        remove_sphcli_files(run_dir, ours)
     run_dir.mkdir(parents=True, exist_ok=True)
 
 
@@ -447,7 +466,7 @@ class RunJSON(Output):
     fails, a compact run.json with the outcome alone is tried, and failing that stderr says
     that run.json is stale."""
 
-    RESERVE = ".sphcli-reserve"
+    RESERVE = ".sphcli-reserve"  # RUN_FILES names it too
     RESERVE_BYTES = 256 << 10
 
     def __init__(self, path: Path, info: dict):
@@ -493,7 +512,8 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
              progress: bool = False, log: Callable[[str], None] | None = None,
              source: str = "", progress_every: float | None = None,
              log_level: int = logging.INFO) -> RunResult:
-    """Run a validated case into run_dir. Raises OutputExists before writing anything,
+    """Run a validated case into run_dir. Raises OutputExists before writing anything
+    (RunLocked if another live process writes run_dir),
     Interrupted after a clean stop (SIGINT/SIGTERM; run.json says "interrupted"), BlowUp if
     the state became non-finite (run.json says "failed: ...").
 
@@ -507,15 +527,19 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
                          f"on this machine")
     if progress_every is None:
         progress_every = progress_every_default()
-    prepare_run_dir(run_dir, overwrite)
-    with run_logging(run_dir, log_level), callback_logging(log):
-        return _run(case, model, run_dir, threads=threads, bar=progress,
-                    progress_every=progress_every, source=source)
+    run_dir = Path(run_dir)
+    check_run_dir(run_dir, source or None)
+    # The lock first: a live run's directory is neither cleaned nor written (RunLocked).
+    with RunLock(run_dir):
+        prepare_run_dir(run_dir, overwrite)
+        with run_logging(run_dir, log_level), callback_logging(log):
+            return _run(case, model, run_dir, threads=threads, bar=progress,
+                        progress_every=progress_every, source=source)
 
 
 def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
          progress_every: float, source: str) -> RunResult:
-    (run_dir / "case.toml").write_text(case_to_toml(case))
+    (run_dir / "case.toml").write_text(CASE_HEADER + case_to_toml(case))
     init = initial_state(case, model.bodies)
     n = init.pos.shape[1]
     info = {
