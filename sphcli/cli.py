@@ -110,8 +110,8 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
         progress_every):
     """Run CASE_FILE and write its frames, diagnostics and provenance to a run directory
     (messages also go to RUN_DIR/run.log)."""
-    from sphcli.runlog import level_of, stderr_logging
     from sphcli.io.lock import RunLocked
+    from sphcli.runlog import level_of, stderr_logging
     from sphcli.simulation import Interrupted, OutputExists, run_case
     from sphcli.solver import BlowUp
 
@@ -167,8 +167,10 @@ def check(case_file, overrides, as_json):
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
 @click.option("--json", "as_json", is_flag=True, help="Print the description as JSON.")
 def info(run_dir, as_json):
-    """Describe a run directory: frames, times, fields, particles, provenance."""
-    from sphcli.report import format_info, run_info
+    """Describe a run directory: status (alive, finished, or killed), frames, times, fields,
+    particles, provenance. A file that cannot be read is named (exit 2); the rest is still
+    described."""
+    from sphcli.runinfo import format_info, run_info
 
     try:
         rep = run_info(Path(run_dir))
@@ -177,6 +179,10 @@ def info(run_dir, as_json):
     except (OSError, ValueError, KeyError) as e:
         _fail(f"{run_dir}: unreadable run directory: {e}")
     click.echo(_dumps(rep, indent=2) if as_json else format_info(rep))
+    for problem in rep["problems"]:
+        click.echo(f"sphcli: error: {problem}", err=True)
+    if rep["problems"]:
+        sys.exit(EXIT_INPUT)
 
 
 class _FormatList(click.ParamType):

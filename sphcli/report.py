@@ -3,7 +3,6 @@ contents of a run directory."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -137,63 +136,3 @@ def format_check(r: dict) -> str:
     lines += [f"  {k:<20} {v}" for k, v in r["models"].items()]
     return "\n".join(lines)
 
-
-def run_info(run_dir: Path) -> dict:
-    """What `sphcli info` prints: run.json, and what the frame, body and probe files hold
-    (read with sphcli.io.rundir.Run)."""
-    from sphcli.io.rundir import VTKHDF, Run
-
-    if not (run_dir / "run.json").exists():
-        raise FileNotFoundError(f"{run_dir}: not a sphcli run directory (no run.json)")
-    run = Run(run_dir)
-    out = {"run_dir": str(run_dir), "provenance": run.info}
-    if (run_dir / VTKHDF).exists():
-        r = run.frames
-        out["vtkhdf"] = {"frames": r.n_frames, "times": [float(x) for x in r.times],
-                         "fields": list(r.field_names)}
-        if r.n_frames:
-            pts, _ = r.frame(r.n_frames - 1)
-            out["vtkhdf"]["particles_last_frame"] = int(pts.shape[0])
-    vtu = run.vtu_frames()
-    if vtu is not None:
-        out["vtu_frames"] = len(vtu)
-    bodies = run.bodies()
-    if bodies is not None:
-        out["bodies"] = bodies
-    try:
-        probes = run.probes()
-    except ValueError:  # no header yet: a run that stopped while creating it
-        probes = {}
-    if probes is not None:
-        out["probes"] = {"columns": list(probes)[2:],
-                         "samples": len(next(iter(probes.values()))) if probes else 0}
-    return out
-
-
-def format_info(r: dict) -> str:
-    p = r["provenance"]
-    lines = [f"run {r['run_dir']}",
-             f"  case        {p.get('case')}  ({p.get('case_file', '')})",
-             f"  status      {p.get('status')}",
-             f"  particles   {p.get('particles')} ({p.get('dimension')}D), dx {p.get('dx')}",
-             f"  steps       {p.get('steps')}, simulated to t = {p.get('t_end')}",
-             f"  wall time   {p.get('wall_time_s', 0):.1f} s, "
-             f"{p.get('particle_steps_per_s', 0) / 1e6:.2f} M particle-steps/s, "
-             f"{p.get('threads')} threads",
-             "  versions    " + ", ".join(f"{k} {v}" for k, v in p.get("versions", {}).items())]
-    v = r.get("vtkhdf")
-    if v:
-        t = v["times"]
-        lines.append(f"  frames      {v['frames']} in particles.vtkhdf"
-                     + (f", t = {t[0]:g} .. {t[-1]:g} s" if t else ""))
-        lines.append(f"  fields      {', '.join(v['fields'])}")
-    if "vtu_frames" in r:
-        lines.append(f"  vtu         {r['vtu_frames']} frames indexed by particles.pvd")
-    for name, b in r.get("bodies", {}).items():
-        lines.append(f"  body        {name}: {b['role']}, {b['motion']}, {b['frames']} frames "
-                     f"in bodies.h5 / bodies.csv")
-    if "probes" in r:
-        pr = r["probes"]
-        lines.append(f"  probes      {pr['samples']} samples of {', '.join(pr['columns'])} "
-                     f"in probes.csv")
-    return "\n".join(lines)

@@ -16,7 +16,6 @@ import logging
 import math
 import os
 import platform
-import shutil
 import signal
 import sys
 import threading
@@ -33,9 +32,9 @@ from sphcli.case import Case, case_to_toml
 from sphcli.diagnostics import diagnostics_columns, frame_diagnostics
 from sphcli.io import WRITERS, DiagnosticsCSV, output_note
 from sphcli.io.atomic import output_error, remove_quietly, write_atomic
+from sphcli.io.bodies import BodiesWriter
 from sphcli.io.lock import RunLock, RunLocked  # noqa: F401 - RunLocked: run_case raises it
 from sphcli.io.runfiles import CASE_HEADER, remove_sphcli_files, sphcli_files
-from sphcli.io.bodies import BodiesWriter
 from sphcli.model import Model, derive
 from sphcli.probes import ProbeSampler
 from sphcli.runlog import LOG_FILE, Progress, callback_logging, progress_every_default, run_logging

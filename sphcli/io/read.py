@@ -91,7 +91,10 @@ def read_vtkhdf(path) -> VTKHDFRun:
 def read_pvd(path) -> list[tuple[float, pathlib.Path]]:
     """(time, absolute VTU path) of each DataSet listed in a ParaView .pvd file, in file order."""
     path = pathlib.Path(path)
-    root = ET.parse(path).getroot()
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as e:  # a SyntaxError: not what callers expect of a bad file
+        raise ValueError(f"{path}: truncated or not valid XML ({e})") from None
     return [
         (float(ds.get("timestep", "0")), (path.parent / ds.get("file")).resolve())
         for ds in root.iter("DataSet")

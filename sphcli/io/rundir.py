@@ -42,14 +42,24 @@ class Frame:
 class Run:
     """A sphcli run directory: frames on demand, diagnostics, and the numbers the run used."""
 
-    def __init__(self, path):
+    def __init__(self, path, info: dict | None = None):
+        """info: run.json's content, if the caller read it already (`sphcli info`)."""
         self.path = Path(path)
         if not any((self.path / f).is_file() for f in (VTKHDF, "run.json", "diagnostics.csv")):
             raise RunError(f"{self.path}: not a sphcli run directory (no {VTKHDF}, run.json "
                            f"or diagnostics.csv)")
         self._frames = None
         rj = self.path / "run.json"
-        self.info: dict = json.loads(rj.read_text()) if rj.is_file() else {}
+        if info is None:
+            info = {}
+            if rj.is_file():
+                try:
+                    info = json.loads(rj.read_text(encoding="utf-8"))
+                except (ValueError, UnicodeDecodeError) as e:
+                    raise RunError(f"{rj}: not valid JSON ({e})") from None
+                if not isinstance(info, dict):
+                    raise RunError(f"{rj}: not a JSON object")
+        self.info: dict = info
         self._case = False  # not read yet
         self.name = self.info.get("case") or self.path.name
 
@@ -79,7 +89,7 @@ class Run:
                                f"format?)")
             try:
                 self._frames = read_vtkhdf(self.path / VTKHDF)
-            except (OSError, KeyError) as e:
+            except (OSError, KeyError, ValueError) as e:
                 raise RunError(f"{self.path / VTKHDF}: unreadable: {e}") from None
         return self._frames
 
