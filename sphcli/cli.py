@@ -239,7 +239,14 @@ def export(run_dir, formats, out, frames, overwrite, quiet):
     opens. Only the files of the chosen formats in the output folder are ever replaced."""
     from sphcli.io.export import ExportError, export_run
     from sphcli.io.formats import FORMATS
+    from sphcli.io.lock import describe_holder, lock_state
 
+    if Path(run_dir).is_dir():
+        live = lock_state(Path(run_dir))
+        if live.alive:  # reading a live run is safe: only its finished frames are read
+            click.echo(f"sphcli: warning: {run_dir} is still being written "
+                       f"({describe_holder(live.holder)}); exporting the frames written "
+                       f"so far", err=True)
     bar = None
     if not quiet and sys.stderr.isatty():
         def progress(done, total):
