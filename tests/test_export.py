@@ -185,9 +185,12 @@ def test_export_default_folder_both_formats_and_frames(tiny_run):
     # The run's own files are untouched; everything new is under export/.
     after = sorted(p.relative_to(d) for p in d.rglob("*"))
     assert [p for p in after if p.parts[0] != "export"] == before
-    # A run --overwrite into the same directory removes the stale export with the rest.
+    # A run --overwrite into the same directory removes the stale export with the rest
+    # (by the names of the export's files: sphcli.io.runfiles).
+    from sphcli.io.runfiles import sphcli_files
     from sphcli.simulation import RUN_FILES
-    assert "export" in RUN_FILES
+    ours = sphcli_files(d, RUN_FILES)
+    assert {p for p in out.rglob("*") if p.is_file()} <= set(ours)
 
 
 def test_frames_selection():
