@@ -269,5 +269,37 @@ def test_on_end_runs_for_every_output_when_one_fails():
                      outputs=[Boom(), rec])
     with pytest.raises(OSError, match="disk full"):
         sim.run()
-    assert sim.status == "failed: OSError: disk full"
+    assert sim.status == "failed: I/O error: disk full"
     assert rec.calls[-1][0] == "end"
+
+
+def test_an_error_closing_an_output_fails_the_run_and_does_not_hide_the_first():
+    """An I/O error in on_end makes a finished run's status "failed: I/O error: FILE: ..."
+    for the outputs after it; after a failure, a second error while closing is only
+    logged, and the first one goes on."""
+    class BadClose(Output):
+        def on_end(self, sim):
+            raise OSError(28, "No space left on device", "diag.csv")
+
+    class Boom(Output):
+        def on_frame(self, sim):
+            raise OSError(5, "Input/output error", "particles.vtkhdf")
+
+    case = tiny_case()
+    model = derive(case)
+    seen = []
+
+    class Status(Output):
+        def on_end(self, sim):
+            seen.append(sim.status)
+
+    sim = Simulation(case, model, initial_state(case, model.bodies), threads=1,
+                     outputs=[BadClose(), Status()])
+    with pytest.raises(OSError, match="No space"):
+        sim.run()
+    assert seen == ["failed: I/O error: diag.csv: No space left on device"]
+    sim = Simulation(case, model, initial_state(case, model.bodies), threads=1,
+                     outputs=[Boom(), BadClose(), Status()])
+    with pytest.raises(OSError, match="Input/output error"):
+        sim.run()
+    assert seen[-1] == "failed: I/O error: particles.vtkhdf: Input/output error"
