@@ -471,7 +471,6 @@ class RunJSON(Output):
     def __init__(self, path: Path, info: dict):
         self.path = path
         self.info = info
-        _write_json(path, info)
         self.reserve = path.parent / self.RESERVE
         try:
             with open(self.reserve, "wb") as f:
@@ -479,6 +478,7 @@ class RunJSON(Output):
         except OSError as e:
             remove_quietly(self.reserve)
             raise output_error(e, self.reserve, "no room to start the run") from e
+        _write_json(path, info)
 
     def on_end(self, sim):
         remove_quietly(self.reserve)

@@ -488,3 +488,71 @@ def test_info_truncated_pvd_counts_its_entries(finished_run, tmp_path):
     (d / "particles.pvd").write_text(text[: text.index("</Collection>")])
     p = sphcli("info", d)
     assert p.returncode == 2 and "2 complete entries in it" in p.stderr
+
+
+# --- the other writers' failure paths --------------------------------------------------------
+
+def test_vtu_write_failure_leaves_no_temporary_file(tmp_path, monkeypatch):
+    import sphcli.io.vtu as vtu
+
+    w = vtu.VTUWriter(tmp_path, 2, {"case": "c"})
+    rng = np.random.default_rng(3)
+    w.write(0.0, 0, *random_frame(rng, 10))
+
+    def full(src, dst):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(vtu.os, "replace", full)
+    with pytest.raises(OutputWriteError) as e:
+        w.write(0.1, 1, *random_frame(rng, 10))
+    assert e.value.filename == str(tmp_path / "vtu" / "particles_000001.vtu")
+    assert e.value.errno == errno.ENOSPC
+    monkeypatch.undo()
+    assert w.n_frames == 1 and not list(tmp_path.rglob("*.tmp"))
+    from sphcli.io.read import read_pvd
+    assert len(read_pvd(tmp_path / "particles.pvd")) == 1
+
+
+def test_diagnostics_write_failure_names_the_file(tmp_path):
+    from sphcli.io.diagnostics import DiagnosticsCSV
+
+    csv = DiagnosticsCSV(tmp_path / "diagnostics.csv", ["time", "step"])
+
+    class Full:
+        def write(self, s):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    csv._csv = __import__("csv").writer(Full())
+    with pytest.raises(OutputWriteError) as e:
+        csv.write({"time": 0.0, "step": 0})
+    assert e.value.filename == str(tmp_path / "diagnostics.csv")
+    csv.close()
+
+
+def test_run_log_on_a_full_disk_says_so_once(tmp_path, capsys):
+    import logging
+
+    from sphcli.runlog import run_logging
+
+    log = logging.getLogger("sphcli.test")
+    with run_logging(tmp_path) as h:
+        log.info("first")
+
+        class Full:
+            def write(self, s):
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+            def flush(self):
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+            def close(self):
+                pass
+
+        h.stream.flush()
+        h.stream = Full()
+        for k in range(3):
+            log.info("more %d", k)
+    err = capsys.readouterr().err
+    assert err.count("sphcli: warning: ") == 1 and "No space left on device" in err
+    assert "Traceback" not in err and "Logging error" not in err
+    assert "first" in (tmp_path / "run.log").read_text()
