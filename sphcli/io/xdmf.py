@@ -15,14 +15,14 @@ whose data is not written yet.
 
 from __future__ import annotations
 
-import os
 import pathlib
 from xml.sax.saxutils import quoteattr
 
 import h5py
 import numpy as np
 
-from .vtkhdf import check_writer_args, prepare_frame
+from .atomic import output_error, write_atomic
+from .vtkhdf import RESERVE_BYTES, _reserve, _unraisable, check_writer_args, prepare_frame
 
 XDMF_NAME = "particles.xdmf"
 H5_NAME = "particles.h5"
@@ -83,20 +83,17 @@ class XDMFWriter:
         kw = {}
         if self.compression > 0:
             kw = dict(compression="gzip", compression_opts=self.compression, shuffle=True)
-        with h5py.File(self.h5_path, "a", locking=False) as f:
-            if group in f:  # left by a write that failed part-way
-                del f[group]
-            g = f.create_group(group)
-            g.attrs["time"] = float(time)
-            g.attrs["step"] = int(step)
-            g.create_dataset("points", data=points, **kw)
-            for name, a in fields.items():
-                g.create_dataset(name, data=a, **kw)
-            # One vertex cell per particle; one dataset per distinct particle count.
-            if n not in self._connectivity:
-                f.create_dataset(f"/connectivity/{n}", data=np.arange(n, dtype="<i8")[:, None])
-                self._connectivity.add(n)
-            f.flush()
+        need = RESERVE_BYTES + (5 * (points.nbytes + sum(a.nbytes for a in fields.values())
+                                     + 8 * n)) // 4
+        try:
+            _reserve(self.h5_path, need)  # a full disk fails here, before HDF5 writes
+            with _unraisable() as ignored:
+                self._write_h5(group, time, step, points, fields, n, kw)
+                if ignored:
+                    raise ignored[0]
+        except (OSError, RuntimeError) as e:
+            raise output_error(e.with_traceback(None), self.h5_path,
+                               f"frame {k} not written") from None
         cells = np.empty((n, 1), dtype="<i8")  # only its shape and type go into the XML
         lines = [
             f'<Grid Name="frame_{k:06d}" GridType="Uniform">',
@@ -116,6 +113,27 @@ class XDMFWriter:
         self._grids.append("\n".join(lines))
         self._write_index()
 
+    def _write_h5(self, group, time, step, points, fields, n, kw) -> None:
+        with h5py.File(self.h5_path, "a", locking=False) as f:
+            if group in f:  # left by a write that failed part-way
+                del f[group]
+            g = f.create_group(group)
+            g.attrs["time"] = float(time)
+            g.attrs["step"] = int(step)
+            # Kept open and flushed: h5py drops the errors of a dataset's destructor.
+            written = [g.create_dataset("points", data=points, **kw)]
+            for name, a in fields.items():
+                written.append(g.create_dataset(name, data=a, **kw))
+            # One vertex cell per particle; one dataset per distinct particle count.
+            if n not in self._connectivity:
+                written.append(f.create_dataset(f"/connectivity/{n}",
+                                                data=np.arange(n, dtype="<i8")[:, None]))
+            for ds in written:
+                ds.flush()
+            written.clear()
+            f.flush()
+        self._connectivity.add(n)
+
     def _write_index(self) -> None:
         info = "".join(f"<Information Name={quoteattr(k)} Value={quoteattr(v)}/>\n"
                        for k, v in self.attrs.items())
@@ -127,9 +145,7 @@ class XDMFWriter:
             + "".join(g + "\n" for g in self._grids)
             + "</Grid>\n</Domain>\n</Xdmf>\n"
         )
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        tmp.write_text(text)
-        os.replace(tmp, self.path)
+        write_atomic(self.path, text, fsync=False)
 
     def close(self) -> None:
         """Nothing to do: both files are complete once write() returns."""
