@@ -31,11 +31,16 @@ def run_info(run_dir: Path) -> dict:
     from sphcli.io.rundir import VTKHDF, Run, RunError
 
     run_dir = Path(run_dir)
+    ls = lock_state(run_dir)
+    problems: list[str] = []
+    out: dict = {"run_dir": str(run_dir), "provenance": {}, "problems": problems,
+                 "writer": {"state": ls.state, "holder": ls.holder}, "on_disk": {}}
     if not any((run_dir / f).is_file() for f in (VTKHDF, "run.json", "diagnostics.csv")):
+        if ls.alive:  # a run starting up: nothing written yet
+            out["state"] = run_state(out)
+            return out
         raise FileNotFoundError(f"{run_dir}: not a sphcli run directory (no run.json, "
                                 f"{VTKHDF} or diagnostics.csv)")
-    problems: list[str] = []
-    out: dict = {"run_dir": str(run_dir), "provenance": {}, "problems": problems}
     rj = run_dir / "run.json"
     if rj.is_file():
         try:
@@ -48,8 +53,6 @@ def run_info(run_dir: Path) -> dict:
             out["run_json_unreadable"] = True
     else:
         problems.append(f"{rj}: missing (the run did not get as far as writing it)")
-    ls = lock_state(run_dir)
-    out["writer"] = {"state": ls.state, "holder": ls.holder}
     run = Run(run_dir, info=out["provenance"])
     disk: dict = {}
     if (run_dir / VTKHDF).exists():

@@ -556,3 +556,13 @@ def test_run_log_on_a_full_disk_says_so_once(tmp_path, capsys):
     assert err.count("sphcli: warning: ") == 1 and "No space left on device" in err
     assert "Traceback" not in err and "Logging error" not in err
     assert "first" in (tmp_path / "run.log").read_text()
+
+
+def test_info_on_a_run_that_has_just_started(tmp_path):
+    """Only the lock is there yet: info says who is running, not "not a run directory"."""
+    with RunLock(tmp_path, command=["sphcli", "run", "c.toml"]):
+        p = sphcli("info", tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert f"running (process {os.getpid()} on " in p.stdout and "sphcli run c.toml" in p.stdout
+    p = sphcli("info", tmp_path)
+    assert p.returncode == 2 and "not a sphcli run directory" in error_line(p)
