@@ -228,27 +228,6 @@ class VTKHDFWriter:
         if ignored:
             raise ignored[0]
 
-    def _datasets(self, root) -> list[tuple[h5py.Dataset, str]]:
-        """Every dataset a frame appends to, with what its length counts: "step" (one row
-        per frame), "point" (one per point), "offset" (N+1 per frame: Vertices/Offsets)."""
-        out = [(root["NumberOfPoints"], "step")]
-        if "Points" in root:
-            out.append((root["Points"], "point"))
-        out += [(ds, "point") for ds in root["PointData"].values()]
-        verts = root["Vertices"]
-        out += [(verts["NumberOfCells"], "step"), (verts["NumberOfConnectivityIds"], "step")]
-        if "Connectivity" in verts:
-            out += [(verts["Connectivity"], "point"), (verts["Offsets"], "offset")]
-        for topo in TOPOLOGIES[1:]:
-            g = root[topo]
-            out += [(g[k], "step") for k in ("NumberOfCells", "NumberOfConnectivityIds",
-                                              "Offsets")]
-        steps = root["Steps"]
-        out += [(steps[k], "step") for k in ("Values", "Step", "PartOffsets", "NumberOfParts",
-                                             "PointOffsets", "CellOffsets",
-                                             "ConnectivityIdOffsets")]
-        return out
-
     def _put_frame(self, out, root, s, p, n, time, step, points, fields, ids) -> None:
         """Write frame s (n points from point row p) into every dataset; append them to out
         (kept open so that they can be flushed, and their errors seen, before NSteps moves)."""
