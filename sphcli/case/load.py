@@ -86,6 +86,11 @@ def case_to_dict(case: Case) -> dict:
     return _to_plain(case)
 
 
+# The first line of the case.toml a run writes (sphcli.simulation): says whose file it is, so
+# that `run --overwrite` replaces it and no user's case.toml (sphcli.io.runfiles).
+CASE_HEADER = "# The resolved case of this run, written by sphcli run (--overwrite replaces it).\n"
+
+
 def case_to_toml(case: Case) -> str:
     """The resolved case as TOML; ``load_case_text`` gives back an equal Case."""
     return tomli_w.dumps(case_to_dict(case))

@@ -12,6 +12,8 @@ import re
 import shutil
 from pathlib import Path
 
+from sphcli.case.load import CASE_HEADER  # noqa: F401 - re-exported
+
 from .bodies import BODY_DIR
 from .export import EXPORT_DIR, STAGING_PREFIX
 from .formats import FORMATS
@@ -19,7 +21,6 @@ from .lock import LOCK_FILE
 from .vtu import VTU_DIR
 
 PVD_SIGNATURE = b"<!-- sphcli run:"  # the comment write_pvd puts in every .pvd it writes
-CASE_HEADER = "# The resolved case of this run, written by sphcli run (--overwrite replaces it).\n"
 _FRAME_VTU = r"particles_\d{6}\.vtu(\.tmp)?"
 
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sphcli.case import CaseError, case_to_toml, load_case
+from sphcli.case.load import CASE_HEADER
 from sphcli.sweep.executors import EXECUTORS, SweepError, available_cores
 from sphcli.sweep.members import Member, expand
 from sphcli.sweep.metrics import collect, read_run_json
@@ -65,7 +66,7 @@ def is_finished(study: Study, member: Member, run_dir: Path) -> bool:
     if not info or info.get("status") not in FINISHED_RUNS:
         return False
     try:
-        recorded = (run_dir / "case.toml").read_text()
+        recorded = (run_dir / "case.toml").read_text().removeprefix(CASE_HEADER)
         return recorded == case_to_toml(load_case(study.case, member.overrides))
     except (OSError, CaseError, ValueError):
         return False
