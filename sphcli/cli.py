@@ -1,8 +1,9 @@
 """The command line: thin wrappers that parse arguments, call one library function and map
 typed errors to exit codes (documented in docs/cli.md):
 
-  0 success; 1 the simulation failed (non-finite state); 2 bad input (case file, option,
-  existing output); 130 interrupted (Ctrl-C / SIGTERM; the frames written so far are intact).
+  0 success; 1 the simulation failed (non-finite state) or an output could not be written
+  (a full disk); 2 bad input (case file, option, existing output, a run directory another
+  live run is writing); 130 interrupted (Ctrl-C / SIGTERM; the frames written so far are intact).
 """
 from __future__ import annotations
 
@@ -111,6 +112,7 @@ def run(case_file, out, end_time, threads, overrides, overwrite, force, quiet, v
         progress_every):
     """Run CASE_FILE and write its frames, diagnostics and provenance to a run directory
     (messages also go to RUN_DIR/run.log)."""
+    from sphcli.io.lock import RunLocked
     from sphcli.runlog import level_of, stderr_logging
     from sphcli.simulation import Interrupted, OutputExists, run_case
     from sphcli.solver import BlowUp
@@ -133,7 +135,7 @@ def run(case_file, out, end_time, threads, overrides, overwrite, force, quiet, v
                      progress=not quiet and sys.stderr.isatty(),
                      progress_every=progress_every, log_level=min(level, logging.INFO),
                      source=str(Path(case_file).resolve()), force=force)
-    except OutputExists as e:
+    except (OutputExists, RunLocked) as e:
         _fail(str(e))
     except ValueError as e:
         _fail(f"{case_file}: {e}")
@@ -170,8 +172,10 @@ def check(case_file, overrides, as_json):
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
 @click.option("--json", "as_json", is_flag=True, help="Print the description as JSON.")
 def info(run_dir, as_json):
-    """Describe a run directory: frames, times, fields, particles, provenance."""
-    from sphcli.report import format_info, run_info
+    """Describe a run directory: status (alive, finished, or killed), frames, times, fields,
+    particles, provenance. A file that cannot be read is named (exit 2); the rest is still
+    described."""
+    from sphcli.runinfo import format_info, run_info
 
     try:
         rep = run_info(Path(run_dir))
@@ -180,6 +184,10 @@ def info(run_dir, as_json):
     except (OSError, ValueError, KeyError) as e:
         _fail(f"{run_dir}: unreadable run directory: {e}")
     click.echo(_dumps(rep, indent=2) if as_json else format_info(rep))
+    for problem in rep["problems"]:
+        click.echo(f"sphcli: error: {problem}", err=True)
+    if rep["problems"]:
+        sys.exit(EXIT_INPUT)
 
 
 class _FormatList(click.ParamType):
@@ -236,7 +244,14 @@ def export(run_dir, formats, out, frames, overwrite, quiet):
     opens. Only the files of the chosen formats in the output folder are ever replaced."""
     from sphcli.io.export import ExportError, export_run
     from sphcli.io.formats import FORMATS
+    from sphcli.io.lock import describe_holder, lock_state
 
+    if Path(run_dir).is_dir():
+        live = lock_state(Path(run_dir))
+        if live.alive:  # reading a live run is safe: only its finished frames are read
+            click.echo(f"sphcli: warning: {run_dir} is still being written "
+                       f"({describe_holder(live.holder)}); exporting the frames written "
+                       f"so far", err=True)
     bar = None
     if not quiet and sys.stderr.isatty():
         def progress(done, total):

@@ -16,7 +16,6 @@ import logging
 import math
 import os
 import platform
-import shutil
 import signal
 import sys
 import threading
@@ -32,7 +31,10 @@ from sphcli import __version__
 from sphcli.case import Case, case_to_toml
 from sphcli.diagnostics import diagnostics_columns, frame_diagnostics
 from sphcli.io import WRITERS, DiagnosticsCSV, output_note
+from sphcli.io.atomic import output_error, remove_quietly, write_atomic
 from sphcli.io.bodies import BodiesWriter
+from sphcli.io.lock import RunLock, RunLocked  # noqa: F401 - RunLocked: run_case raises it
+from sphcli.io.runfiles import CASE_HEADER, remove_sphcli_files, sphcli_files
 from sphcli.model import Model, derive
 from sphcli.probes import ProbeSampler
 from sphcli.resources import check_resources
@@ -42,13 +44,16 @@ from sphcli.state import initial_state
 
 log = logging.getLogger(__name__)
 
-# What sphcli writes into a run directory: only these are removed by --overwrite.
+# What sphcli writes at the top of a run directory, by name; inside vtu/, bodies/ and
+# export/ the names its writers produce (sphcli.io.runfiles.FOLDERS). Only these are
+# removed by --overwrite, never another file.
 RUN_FILES = ("case.toml", "run.json", LOG_FILE, "diagnostics.csv", "particles.vtkhdf",
-             "particles.pvd", "vtu", "bodies.csv", "bodies.h5", "bodies", "probes.csv", "export")
+             "particles.pvd", "bodies.csv", "bodies.h5", "probes.csv", ".sphcli-reserve")
 
 
 class OutputExists(Exception):
-    """The run directory holds results and --overwrite was not given."""
+    """The run directory holds results and --overwrite was not given, or it is not a
+    directory, or the run would replace its own case file."""
 
 
 class Interrupted(Exception):
@@ -60,24 +65,44 @@ def versions() -> dict[str, str]:
             "python": platform.python_version()}
 
 
+def check_run_dir(run_dir: Path, case_file: str | Path | None = None) -> None:
+    """Refuse, before anything is written, a run directory that is a file, or whose
+    outputs would replace the case file being run (-o the case file's own folder)."""
+    if run_dir.exists() and not run_dir.is_dir():
+        raise OutputExists(f"{run_dir}: exists and is not a directory")
+    if case_file:
+        case_file = Path(case_file).resolve()
+        ours = {(run_dir / f).resolve() for f in RUN_FILES}
+        if case_file in ours:
+            raise OutputExists(
+                f"{run_dir}: the run would write {case_file.name} over the case file being "
+                f"run ({case_file}); choose another run directory with -o (e.g. -o "
+                f"{run_dir / 'run'})")
+
+
 def prepare_run_dir(run_dir: Path, overwrite: bool) -> None:
-    """Refuse to touch earlier results unless asked; with overwrite remove only our files."""
+    """Refuse to touch earlier results unless asked; with overwrite remove only the files
+    sphcli wrote (sphcli.io.runfiles), by name. Call it holding the run's lock."""
+    check_run_dir(run_dir)
     if run_dir.exists():
-        if not run_dir.is_dir():
-            raise OutputExists(f"{run_dir}: exists and is not a directory")
-        ours = [run_dir / f for f in RUN_FILES if (run_dir / f).exists()]
+        ours = sphcli_files(run_dir, RUN_FILES)
         if ours and not overwrite:
             raise OutputExists(f"{run_dir}: holds results of an earlier run "
                                f"(use --overwrite to replace them, or -o to choose another)")
-        for p in ours:
-            shutil.rmtree(p) if p.is_dir() else p.unlink()
+        remove_sphcli_files(run_dir, ours)
     run_dir.mkdir(parents=True, exist_ok=True)
 
 
-def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
-    os.replace(tmp, path)
+def _write_json(path: Path, data: dict, indent: int | None = 2) -> None:
+    """Atomically (sphcli.io.atomic.write_atomic); an OutputWriteError naming path."""
+    write_atomic(path, json.dumps(data, indent=indent, default=float) + "\n")
+
+
+def io_error_text(e: BaseException) -> str:
+    """"FILE: what went wrong" of an OSError (the file it names, if any)."""
+    if isinstance(e, OSError) and e.strerror:
+        return f"{e.filename}: {e.strerror}" if e.filename else e.strerror
+    return str(e)
 
 
 @dataclass
@@ -288,6 +313,9 @@ class Simulation:
             except BlowUp as e:
                 status = f"failed: {e}"
                 self._last_good_frame()
+            except OSError as e:  # an output could not be written (a full disk): no frame lost
+                status = f"failed: I/O error: {io_error_text(e)}"
+                raise
             except BaseException as e:  # a bug or an I/O error: record it, then let it through
                 status = f"failed: {type(e).__name__}: {e}"
                 raise
@@ -314,13 +342,21 @@ class Simulation:
 
     def _end(self) -> None:
         """on_end for every output, each even if an earlier one raised (the first error
-        is raised after all)."""
+        is raised after all, unless the run failed already: then it is only logged, and the
+        run's own error goes on). An I/O error on closing makes the status "failed: I/O
+        error: ..." for the outputs after it (run.json is the last)."""
+        failed = self.status.startswith("failed")
         first = None
         for o in self.outputs:
             try:
                 o.on_end(self)
             except Exception as e:  # noqa: BLE001 - close the rest, then report it
+                if failed:
+                    log.warning(f"while closing the outputs: {io_error_text(e)}")
+                    continue
                 first = first or e
+                if isinstance(e, OSError) and not self.status.startswith("failed"):
+                    self.status = f"failed: I/O error: {io_error_text(e)}"
         if first is not None:
             raise first
 
@@ -441,14 +477,46 @@ class ProgressOutput(Output):
 
 class RunJSON(Output):
     """run.json: the provenance at the start (status "running"), how the run ended and its
-    timings at the end (written last, atomically)."""
+    timings at the end (written last, atomically).
+
+    So that the end can be recorded on a full disk, RESERVE_BYTES are set aside at the start
+    (RUN_DIR/.sphcli-reserve) and freed just before the last write; if that write still
+    fails, a compact run.json with the outcome alone is tried, and failing that stderr says
+    that run.json is stale."""
+
+    RESERVE = ".sphcli-reserve"  # RUN_FILES names it too
+    RESERVE_BYTES = 256 << 10
 
     def __init__(self, path: Path, info: dict):
         self.path = path
         self.info = info
+        self.reserve = path.parent / self.RESERVE
+        try:
+            with open(self.reserve, "wb") as f:
+                os.posix_fallocate(f.fileno(), 0, self.RESERVE_BYTES)
+        except OSError as e:
+            remove_quietly(self.reserve)
+            raise output_error(e, self.reserve, "no room to start the run") from e
         _write_json(path, info)
 
     def on_end(self, sim):
+        remove_quietly(self.reserve)
+        try:
+            self._on_end(sim)
+        except OSError as e:
+            brief = {k: self.info.get(k) for k in ("case", "status", "steps", "frames",
+                                                   "t_end", "started", "finished")}
+            try:
+                _write_json(self.path, brief, indent=None)
+                log.warning(f"{self.path}: only the outcome is recorded ({io_error_text(e)})")
+            except OSError as e2:
+                sys.stderr.write(f"sphcli: error: {self.path}: the run's end is not recorded "
+                                 f"({io_error_text(e2)}): it still says \"running\"; the "
+                                 f"run ended: {sim.status}\n")
+            if not sim.status.startswith("failed"):
+                raise
+
+    def _on_end(self, sim):
         self.info.update({"status": sim.status, "steps": sim.steps, "frames": sim.frames,
                           "t_end": sim.t, **sim.stats(),
                           "finished": _dt.datetime.now(_dt.UTC)
@@ -462,7 +530,8 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
              progress: bool = False, log: Callable[[str], None] | None = None,
              source: str = "", progress_every: float | None = None,
              log_level: int = logging.INFO, force: bool = False) -> RunResult:
-    """Run a validated case into run_dir. Raises OutputExists before writing anything,
+    """Run a validated case into run_dir. Raises OutputExists before writing anything
+    (RunLocked if another live process writes run_dir),
     Interrupted after a clean stop (SIGINT/SIGTERM; run.json says "interrupted"), BlowUp if
     the state left the model's bounds (sphcli.guards; run.json says "failed: ...").
 
@@ -478,19 +547,23 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
                          f"on this machine")
     if progress_every is None:
         progress_every = progress_every_default()
+    run_dir = Path(run_dir)
+    check_run_dir(run_dir, source or None)
     notes: list[str] = []  # a large output: said once the run's log is open
     check_resources(case, model, run_dir, force=force, warn=notes.append)
-    prepare_run_dir(run_dir, overwrite)
-    with run_logging(run_dir, log_level), callback_logging(log):
-        for note in notes:
-            logging.getLogger(__name__).warning(note)
-        return _run(case, model, run_dir, threads=threads, bar=progress,
-                    progress_every=progress_every, source=source)
+    # The lock first: a live run's directory is neither cleaned nor written (RunLocked).
+    with RunLock(run_dir):
+        prepare_run_dir(run_dir, overwrite)
+        with run_logging(run_dir, log_level), callback_logging(log):
+            for note in notes:
+                logging.getLogger(__name__).warning(note)
+            return _run(case, model, run_dir, threads=threads, bar=progress,
+                        progress_every=progress_every, source=source)
 
 
 def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
          progress_every: float, source: str) -> RunResult:
-    (run_dir / "case.toml").write_text(case_to_toml(case))
+    (run_dir / "case.toml").write_text(CASE_HEADER + case_to_toml(case))
     init = initial_state(case, model.bodies)
     n = init.pos.shape[1]
     info = {
@@ -500,6 +573,7 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
         "mass": model.mass, "output_every": case.output.every,
         "output_formats": list(case.output.formats), "command": sys.argv,
         "started": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "pid": os.getpid(), "host": platform.node(),
         "status": "running",
     }
     run_json = RunJSON(run_dir / "run.json", info)
