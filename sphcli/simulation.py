@@ -215,9 +215,19 @@ class Simulation:
         if stop:  # a signal came while writing: stop now that the frame is complete
             raise KeyboardInterrupt
 
+    def _tolerance(self) -> float:
+        """How close to a frame or sample time counts as on it. Two schedule times closer
+        than this (a frame at 6 x 0.05 = 0.30000000000000004 s, a sample at 15 x 0.02 =
+        0.3 s) are one time: both are served by one step, not the second by a step of
+        dt ~ 1e-16 s."""
+        period = self.every if self.sample_every is None else min(self.every,
+                                                                  self.sample_every)
+        return 1e-9 * max(period, self.solver.dt)
+
     def _sample(self) -> None:
         """on_sample if a sample time is reached (the solver snapped to it)."""
-        if self.sample_every is None or self.solver.t < self._k_sample * self.sample_every:
+        if (self.sample_every is None
+                or self._k_sample * self.sample_every - self.solver.t > self._tolerance()):
             return
         t0 = time.perf_counter()
         # compute() is what the next step would do first: it reuses it, so the probes
@@ -226,7 +236,7 @@ class Simulation:
         for o in self.outputs:
             o.on_sample(self)
         self.samples += 1
-        while self._k_sample * self.sample_every <= self.solver.t:
+        while self._k_sample * self.sample_every - self.solver.t <= self._tolerance():
             self._k_sample += 1
         self.output_s += time.perf_counter() - t0
 
@@ -267,9 +277,10 @@ class Simulation:
                     solver.step(dt_max=target - solver.t)
                     if not math.isfinite(self.setup_s):
                         self._start_stepping()
-                    if target - solver.t <= 1e-9 * max(every, solver.dt):
+                    tol = self._tolerance()
+                    if target - solver.t <= tol:
                         solver.t = target  # snap: output and probe times are hit exactly
-                        if target == frame_t:
+                        if frame_t - target <= tol:  # the frame time, or one within tol
                             solver.compute()
                             self._frame(stop)
                             k_out += 1
@@ -502,6 +513,9 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
     for name, count in init.removed.items():
         log.info(f"body {name}: {count} fluid particles in or within dx/2 of its solid were "
                  f"left out")
+    for key, count in init.merged.items():
+        log.warning(f"{key}: overlaps earlier blocks: {count} of its lattice sites lie in "
+                    f"them and were left out (each point is filled once, by the first block)")
     sim = Simulation(case, model, init, threads=threads, outputs=outputs,
                      sample_every=sample_every)
     status = sim.run()

@@ -1,7 +1,7 @@
 """Initial particle arrays (structure of arrays, shape (dim, n)) from the case's blocks."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -23,6 +23,14 @@ def block_lattice(lower, upper, dx: float) -> np.ndarray:
     return np.stack([g.ravel() for g in grids])
 
 
+class EmptyBlock(ValueError):
+    """A block that places no particle (covered by earlier blocks, or in a body's solid)."""
+
+    def __init__(self, index: int, message: str):
+        self.key = f"blocks.{index}"
+        super().__init__(f"{self.key}: {message}")
+
+
 @dataclass(frozen=True)
 class InitialState:
     pos: np.ndarray  # (dim, n)
@@ -31,14 +39,16 @@ class InitialState:
     body_of: np.ndarray  # index into the model's bodies of each boundary particle that
     #                      belongs to one, else -1
     removed: dict  # body name -> fluid particles dropped because they lay in its solid
+    merged: dict = field(default_factory=dict)  # "blocks.i" -> sites an earlier block fills
 
 
 def initial_state(case: Case, bodies=()) -> InitialState:
     """The blocks' particles, minus fluid lying in a body's solid (or closer than dx/2 to
-    it), plus each body's layers of boundary particles."""
+    it), plus each body's layers of boundary particles. Raises EmptyBlock when a block is
+    left with no particle (the case loader refuses the plain cases of that earlier)."""
     from sphcli.bodies import boundary_layer_sites, depth
 
-    pos, vel, kind = _block_particles(case)
+    pos, vel, kind, merged, counts = _block_particles(case)
     dx = case.particles.dx
     keep = np.ones(pos.shape[1], dtype=bool)
     removed = {}
@@ -50,6 +60,14 @@ def initial_state(case: Case, bodies=()) -> InitialState:
         if inside.any():
             removed[b.name] = int(inside.sum())
             keep &= ~inside
+    kept_upto = np.concatenate([[0], np.cumsum(keep)])
+    ends = np.cumsum([0, *counts])
+    for i, n_block in enumerate(counts):
+        if kept_upto[ends[i + 1]] == kept_upto[ends[i]]:
+            why = ("it lies wholly in a body's solid" if n_block
+                   else "earlier blocks cover all of it" if f"blocks.{i}" in merged
+                   else "it is thinner than dx/2 along some axis")
+            raise EmptyBlock(i, f"fills no particle: {why}")
     pos, vel, kind = pos[:, keep], vel[:, keep], kind[keep]
     body_of = [np.full(pos.shape[1], -1, dtype=np.int64)]
     extra_pos = [pos]
@@ -64,7 +82,7 @@ def initial_state(case: Case, bodies=()) -> InitialState:
     vel = np.concatenate([vel, np.zeros((vel.shape[0], n_new))], axis=1)
     kind = np.concatenate([kind, np.full(n_new, BOUNDARY, dtype=np.int8)])
     return InitialState(np.ascontiguousarray(pos), np.ascontiguousarray(vel), kind,
-                        np.concatenate(body_of), removed)
+                        np.concatenate(body_of), removed, merged)
 
 
 def initial_particles(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -76,13 +94,30 @@ def initial_particles(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s.pos, s.vel, s.kind
 
 
-def _block_particles(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Positions, velocities and kinds (FLUID, BOUNDARY) of all blocks, in block order."""
+def inside_box(x: np.ndarray, lower, upper) -> np.ndarray:
+    """Which points (dim, n) lie in the half-open box [lower, upper)."""
+    lo = np.asarray(lower, dtype=np.float64)[:, None]
+    hi = np.asarray(upper, dtype=np.float64)[:, None]
+    return np.all((x >= lo) & (x < hi), axis=0)
+
+
+def _block_particles(case: Case):
+    """Positions, velocities and kinds (FLUID, BOUNDARY) of all blocks, in block order; how
+    many of each block's sites were dropped because an earlier block covers them
+    ({"blocks.1": 200}); the number of particles of each block. Where blocks overlap, the first in the file fills the overlap:
+    every point of space is filled once, never by two coincident particles."""
     dx = case.particles.dx
     rng = np.random.default_rng(case.particles.seed)
     pos, vel, kind = [], [], []
-    for b in case.blocks:
+    merged = {}
+    for i, b in enumerate(case.blocks):
         x = block_lattice(b.lower, b.upper, dx)
+        covered = np.zeros(x.shape[1], dtype=bool)
+        for a in case.blocks[:i]:
+            covered |= inside_box(x, a.lower, a.upper)
+        if covered.any():
+            merged[f"blocks.{i}"] = int(covered.sum())
+            x = np.ascontiguousarray(x[:, ~covered])
         if case.particles.jitter > 0.0 and b.kind == "fluid":
             x += case.particles.jitter * dx * rng.uniform(-1.0, 1.0, size=x.shape)
         v = VELOCITY_FIELDS[b.velocity_field].func(x, b)
@@ -93,7 +128,7 @@ def _block_particles(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         kind.append(np.full(x.shape[1], KINDS[b.kind], dtype=np.int8))
     return (np.ascontiguousarray(np.concatenate(pos, axis=1)),
             np.ascontiguousarray(np.concatenate(vel, axis=1)),
-            np.concatenate(kind))
+            np.concatenate(kind), merged, [x.shape[1] for x in pos])
 
 
 def count_particles(case: Case) -> int:

@@ -137,6 +137,54 @@ def test_schedule_interpolates_exactly(tmp_path):
     assert p.angle == pytest.approx(-0.5) and p.omega[2] == 0.0
 
 
+@pytest.mark.parametrize("row,what", [
+    ("1,nan,0", "column angle: 'nan' is not finite (allowed: finite numbers)"),
+    ("1,0.5,inf", "column x: 'inf' is not finite"),
+    ("1,0.5,fast", "column x: 'fast' is not a number"),
+])
+def test_schedule_values_must_be_finite_numbers(tmp_path, row, what):
+    f = tmp_path / "s.csv"
+    f.write_text(f"time,angle,x\n0,0,0\n{row}\n")
+    with pytest.raises(ValueError) as e:
+        Schedule.read(f, 2)
+    assert str(e.value).startswith(f"{f}:3: {what}")
+
+
+def test_schedule_file_that_is_not_text_is_refused(tmp_path):
+    f = tmp_path / "s.csv"
+    f.write_bytes(b"time,angle\n0,0\n1,\xb0\n")
+    with pytest.raises(ValueError, match=r"s\.csv:3: not UTF-8 text: byte 0xb0"):
+        Schedule.read(f, 2)
+    with pytest.raises(ValueError, match="not a regular file"):
+        Schedule.read(Path("/dev/zero"), 2)
+
+
+def test_non_finite_schedule_is_refused_at_load_with_the_key(tmp_path):
+    (tmp_path / "s.csv").write_text("time,angle\n0,0\n1,nan\n")
+    text = BASE + ('[[bodies]]\nname = "b"\nrole = "obstacle"\nlower = [0.4, 0.6]\n'
+                   'upper = [0.6, 0.8]\n[bodies.motion]\nkind = "schedule"\nfile = "s.csv"\n')
+    path = tmp_path / "case.toml"
+    path.write_text(text)
+    with pytest.raises(CaseError) as e:
+        load_case(path)
+    assert e.value.key == "bodies.0.motion.file"
+    assert "s.csv:3: column angle: 'nan' is not finite" in str(e.value)
+
+
+@pytest.mark.parametrize("inertia,what", [
+    ([1, 0, 0, 0, 1, 0, 0, 0, 0], "positive definite"),
+    ([1, 0, 0, 0, 1, 0, 0, 0, -1], "positive definite"),
+    ([1, 0.5, 0, 0, 1, 0, 0, 0, 1], "symmetric"),
+])
+def test_3d_inertia_must_be_symmetric_positive_definite(inertia, what):
+    from sphcli.bodies.motion import MotionError, _check_inertia
+
+    with pytest.raises(MotionError) as e:
+        _check_inertia(inertia, 3)
+    assert e.value.key == "inertia" and what in str(e.value)
+    _check_inertia([2, 0.1, 0, 0.1, 3, 0, 0, 0, 4], 3)  # a proper tensor passes
+
+
 # ---- collision response ----------------------------------------------------------------------
 def test_collision_against_a_moving_rotating_face():
     # floor y >= 0 of a container moving with V and spinning about X: a particle behind it
@@ -213,6 +261,23 @@ upper = [1.0, 0.5]
      'file = "nope.csv"', "bodies.0.motion.file", "cannot read"),
     ('name = "b"\nlower = [0, 0]\nupper = [1, 1]\n[bodies.motion]\nkind = "spin"',
      "bodies.0.motion.kind", "allowed: fixed, free, oscillation, rotation, schedule, translation"),
+    # issue 11, defect 8: a free body's inertia must be one the dynamics can divide by
+    ('name = "b"\nrole = "obstacle"\nlower = [0.4, 0.6]\nupper = [0.6, 0.8]\n'
+     '[bodies.motion]\nkind = "free"\ndensity = 500.0\ninertia = [0.0]',
+     "bodies.0.motion.inertia", "must be > 0, got 0 (allowed: > 0)"),
+    ('name = "b"\nrole = "obstacle"\nlower = [0.4, 0.6]\nupper = [0.6, 0.8]\n'
+     '[bodies.motion]\nkind = "free"\ndensity = 500.0\ninertia = [-1.0]',
+     "bodies.0.motion.inertia", "must be > 0"),
+    # a body wholly outside the domain, a fluid block wholly inside an obstacle
+    ('name = "b"\nrole = "obstacle"\nlower = [2.0, 0.0]\nupper = [3.0, 1.0]',
+     "bodies.0.lower", "wholly outside the domain"),
+    ('name = "b"\nrole = "obstacle"\nshape = "polygon"\n'
+     'vertices = [[0.9, 1.2], [1.2, 0.9], [1.2, 1.2]]',
+     "bodies.0.vertices", "wholly outside the domain"),
+    ('name = "b"\nrole = "obstacle"\nlower = [-0.1, -0.1]\nupper = [1.1, 0.6]',
+     "blocks.0", "wholly inside the obstacle bodies.0"),
+    ('name = "b"\nlower = [0.0, 0.6]\nupper = [1.0, 1.0]',
+     "blocks.0", "wholly outside the container bodies.0"),
 ])
 def test_bad_bodies_are_rejected_with_the_key(body, key, text):
     with pytest.raises(CaseError) as e:

@@ -265,3 +265,106 @@ def test_reference_markdown_covers_every_table():
         assert f"## `{header}`" in md
     assert "| `h_over_dx` | float | `2.0` | - | 1 <= value <= 4 |" in md
     assert "\\|v\\|max" in md  # pipes in docs are escaped
+
+
+# --- files that are not case files (issue 11, defect 8) --------------------------------
+
+def _load_error(path) -> str:
+    with pytest.raises(CaseError) as info:
+        load_case(path)
+    return str(info.value)
+
+
+def test_binary_case_file_is_one_error_naming_the_file(tmp_path):
+    path = tmp_path / "case.toml"
+    path.write_bytes(MINIMAL.encode() + b"\x00\x01\x02\xff\xfe binary tail")
+    msg = _load_error(path)
+    assert msg.startswith(f"{path}:"), msg
+    assert "binary file" in msg
+
+
+def test_latin1_case_file_names_the_line_and_byte(tmp_path):
+    path = tmp_path / "case.toml"
+    path.write_bytes(("[meta]\ndescription = \"caf\xe9\"\n" + MINIMAL).encode("latin-1"))
+    msg = _load_error(path)
+    assert msg.startswith(f"{path}:2: not UTF-8 text: byte 0xe9 in column 19"), msg
+    assert "save the case file as UTF-8" in msg
+
+
+def test_utf8_byte_order_mark_is_accepted(tmp_path):
+    path = tmp_path / "case.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + MINIMAL.encode())
+    assert load_case(path).particles.dx == 0.02
+
+
+def test_device_is_refused_without_reading_it():
+    """/dev/zero never ends: it must be refused at once, not read into memory."""
+    msg = _load_error("/dev/zero")
+    assert msg == ("/dev/zero: not a regular file (a device): a case file must be a text "
+                   "file")
+
+
+def test_directory_and_fifo_are_refused(tmp_path):
+    assert _load_error(tmp_path) == f"{tmp_path}: cannot read case file: Is a directory"
+    import os
+
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)  # no writer: opening it must not hang
+    assert "not a regular file (a pipe)" in _load_error(fifo)
+
+
+def test_huge_case_file_is_refused(tmp_path):
+    from sphcli.textfile import CASE_LIMIT
+
+    path = tmp_path / "case.toml"
+    with open(path, "wb") as f:
+        f.write(MINIMAL.encode())
+        f.write(b"#" * CASE_LIMIT)
+    msg = _load_error(path)
+    assert "too large for a case file" in msg and "at most 4 MiB" in msg
+
+
+def test_nul_in_a_string_is_refused_with_the_key():
+    err = error_of(MINIMAL + '[meta]\nname = "dam\\u0000break"\n')
+    assert err.key == "meta.name" and err.line == 13
+    assert "NUL character" in str(err)
+    err = error_of(MINIMAL + '[output]\nformats = ["vtkhdf\\u0000"]\n')
+    assert err.key == "output.formats" and "NUL" in str(err)
+
+
+# --- blocks that fill nothing or overlap (issue 11, defect 8) -------------------------
+
+def test_block_thinner_than_half_dx_fills_nothing_and_is_refused():
+    err = error_of(MINIMAL.replace("upper = [1.0, 2.0]", "upper = [1.0, 0.009]"))
+    assert err.key == "blocks.0.upper" and err.line == 11
+    assert "fills no particle" in str(err) and "thick along y" in str(err)
+
+
+def test_identical_blocks_are_refused():
+    text = MINIMAL + "[[blocks]]\nlower = [0.0, 0.0]\nupper = [1.0, 2.0]\n"
+    err = error_of(text)
+    assert err.key == "blocks.1" and err.line == 12
+    assert "lies wholly inside blocks.0" in str(err)
+
+
+def test_overlapping_blocks_fill_each_site_once():
+    """Two blocks that overlap: the overlap is filled once (by the first), so no two
+    particles coincide, and the count is that of the union."""
+    import numpy as np
+
+    from sphcli.state import initial_state
+
+    text = MINIMAL + "[[blocks]]\nlower = [0.5, 1.0]\nupper = [1.5, 2.5]\n"
+    case = load_case_text(text)
+    s = initial_state(case)
+    # blocks.0: 50 x 100 sites; blocks.1: 50 x 75, of which 25 x 50 lie in blocks.0
+    assert s.pos.shape[1] == 50 * 100 + 50 * 75 - 25 * 50
+    assert s.merged == {"blocks.1": 25 * 50}
+    sites = np.round(s.pos.T / 0.01).astype(np.int64)
+    assert len(np.unique(sites, axis=0)) == sites.shape[0]
+
+
+def test_block_outside_the_container_box_is_refused():
+    text = MINIMAL + "[container]\nlower = [2.0, 0.0]\nupper = [4.0, 3.0]\n"
+    err = error_of(text)
+    assert err.key == "blocks.0" and "wholly outside the [container] box" in str(err)

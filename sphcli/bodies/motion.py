@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -16,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from sphcli.bodies.geometry import rotation_matrix
+from sphcli.textfile import SCHEDULE_LIMIT, TextFileError, read_text
 
 
 @dataclass
@@ -37,8 +39,15 @@ class Schedule:
 
     @staticmethod
     def read(path: Path, dim: int) -> Schedule:
-        with open(path, newline="") as fh:
-            rows = list(csv.DictReader(fh))
+        """Read and check a schedule CSV (a regular UTF-8 file of at most SCHEDULE_LIMIT
+        bytes); raises OSError, or ValueError naming the file (and the line of a bad
+        value)."""
+        try:
+            text = read_text(path, "schedule CSV", SCHEDULE_LIMIT)
+        except TextFileError as e:
+            where = f"{path}" if e.line is None else f"{path}:{e.line}"
+            raise ValueError(f"{where}: {e}") from None
+        rows = list(csv.DictReader(io.StringIO(text, newline="")))
         if not rows:
             raise ValueError(f"{path}: no rows")
         cols = rows[0].keys()
@@ -46,16 +55,25 @@ class Schedule:
             if c not in cols:
                 raise ValueError(f"{path}: missing column {c!r} (columns: time, angle, "
                                  f"optional {', '.join('xyz'[:dim])})")
-        try:
-            t = np.array([float(r["time"]) for r in rows])
-            a = np.array([float(r["angle"]) for r in rows])
-            s = np.zeros((len(rows), dim))
-            for k, c in enumerate("xyz"[:dim]):
-                if c in cols:
-                    s[:, k] = [float(r[c]) for r in rows]
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"{path}: a value is not a number ({e})") from None
-        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        used = ["time", "angle", *(c for c in "xyz"[:dim] if c in cols)]
+        values = np.zeros((len(rows), len(used)))
+        for i, r in enumerate(rows):
+            for k, c in enumerate(used):
+                # the header is line 1; a row's line, for a file without quoted newlines
+                where = f"{path}:{i + 2}: column {c}"
+                try:
+                    values[i, k] = float(r[c])
+                except (TypeError, ValueError):
+                    raise ValueError(f"{where}: {r[c]!r} is not a number") from None
+                if not math.isfinite(values[i, k]):
+                    raise ValueError(f"{where}: {r[c]!r} is not finite (allowed: finite "
+                                     f"numbers)")
+        t, a = values[:, 0], values[:, 1]
+        s = np.zeros((len(rows), dim))
+        for k, c in enumerate("xyz"[:dim]):
+            if c in cols:
+                s[:, k] = values[:, used.index(c)]
+        if np.any(np.diff(t) <= 0):
             raise ValueError(f"{path}: times must increase strictly")
         return Schedule(t, a, s)
 
@@ -182,6 +200,26 @@ def _check_schedule(m, dim: int, base: Path):
     return dataclasses.replace(m, file=str(path))
 
 
+def _check_inertia(inertia, dim: int) -> None:
+    """A moment of inertia the dynamics can divide by: in 2D a number > 0; in 3D a symmetric
+    positive definite tensor (0 or a negative moment would make the body's spin infinite
+    or unstable, and the state NaN)."""
+    if dim == 2:
+        if not inertia[0] > 0.0:
+            raise MotionError("inertia", f"must be > 0, got {inertia[0]:g} (allowed: > 0)",
+                              False)
+        return
+    a = np.asarray(inertia, dtype=np.float64).reshape(3, 3)
+    scale = float(np.abs(a).max())
+    if not np.allclose(a, a.T, rtol=1e-9, atol=1e-12 * scale):
+        raise MotionError("inertia", "the tensor must be symmetric (allowed: a symmetric "
+                          "positive definite 3 x 3 tensor, row by row)", False)
+    if scale == 0.0 or float(np.linalg.eigvalsh(a).min()) <= 1e-12 * scale:
+        raise MotionError("inertia", f"the tensor must be positive definite (its smallest "
+                          f"principal moment is {float(np.linalg.eigvalsh(a).min()):g}; "
+                          f"allowed: a symmetric positive definite 3 x 3 tensor)", False)
+
+
 def _check_free(m, dim: int, base: Path):
     if (m.density is None) == (m.mass is None):
         raise MotionError("density", "a free body needs density or mass (one of them)")
@@ -189,6 +227,8 @@ def _check_free(m, dim: int, base: Path):
     if m.inertia is not None and len(m.inertia) != want:
         raise MotionError("inertia", f"expected {want} component(s) in {dim}D, got "
                           f"{len(m.inertia)}", False)
+    if m.inertia is not None:
+        _check_inertia(m.inertia, dim)
     w = 1 if dim == 2 else 3
     if m.angular_velocity is not None and len(m.angular_velocity) != w:
         raise MotionError("angular_velocity", f"expected {w} component(s) in {dim}D, got "

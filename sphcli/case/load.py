@@ -13,17 +13,20 @@ passed to ``--set`` as it stands.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import tomllib
 import typing
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import tomli_w
 
 from sphcli.case.schema import Case, is_table_array, unwrap_optional
 from sphcli.case.tomltext import locate_keys, parse_value, syntax_error_at
 from sphcli.case.tomltext import toml_repr as _show  # in every error message below
+from sphcli.textfile import TextFileError, read_text
 
 
 class CaseError(Exception):
@@ -55,9 +58,11 @@ def load_case(path, overrides: Sequence[str] = ()) -> Case:
     """Read and validate a case file; ``overrides`` are ``KEY=VALUE`` strings."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path, "case file")
     except OSError as exc:
         raise CaseError(str(path), None, "", f"cannot read case file: {exc.strerror}") from exc
+    except TextFileError as exc:
+        raise CaseError(str(path), exc.line, "", str(exc)) from None
     return load_case_text(text, file=str(path), overrides=overrides)
 
 
@@ -330,9 +335,18 @@ def _convert_strings(meta, value, key, ctx):
     for v in value:
         if not isinstance(v, str):
             raise ctx.error(key, f"expected an array of strings, found {_toml_type(v)}")
+        _check_text(v, key, ctx)
         if allowed is not None and v not in allowed:
             raise ctx.error(key, f"invalid value {_show(v)}", ", ".join(map(str, allowed)))
     return tuple(value)
+
+
+def _check_text(value: str, key: str, ctx) -> None:
+    """Strings end up in HDF5 attributes, CSV headers, file paths and C libraries, none of
+    which can hold a NUL character: refuse it here rather than fail the run after writing."""
+    if "\0" in value:
+        raise ctx.error(key, f"a string may not contain a NUL character (\\u0000), found "
+                        f"at position {value.index(chr(0))}")
 
 
 def _convert_scalar(tp, meta, value, key, ctx):
@@ -342,6 +356,7 @@ def _convert_scalar(tp, meta, value, key, ctx):
     elif tp is str:
         if not isinstance(value, str):
             raise ctx.error(key, f"expected a string, got {_toml_type(value)}")
+        _check_text(value, key, ctx)
     elif tp is int:
         if isinstance(value, float) and value.is_integer():
             value = int(value)
@@ -389,6 +404,22 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
         if not all(a <= b for a, b in zip(block.upper, hi)):
             raise ctx.error(f"{key}.upper", f"block lies outside the domain "
                             f"(domain.upper = {_show(hi)})", related=domain_keys)
+    dx = case.particles.dx
+    for i, block in enumerate(case.blocks):
+        key = item_key("blocks", i)
+        for k, (a, b) in enumerate(zip(block.lower, block.upper)):
+            if round((b - a) / dx) < 1:
+                raise ctx.error(f"{key}.upper", f"the block fills no particle: it is "
+                                f"{b - a:g} m thick along {'xyz'[k]}, less than dx/2 (dx = "
+                                f"{dx:g} m; a block holds round(thickness / dx) sites along "
+                                f"each axis)", related=[f"{key}.lower", "particles.dx"])
+        for j, earlier in enumerate(case.blocks[:i]):
+            if (all(a >= b for a, b in zip(block.lower, earlier.lower))
+                    and all(a <= b for a, b in zip(block.upper, earlier.upper))):
+                raise ctx.error(key, f"the block fills no particle: it lies wholly inside "
+                                f"{item_key('blocks', j)}, and where blocks overlap the "
+                                f"earlier block fills the overlap",
+                                related=[item_key("blocks", j)])
     c_lo = case.container.lower if case.container.lower is not None else lo
     c_hi = case.container.upper if case.container.upper is not None else hi
     if not all(a < b for a, b in zip(c_lo, c_hi)):
@@ -396,6 +427,55 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
         raise ctx.error(key, f"container.upper must exceed container.lower in every component "
                         f"(lower = {_show(c_lo)}, upper = {_show(c_hi)})",
                         related=["container.lower", "container.upper"])
+    if case.container.enabled:
+        from sphcli.containers import box_planes
+
+        planes = box_planes(c_lo, c_hi)
+        periodic = case.domain.periodic or (False,) * len(lo)
+        planes = planes[[p for p in range(planes.shape[0]) if not periodic[p // 2]]]
+        for i, block in enumerate(case.blocks):
+            if block.kind == "fluid" and _block_in_solid(block, dx, planes, True):
+                key = item_key("blocks", i)
+                raise ctx.error(key, f"the block fills no particle: it lies wholly outside "
+                                f"the [container] box (lower = {_show(c_lo)}, upper = "
+                                f"{_show(c_hi)}), where fluid is left out",
+                                related=["container.lower", "container.upper"])
+
+
+def _site_corners(block, dx: float) -> np.ndarray:
+    """The corners (2^dim, dim) of the box spanned by a block's lattice sites."""
+    lo = np.asarray(block.lower, dtype=np.float64)
+    counts = np.maximum(np.round((np.asarray(block.upper) - lo) / dx), 1)
+    first, last = lo + 0.5 * dx, lo + (counts - 0.5) * dx
+    return np.array(list(itertools.product(*zip(first, last))), dtype=np.float64)
+
+
+def _block_in_solid(block, dx: float, planes: np.ndarray, container: bool) -> bool:
+    """Whether every site of a block lies in a body's solid or within dx/2 of it (where
+    sphcli.state leaves fluid out): exact for an obstacle (its solid, widened by dx/2, is
+    convex, so its holding the corners of the sites' box is enough); for a container, a
+    sufficient test (the sites' box outside one of its faces, moved inwards by dx/2).
+    planes: rows (n, d), inside n . x >= d."""
+    if planes.shape[0] == 0:
+        return False
+    dim = planes.shape[1] - 1
+    signed = _site_corners(block, dx) @ planes[:, :dim].T - planes[:, dim]  # (corners, P)
+    margin = 0.499 * dx  # the same margin as sphcli.state.initial_state
+    if container:
+        return bool(np.any(np.all(signed < margin, axis=0)))
+    return bool(np.all(signed.min(axis=1) > -margin))
+
+
+def _outside_box(poly, lower, upper) -> bool:
+    """Whether a convex polytope and a box share no volume: separated along an axis or by
+    one of the polytope's faces (exact in 2D; in 3D, a sufficient test)."""
+    lo, hi = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
+    if np.any(poly.vertices.max(axis=0) <= lo) or np.any(poly.vertices.min(axis=0) >= hi):
+        return True
+    dim = lo.size
+    corners = np.array(list(itertools.product(*zip(lo, hi))), dtype=np.float64)
+    signed = corners @ poly.planes[:, :dim].T - poly.planes[:, dim]
+    return bool(np.any(np.all(signed <= 0.0, axis=0)))
 
 
 def _check_probes(case: Case, ctx: _Context) -> None:
@@ -450,6 +530,18 @@ def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
             poly = body_polytope(b, dim)
         except GeometryError as e:
             raise ctx.error(f"{key}.{needs[0]}", str(e)) from None
+        if _outside_box(poly, case.domain.lower, case.domain.upper):
+            raise ctx.error(f"{key}.{needs[0]}", f"the body lies wholly outside the domain "
+                            f"(lower = {_show(case.domain.lower)}, upper = "
+                            f"{_show(case.domain.upper)}); a body must start inside it or "
+                            f"across its boundary", related=["domain.lower", "domain.upper"])
+        for j, block in enumerate(case.blocks):
+            if block.kind == "fluid" and _block_in_solid(block, case.particles.dx,
+                                                         poly.planes, b.role == "container"):
+                where = "inside the obstacle" if b.role == "obstacle" else "outside the container"
+                raise ctx.error(item_key("blocks", j), f"the block fills no particle: it lies "
+                                f"wholly {where} {key} ({_show(b.name)}), where fluid is "
+                                f"left out", related=[key])
         m = b.motion
         mk = f"{key}.motion"
         if dim == 3 and m.axis is not None and (len(m.axis) != 3 or not any(m.axis)):

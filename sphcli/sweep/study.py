@@ -35,6 +35,7 @@ from sphcli.case import CaseError, load_case
 from sphcli.case.load import item_key
 from sphcli.case.tomltext import locate_keys, syntax_error_at
 from sphcli.diagnostics import diagnostics_columns
+from sphcli.textfile import TextFileError, read_text
 
 # reduction name -> summary column suffix; a metric "max:col" gives the column col_max.
 REDUCTIONS = ("end", "max", "min", "mean")
@@ -141,9 +142,11 @@ def load_study(path) -> Study:
     """Read and check a study file. The base case must load (its own CaseError otherwise)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path, "study file")
     except OSError as exc:
         raise StudyError(str(path), None, "", f"cannot read study file: {exc.strerror}") from exc
+    except TextFileError as exc:
+        raise StudyError(str(path), exc.line, "", str(exc)) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
