@@ -104,8 +104,9 @@ def inside_box(x: np.ndarray, lower, upper) -> np.ndarray:
 def _block_particles(case: Case):
     """Positions, velocities and kinds (FLUID, BOUNDARY) of all blocks, in block order; how
     many of each block's sites were dropped because an earlier block covers them
-    ({"blocks.1": 200}); the number of particles of each block. Where blocks overlap, the first in the file fills the overlap:
-    every point of space is filled once, never by two coincident particles."""
+    ({"blocks.1": 200}); the number of particles of each block. Where blocks overlap, the
+    first in the file fills the overlap: every point of space is filled once, never by two
+    coincident particles."""
     dx = case.particles.dx
     rng = np.random.default_rng(case.particles.seed)
     pos, vel, kind = [], [], []
