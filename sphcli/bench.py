@@ -9,6 +9,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from sphcli import parallel
 from sphcli.case import Case
 from sphcli.grid import count_neighbours
 from sphcli.io import WRITERS
@@ -36,6 +37,8 @@ def _output_ms(case: Case, solver: Solver) -> float:
 
 
 def run_bench(case: Case, thread_counts: list[int], steps: int) -> dict:
+    parallel.configure()  # the default layer, unless the caller chose one or the pool runs
+    parallel.start_pool()
     model = derive(case)
     init = initial_state(case, model.bodies)
     pos0, vel0, kind0 = init.pos, init.vel, init.kind
@@ -80,7 +83,7 @@ def run_bench(case: Case, thread_counts: list[int], steps: int) -> dict:
     return {
         "case": case.meta.name, "particles": n, "dimension": model.dim,
         "h_over_dx": case.particles.h_over_dx, "kernel": case.particles.kernel,
-        "search": case.particles.search, "precision": "float64",
+        "search": case.particles.search, "precision": "float64", **parallel.in_use(),
         "neighbours_per_particle": nb_per_particle, "steps": steps, "results": results,
     }
 
@@ -91,7 +94,8 @@ def format_bench(res: dict) -> str:
         f"sphcli bench: {res['case']}: {res['particles']} particles ({res['dimension']}D), "
         f"{res['kernel']}, H = {res['h_over_dx']:g} dx, {res['neighbours_per_particle']:.1f} "
         f"neighbours/particle, {res['search']} stencil, {res['precision']}, "
-        f"{res['steps']} steps",
+        f"{res['steps']} steps, threading layer {res['threading_layer']}"
+        + (f" (OMP_WAIT_POLICY {res['omp_wait_policy']})" if res["omp_wait_policy"] else ""),
         "wall time per step (ms)",
         f"{'threads':>8} " + " ".join(f"{c:>11}" for c in cols) + f" {'M part-steps/s':>15}"
         f" {'M pairs/s':>10}",

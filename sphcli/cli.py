@@ -73,6 +73,31 @@ def _default_bench_case() -> str:
         _fail(f"no CASE given and the default case is missing: {e}")
 
 
+def _threading_layer_option(f):
+    """--threading-layer (also env SPHCLI_THREADING_LAYER): numba's thread pool, chosen
+    before any parallel kernel runs (sphcli.parallel)."""
+    from sphcli.parallel import DEFAULT, ENV_LAYER, layer_names
+
+    return click.option(
+        "--threading-layer", type=click.Choice(layer_names()), envvar=ENV_LAYER,
+        default=DEFAULT, show_default=True, show_envvar=True,
+        help="numba's thread pool: workqueue (its own; waiting threads sleep), omp "
+             "(OpenMP; OMP_WAIT_POLICY=passive unless set), tbb (needs the tbb package) "
+             "or default (numba's choice). See docs/performance.md.")(f)
+
+
+def _start_threads(layer: str) -> None:
+    """Select the threading layer and start numba's pool, before anything runs; a layer
+    that cannot be loaded is one error line (exit 2)."""
+    from sphcli.parallel import ThreadingError, configure, start_pool
+
+    try:
+        configure(layer)
+        start_pool()
+    except ThreadingError as e:
+        _fail(f"--threading-layer: {e}")
+
+
 def _default_threads() -> int:
     import numba
 
@@ -105,8 +130,9 @@ def cli():
               metavar="SECONDS",
               help="Wall time between progress lines when stderr is not a terminal (batch "
                    "jobs; a bar is drawn on a terminal); also env SPHCLI_PROGRESS_EVERY.")
+@_threading_layer_option
 def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
-        progress_every):
+        progress_every, threading_layer):
     """Run CASE_FILE and write its frames, diagnostics and provenance to a run directory
     (messages also go to RUN_DIR/run.log)."""
     from sphcli.runlog import level_of, stderr_logging
@@ -123,6 +149,7 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
         _fail(f"--threads: {threads} is more than the {_default_threads()} this machine offers "
               f"(allowed: 1 to {_default_threads()})")
     threads = threads or _default_threads()
+    _start_threads(threading_layer)
     run_dir = Path(out) if out else Path("runs") / Path(case_file).stem
     level = level_of(quiet, verbose)
     try:
@@ -273,7 +300,8 @@ def export(run_dir, formats, out, frames, overwrite, quiet):
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override one dotted case key (e.g. particles.dx=0.01).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
-def bench(case_file, threads, steps, overrides, as_json):
+@_threading_layer_option
+def bench(case_file, threads, steps, overrides, as_json, threading_layer):
     """Time the SPH step per phase.
 
     CASE_FILE defaults to the packaged dam_break_3d example (see `sphcli cases list`)."""
@@ -288,6 +316,7 @@ def bench(case_file, threads, steps, overrides, as_json):
     if not counts or min(counts) < 1:
         _fail(f"--threads: {threads!r}: thread counts must be >= 1")
     case = _load(case_file, tuple(overrides))
+    _start_threads(threading_layer)
     try:
         # Notices (e.g. compiling a model combination) on stderr; the figures on stdout.
         with stderr_logging(logging.INFO):
@@ -321,8 +350,9 @@ def bench(case_file, threads, steps, overrides, as_json):
 @click.option("--dry-run", is_flag=True,
               help="List the members, parameters, run dirs and estimated cost; run nothing.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
+@_threading_layer_option
 def sweep(study_file, out, executor, scheduler, workers, slurm, slurm_script, resume,
-          overwrite, dry_run, quiet):
+          overwrite, dry_run, quiet, threading_layer):
     """Run a parameter study: every member of STUDY_FILE as its own `sphcli run`.
 
     Exit codes: 0 every member completed, 1 some member failed, 2 bad study or options,
@@ -355,6 +385,7 @@ def sweep(study_file, out, executor, scheduler, workers, slurm, slurm_script, re
             return
         summary = run_sweep(plan, executor=executor, workers=workers, scheduler=scheduler,
                             slurm=slurm, resume=resume, overwrite=overwrite, quiet=quiet,
+                            threading_layer=threading_layer,
                             warn=lambda s: click.echo(f"sphcli: warning: {s}", err=True))
     except (CaseError, SweepError) as e:
         _fail(str(e))

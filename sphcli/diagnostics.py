@@ -6,11 +6,51 @@ import math
 import numba as nb
 import numpy as np
 
+# Particles per piece of the sums: the pieces are fixed by n alone, summed one after
+# another, so that the sums are bit-identical whatever the threads and threading layer (a
+# prange reduction adds up each thread's share, which depends on both).
+_CHUNK = 2048
+
 
 @nb.njit(cache=True, parallel=True)
 def _sums(pos, vel, rho, kind, gravity, rho0):
     dim = pos.shape[0]
     n = pos.shape[1]
+    pieces = (n + _CHUNK - 1) // _CHUNK
+    part = np.zeros((pieces, 8))
+    for c in nb.prange(pieces):
+        ke = 0.0
+        pe = 0.0
+        px = 0.0
+        py = 0.0
+        pz = 0.0
+        v2max = 0.0
+        drho = 0.0
+        comp = -1.0
+        for i in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            if kind[i] != 0:
+                continue
+            v2 = 0.0
+            gx = 0.0
+            for k in range(dim):
+                v2 += vel[k, i] * vel[k, i]
+                gx += gravity[k] * pos[k, i]
+            ke += 0.5 * v2
+            pe -= gx
+            px += vel[0, i]
+            py += vel[1, i]
+            pz += vel[dim - 1, i] if dim == 3 else 0.0
+            v2max = max(v2max, v2)
+            drho = max(drho, abs(rho[i] / rho0 - 1.0))
+            comp = max(comp, rho[i] / rho0 - 1.0)
+        part[c, 0] = ke
+        part[c, 1] = pe
+        part[c, 2] = px
+        part[c, 3] = py
+        part[c, 4] = pz
+        part[c, 5] = v2max
+        part[c, 6] = drho
+        part[c, 7] = comp
     ke = 0.0
     pe = 0.0
     px = 0.0
@@ -19,22 +59,15 @@ def _sums(pos, vel, rho, kind, gravity, rho0):
     v2max = 0.0
     drho = 0.0
     comp = -1.0
-    for i in nb.prange(n):
-        if kind[i] != 0:
-            continue
-        v2 = 0.0
-        gx = 0.0
-        for k in range(dim):
-            v2 += vel[k, i] * vel[k, i]
-            gx += gravity[k] * pos[k, i]
-        ke += 0.5 * v2
-        pe -= gx
-        px += vel[0, i]
-        py += vel[1, i]
-        pz += vel[dim - 1, i] if dim == 3 else 0.0
-        v2max = max(v2max, v2)
-        drho = max(drho, abs(rho[i] / rho0 - 1.0))
-        comp = max(comp, rho[i] / rho0 - 1.0)
+    for c in range(pieces):  # in order: the same sums on any number of threads
+        ke += part[c, 0]
+        pe += part[c, 1]
+        px += part[c, 2]
+        py += part[c, 3]
+        pz += part[c, 4]
+        v2max = max(v2max, part[c, 5])
+        drho = max(drho, part[c, 6])
+        comp = max(comp, part[c, 7])
     return ke, pe, px, py, pz, v2max, drho, comp
 
 

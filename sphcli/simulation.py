@@ -28,7 +28,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from sphcli import __version__
+from sphcli import __version__, parallel
 from sphcli.case import Case, case_to_toml
 from sphcli.diagnostics import diagnostics_columns, frame_diagnostics
 from sphcli.io import WRITERS, DiagnosticsCSV, output_note
@@ -98,25 +98,68 @@ class _StopRequest:
     step is short) or after the frame being written. Raising from the handler instead can
     land inside numba's runtime, which calls back into Python (e.g. to unpickle constants):
     the exception then surfaces as a SystemError from the kernel, not a clean stop. A
-    second signal raises KeyboardInterrupt at once (e.g. to stop a long compilation).
+    second signal during the stepping raises KeyboardInterrupt at once.
+
+    A second signal during the setup (``setup`` True: numba may be compiling) ends the
+    process at once with exit code 130, after ``hard_stop`` (which records the stop in
+    run.json): an exception raised inside numba's compiler leaves it half-done (a
+    RuntimeError traceback, exit 1), and while LLVM compiles, for seconds at a time, Python
+    runs no signal handler at all. So a watcher thread reads the signals from the wakeup
+    fd that Python's C-level handler writes at once, and acts on the second one itself.
+
     After the run ends (armed False) signals are ignored so that run.json is always
     written. Installed only in the main thread (Python allows signal handlers nowhere else).
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self):
+    def __init__(self, hard_stop: Callable[[int], None] | None = None):
         self.signum: int | None = None
         self.count = 0
         self.armed = True  # False once the run is winding down
+        self.setup = True  # False once the stepping starts (everything is compiled)
+        self.hard_stop = hard_stop
         self._old: dict[int, object] = {}
+        self._wakeup: tuple[int, int] | None = None  # (read end, write end)
+        self._old_wakeup = -1
+        self._seen = 0  # signals the watcher read
+        self._lock = threading.Lock()
 
     def _handle(self, signum, frame):
         self.count += 1
         if self.signum is None:
             self.signum = signum
         if self.armed and self.count > 1:
+            if self.setup:
+                self._exit_now(signum)
             raise KeyboardInterrupt
+
+    def _exit_now(self, signum: int) -> None:
+        """End the process at once (the second signal during setup), from either thread."""
+        with self._lock:  # the first caller exits; a second one waits for that
+            if self.hard_stop is not None:
+                try:
+                    self.hard_stop(signum)
+                except Exception:  # noqa: BLE001 - exiting anyway: say so below
+                    pass
+            try:
+                os.write(2, b"sphcli: interrupted during setup (a second signal): stopped "
+                            b"at once\n")
+            finally:
+                os._exit(130)
+
+    def _watch(self, fd: int) -> None:
+        try:
+            while data := os.read(fd, 64):
+                for b in data:
+                    if b in self.SIGNALS:
+                        self._seen += 1
+                        if self._seen > 1 and self.armed and self.setup:
+                            self._exit_now(b)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
 
     def __bool__(self) -> bool:
         return self.signum is not None
@@ -125,9 +168,22 @@ class _StopRequest:
         if threading.current_thread() is threading.main_thread():
             for s in self.SIGNALS:
                 self._old[s] = signal.signal(s, self._handle)
+            try:
+                r, w = os.pipe()
+                os.set_blocking(w, False)
+                self._old_wakeup = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+            except (OSError, ValueError):  # no pipes here: the Python handler alone
+                return self
+            self._wakeup = (r, w)
+            threading.Thread(target=self._watch, args=(r,), name="sphcli-signals",
+                             daemon=True).start()
         return self
 
     def __exit__(self, *exc):
+        if self._wakeup is not None:
+            signal.set_wakeup_fd(self._old_wakeup)
+            os.close(self._wakeup[1])  # the watcher reads end-of-file and closes its end
+            self._wakeup = None
         for s, h in self._old.items():
             signal.signal(s, h)
         self._old.clear()
@@ -143,6 +199,9 @@ class Output:
     on_stepping  setup (compiling, the first frame) is over: the timed stepping starts
     on_step      after each step
     on_end       once, however the run ended (sim.status says how): close files here
+    on_abort     instead of on_end, when a second signal during setup ends the process at
+                 once (from another thread, while numba compiles): record the stop, touch
+                 nothing that the run may be writing
     """
 
     def on_start(self, sim: Simulation) -> None: ...
@@ -151,6 +210,7 @@ class Output:
     def on_stepping(self, sim: Simulation) -> None: ...
     def on_step(self, sim: Simulation) -> None: ...
     def on_end(self, sim: Simulation) -> None: ...
+    def on_abort(self, sim: Simulation) -> None: ...
 
 
 class Simulation:
@@ -186,6 +246,7 @@ class Simulation:
         self.steps0 = 0  # steps before the timed stepping (the first one)
         self._k_sample = 0  # the next sample is at _k_sample * sample_every
         self._stats: dict | None = None
+        self._stop: _StopRequest | None = None
 
     @property
     def t(self) -> float:
@@ -246,6 +307,8 @@ class Simulation:
         integrator's and the bodies' functions), the first frame. Rates, the ETA and the
         per-step times are measured from here."""
         self.setup_s = time.perf_counter() - self.wall0
+        if self._stop is not None:
+            self._stop.setup = False  # compiled: a second signal may now raise
         self.output_s = 0.0
         self.steps0 = self.solver.steps
         self.solver.timers = dict.fromkeys(PHASES, 0.0)
@@ -254,7 +317,8 @@ class Simulation:
 
     def run(self) -> str:
         status = "completed"
-        with _StopRequest() as stop:
+        with _StopRequest(hard_stop=self._abort) as stop:
+            self._stop = stop
             try:
                 self.solver = solver = self._build_solver()
                 for o in self.outputs:
@@ -303,6 +367,16 @@ class Simulation:
                 self.signum = stop.signum
                 self._end()
         return status
+
+    def _abort(self, signum: int) -> None:
+        """on_abort for every output: the process ends at once (see _StopRequest)."""
+        self.status = "interrupted"
+        self.signum = signum
+        for o in self.outputs:
+            try:
+                o.on_abort(self)
+            except Exception:  # noqa: BLE001 - the others still get theirs
+                pass
 
     def _end(self) -> None:
         """on_end for every output, each even if an earlier one raised (the first error
@@ -449,11 +523,19 @@ class RunJSON(Output):
             self.info["signal"] = signal.Signals(sim.signum).name
         _write_json(self.path, self.info)
 
+    def on_abort(self, sim):
+        """The counters as they stand (no timings: the run stopped during setup)."""
+        self.info.update({"status": sim.status, "steps": sim.steps, "frames": sim.frames,
+                          "t_end": sim.t, "signal": signal.Signals(sim.signum).name,
+                          "finished": _dt.datetime.now(_dt.UTC)
+                          .isoformat(timespec="seconds")})
+        _write_json(self.path, self.info)
+
 
 def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False,
              progress: bool = False, log: Callable[[str], None] | None = None,
              source: str = "", progress_every: float | None = None,
-             log_level: int = logging.INFO) -> RunResult:
+             log_level: int = logging.INFO, threading_layer: str | None = None) -> RunResult:
     """Run a validated case into run_dir. Raises OutputExists before writing anything,
     Interrupted after a clean stop (SIGINT/SIGTERM; run.json says "interrupted"), BlowUp if
     the state became non-finite (run.json says "failed: ...").
@@ -461,7 +543,11 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     progress: draw the terminal bar on stderr. progress_every: seconds of wall time between
     progress lines (default SPHCLI_PROGRESS_EVERY or 30 s). log: also hand each message
     (INFO and above) to this function. log_level: what RUN_DIR/run.log records (INFO, or
-    DEBUG for per-frame lines). Logging handlers are added for the run only."""
+    DEBUG for per-frame lines). threading_layer: numba's thread pool (sphcli.parallel;
+    default $SPHCLI_THREADING_LAYER or sphcli.parallel.DEFAULT), applied unless the pool
+    runs already. Logging handlers are added for the run only."""
+    parallel.configure(threading_layer)  # ThreadingError (a ValueError): before any output
+    parallel.start_pool()
     model: Model = derive(case)  # may raise ValueError: before any output is touched
     if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
         raise ValueError(f"threads = {threads}: allowed 1 to {numba.config.NUMBA_NUM_THREADS} "
@@ -481,7 +567,7 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
     n = init.pos.shape[1]
     info = {
         "case": case.meta.name, "case_file": source, "description": case.meta.description,
-        "versions": versions(), "threads": threads, "particles": n,
+        "versions": versions(), "threads": threads, **parallel.in_use(), "particles": n,
         "dimension": model.dim, "dx": model.dx, "H": model.H, "c0": model.c0,
         "mass": model.mass, "output_every": case.output.every,
         "output_formats": list(case.output.formats), "command": sys.argv,

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+_CHUNK = 2048  # particles per piece of collide_body's sums
+
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _signed(pos, i, planes, p, dim):
@@ -56,55 +58,81 @@ def collide_body(pos, vel, kind, planes, container, elasticity, X, V, omega):
     opposite), and its moment sum (x - X) x dv about X, a 3-vector)."""
     dim = pos.shape[0]
     n = pos.shape[1]
-    bad = 0
-    jx = 0.0
-    jy = 0.0
-    jz = 0.0
-    lx = 0.0
-    ly = 0.0
-    lz = 0.0
-    for i in nb.prange(n):
-        if kind[i] != 0:
-            continue
-        p, s = _extreme_plane(pos, i, planes, dim, container)
-        rounds = 0
-        while p >= 0 and rounds < 3:
-            sign = 1.0 if container else -1.0  # the normal pointing into the fluid
+    # The sums in fixed pieces of particles, added up in order: bit-identical whatever the
+    # threads and threading layer (a prange reduction depends on both).
+    pieces = (n + _CHUNK - 1) // _CHUNK
+    part = np.zeros((pieces, 7))
+    for c in nb.prange(pieces):
+        bad = 0
+        jx = 0.0
+        jy = 0.0
+        jz = 0.0
+        lx = 0.0
+        ly = 0.0
+        lz = 0.0
+        for i in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            if kind[i] != 0:
+                continue
+            bad, jx, jy, jz, lx, ly, lz = _collide_one(
+                pos, vel, i, planes, container, elasticity, X, V, omega, dim,
+                bad, jx, jy, jz, lx, ly, lz)
+        part[c, 0] = bad
+        part[c, 1] = jx
+        part[c, 2] = jy
+        part[c, 3] = jz
+        part[c, 4] = lx
+        part[c, 5] = ly
+        part[c, 6] = lz
+    tot = np.zeros(7)
+    for c in range(pieces):
+        for k in range(7):
+            tot[k] += part[c, k]
+    return int(tot[0]), tot[1:4].copy(), tot[4:7].copy()
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _collide_one(pos, vel, i, planes, container, elasticity, X, V, omega, dim,
+                 bad, jx, jy, jz, lx, ly, lz):
+    """collide_body for particle i; returns the sums with its share added."""
+    p, s = _extreme_plane(pos, i, planes, dim, container)
+    rounds = 0
+    while p >= 0 and rounds < 3:
+        sign = 1.0 if container else -1.0  # the normal pointing into the fluid
+        for k in range(dim):
+            pos[k, i] -= s * planes[p, k]
+        # body velocity at the contact point
+        rx = pos[0, i] - X[0]
+        ry = pos[1, i] - X[1]
+        rz = pos[2, i] - X[2] if dim == 3 else 0.0
+        vb0 = V[0] + omega[1] * rz - omega[2] * ry
+        vb1 = V[1] + omega[2] * rx - omega[0] * rz
+        vb2 = (V[2] + omega[0] * ry - omega[1] * rx) if dim == 3 else 0.0
+        vn = sign * ((vel[0, i] - vb0) * planes[p, 0] + (vel[1, i] - vb1) * planes[p, 1])
+        if dim == 3:
+            vn += sign * (vel[2, i] - vb2) * planes[p, 2]
+        if vn < 0.0:
+            f = -(1.0 + elasticity) * vn * sign
             for k in range(dim):
-                pos[k, i] -= s * planes[p, k]
-            # body velocity at the contact point
-            rx = pos[0, i] - X[0]
-            ry = pos[1, i] - X[1]
-            rz = pos[2, i] - X[2] if dim == 3 else 0.0
-            vb0 = V[0] + omega[1] * rz - omega[2] * ry
-            vb1 = V[1] + omega[2] * rx - omega[0] * rz
-            vb2 = (V[2] + omega[0] * ry - omega[1] * rx) if dim == 3 else 0.0
-            vn = sign * ((vel[0, i] - vb0) * planes[p, 0] + (vel[1, i] - vb1) * planes[p, 1])
-            if dim == 3:
-                vn += sign * (vel[2, i] - vb2) * planes[p, 2]
-            if vn < 0.0:
-                f = -(1.0 + elasticity) * vn * sign
-                for k in range(dim):
-                    vel[k, i] += f * planes[p, k]
-                dx_ = f * planes[p, 0]
-                dy_ = f * planes[p, 1]
-                dz_ = f * planes[p, 2] if dim == 3 else 0.0
-                jx += dx_
-                jy += dy_
-                jz += dz_
-                lx += ry * dz_ - rz * dy_
-                ly += rz * dx_ - rx * dz_
-                lz += rx * dy_ - ry * dx_
-            rounds += 1
-            if not container:
-                break
-            p, s = _extreme_plane(pos, i, planes, dim, container)
-        if rounds > 0:
-            p, s = _extreme_plane(pos, i, planes, dim, container)
-            # A particle moved onto a face may read as 1 ulp across it: not a penetration.
-            if p >= 0 and abs(s) > 1e-12 * (1.0 + abs(planes[p, dim])):
-                bad += 1
-    return bad, np.array([jx, jy, jz]), np.array([lx, ly, lz])
+                vel[k, i] += f * planes[p, k]
+            dx_ = f * planes[p, 0]
+            dy_ = f * planes[p, 1]
+            dz_ = f * planes[p, 2] if dim == 3 else 0.0
+            jx += dx_
+            jy += dy_
+            jz += dz_
+            lx += ry * dz_ - rz * dy_
+            ly += rz * dx_ - rx * dz_
+            lz += rx * dy_ - ry * dx_
+        rounds += 1
+        if not container:
+            break
+        p, s = _extreme_plane(pos, i, planes, dim, container)
+    if rounds > 0:
+        p, s = _extreme_plane(pos, i, planes, dim, container)
+        # A particle moved onto a face may read as 1 ulp across it: not a penetration.
+        if p >= 0 and abs(s) > 1e-12 * (1.0 + abs(planes[p, dim])):
+            bad += 1
+    return bad, jx, jy, jz, lx, ly, lz
 
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")

@@ -170,9 +170,11 @@ class _SigtermAsInterrupt:
 def run_sweep(plan: Plan, *, executor: str = "local", workers: int | None = None,
               scheduler: str | None = None, slurm: bool = False, resume: bool = False,
               overwrite: bool = False, quiet: bool = False,
+              threading_layer: str | None = None,
               warn: Callable[[str], None] = print) -> Summary:
     """Run the plan; return the final summary. Raises SweepError on bad options or an
-    earlier sweep in the folder (without resume/overwrite), SweepInterrupted after Ctrl-C."""
+    earlier sweep in the folder (without resume/overwrite), SweepInterrupted after Ctrl-C.
+    threading_layer: each member's --threading-layer (None: the members' default)."""
     study, out = plan.study, plan.out
     if executor not in EXECUTORS:
         raise SweepError(f"--executor: unknown executor {executor!r} "
@@ -197,7 +199,8 @@ def run_sweep(plan: Plan, *, executor: str = "local", workers: int | None = None
             reused[m.name] = reused_row(study, run_dir)
             continue
         tasks.append(Task(m.name, str(study.case), str(run_dir.resolve()), m.overrides,
-                          study.threads, overwrite=resume or overwrite, metrics=study.metrics))
+                          study.threads, overwrite=resume or overwrite, metrics=study.metrics,
+                          threading_layer=threading_layer))
     costs = {n: e.get("estimated_particle_steps", 0) for n, e in plan.estimates.items()}
     progress = Progress(costs, enabled=not quiet)
     summary = Summary(study, plan.members, out, {"executor": executor})

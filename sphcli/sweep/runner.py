@@ -42,12 +42,15 @@ class Task:
     threads: int
     overwrite: bool
     metrics: tuple[Metric, ...] = ()
+    threading_layer: str | None = None  # the member's --threading-layer (None: its default)
 
     def command(self) -> list[str]:
         cmd = [sys.executable, "-m", "sphcli", "run", self.case, "--out", self.run_dir,
                "--threads", str(self.threads), "--quiet"]
         for item in self.overrides:
             cmd += ["--set", item]
+        if self.threading_layer is not None:
+            cmd += ["--threading-layer", self.threading_layer]
         return cmd + (["--overwrite"] if self.overwrite else [])
 
     def env(self) -> dict[str, str]:

@@ -1,0 +1,128 @@
+"""numba's threading layer and the OpenMP wait policy: chosen once per process, before the
+first parallel kernel starts numba's thread pool, and recorded in run.json.
+
+numba runs ``prange`` loops on one of three thread pools, its *threading layers*: OpenMP
+(GNU libgomp), Intel TBB (when the ``tbb`` package is installed and its library can be
+loaded) or its own ``workqueue``. OpenMP's worker threads spin while they wait for the next
+parallel region (``OMP_WAIT_POLICY=active``, and for a while under libgomp's default): on a
+machine where other processes compete for the cores the spinning threads take the cores
+from the thread that has work, and a 2-thread run becomes many times slower than a 1-thread
+one. docs/performance.md has the measurements behind the default chosen here.
+
+What the choice changes is only which threads run the loops: every loop's work is split
+into the same fixed pieces whatever the pool (sphcli's passes hand out their own groups of
+cells), so the results are bit-identical across layers and thread counts.
+
+The layer is set through ``numba.config.THREADING_LAYER`` and the wait policy through
+``OMP_WAIT_POLICY`` in the environment, which libgomp reads once, when it is loaded: both
+only take effect before numba first launches its pool (``configure`` checks that).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+ENV_LAYER = "SPHCLI_THREADING_LAYER"
+
+
+@dataclass(frozen=True)
+class Layer:
+    name: str
+    doc: str
+    numba_name: str  # the value of numba.config.THREADING_LAYER
+    wait_policy: str | None = None  # OMP_WAIT_POLICY to export, unless the user set one
+
+
+LAYERS = {
+    layer.name: layer
+    for layer in (
+        Layer("workqueue", "numba's own pool; waiting threads sleep; always available",
+              "workqueue"),
+        Layer("omp", "OpenMP (libgomp); waiting threads sleep (OMP_WAIT_POLICY=passive) "
+              "unless OMP_WAIT_POLICY says otherwise", "omp", "PASSIVE"),
+        Layer("tbb", "Intel TBB; needs the tbb package, its libtbb on the loader path",
+              "tbb"),
+        Layer("default", "numba's own choice: tbb, omp, workqueue, the first that loads "
+              "(omp as for omp)", "default", "PASSIVE"),
+    )
+}
+
+DEFAULT = "workqueue"
+
+
+class ThreadingError(ValueError):
+    """A threading layer that is unknown, cannot be loaded, or comes too late."""
+
+
+def layer_names() -> list[str]:
+    return list(LAYERS)
+
+
+def chosen(name: str | None = None) -> str:
+    """The layer to use: ``name`` (an option), else $SPHCLI_THREADING_LAYER, else DEFAULT."""
+    source = "--threading-layer"
+    if not name:
+        name, source = os.environ.get(ENV_LAYER) or DEFAULT, ENV_LAYER
+    if name not in LAYERS:
+        raise ThreadingError(f"{source}: unknown threading layer {name!r} (allowed: "
+                             f"{', '.join(LAYERS)})")
+    return name
+
+
+def _pool_started() -> bool:
+    from numba.np.ufunc import parallel
+
+    return bool(getattr(parallel, "_is_initialized", False))
+
+
+def configure(name: str | None = None) -> str:
+    """Select the threading layer (and the OpenMP wait policy it implies) for this process
+    (``name``, else $SPHCLI_THREADING_LAYER, else DEFAULT); returns its name. Call before
+    the first parallel kernel runs. Once numba's pool runs, the choice is made: with no
+    choice asked for this returns the running layer, with another one it is an error."""
+    import numba
+
+    explicit = bool(name or os.environ.get(ENV_LAYER))
+    name = chosen(name)
+    layer = LAYERS[name]
+    if _pool_started():
+        # Too late to choose: fine when nothing was asked for (a library user's process
+        # that ran parallel code already), an error when a choice would be ignored.
+        running = numba.threading_layer()
+        if explicit and layer.numba_name not in ("default", running):
+            raise ThreadingError(f"threading layer {name!r} chosen after numba started its "
+                                 f"{running!r} pool")
+        return running
+    numba.config.THREADING_LAYER = layer.numba_name
+    if layer.wait_policy is not None:
+        # libgomp reads it when it is loaded, at numba's first parallel launch; a user's
+        # own OMP_WAIT_POLICY (active, say, on cores of one's own) wins.
+        os.environ.setdefault("OMP_WAIT_POLICY", layer.wait_policy)
+    return name
+
+
+def start_pool() -> None:
+    """Start numba's thread pool now (numba.get_num_threads launches it), so that a layer
+    that cannot be loaded is reported before a run writes anything."""
+    import numba
+
+    try:
+        numba.get_num_threads()
+    except ValueError as e:  # numba: "No threading layer could be loaded" and a hint
+        hint = " ".join(str(e).split())
+        raise ThreadingError(f"threading layer {numba.config.THREADING_LAYER!r} cannot be "
+                             f"loaded ({hint})") from None
+
+
+def in_use() -> dict[str, str | None]:
+    """What run.json records: the layer numba actually runs (after its first parallel
+    launch) and the OpenMP wait policy in force (None when OpenMP is not the layer)."""
+    import numba
+
+    try:
+        layer = numba.threading_layer()
+    except ValueError:  # no parallel launch yet
+        layer = None
+    policy = os.environ.get("OMP_WAIT_POLICY") if layer == "omp" else None
+    return {"threading_layer": layer, "omp_wait_policy": policy.lower() if policy else
+            ("libgomp default" if layer == "omp" else None)}
