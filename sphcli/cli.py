@@ -76,17 +76,18 @@ def _default_bench_case() -> str:
 def _threading_layer_option(f):
     """--threading-layer (also env SPHCLI_THREADING_LAYER): numba's thread pool, chosen
     before any parallel kernel runs (sphcli.parallel)."""
-    from sphcli.parallel import DEFAULT, ENV_LAYER, layer_names
+    from sphcli.parallel import DEFAULT, ENV_LAYER, FALLBACK, layer_names
 
     return click.option(
         "--threading-layer", type=click.Choice(layer_names()), envvar=ENV_LAYER,
-        default=DEFAULT, show_default=True, show_envvar=True,
-        help="numba's thread pool: workqueue (its own; waiting threads sleep), omp "
-             "(OpenMP; OMP_WAIT_POLICY=passive unless set), tbb (needs the tbb package) "
-             "or default (numba's choice). See docs/performance.md.")(f)
+        show_envvar=True,
+        help=f"numba's thread pool: omp (OpenMP; OMP_WAIT_POLICY=passive unless set), "
+             f"workqueue (numba's own), tbb (needs the tbb package) or default (numba's "
+             f"choice). Default: {DEFAULT} ({FALLBACK} where OpenMP cannot load). See "
+             f"docs/performance.md.")(f)
 
 
-def _start_threads(layer: str) -> None:
+def _start_threads(layer: str | None) -> None:
     """Select the threading layer and start numba's pool, before anything runs; a layer
     that cannot be loaded is one error line (exit 2)."""
     from sphcli.parallel import ThreadingError, configure, start_pool

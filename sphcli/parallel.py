@@ -36,10 +36,10 @@ class Layer:
 LAYERS = {
     layer.name: layer
     for layer in (
-        Layer("workqueue", "numba's own pool; waiting threads sleep; always available",
-              "workqueue"),
         Layer("omp", "OpenMP (libgomp); waiting threads sleep (OMP_WAIT_POLICY=passive) "
               "unless OMP_WAIT_POLICY says otherwise", "omp", "PASSIVE"),
+        Layer("workqueue", "numba's own pool; waiting threads sleep; always available",
+              "workqueue"),
         Layer("tbb", "Intel TBB; needs the tbb package, its libtbb on the loader path",
               "tbb"),
         Layer("default", "numba's own choice: tbb, omp, workqueue, the first that loads "
@@ -47,7 +47,14 @@ LAYERS = {
     )
 }
 
-DEFAULT = "workqueue"
+# OpenMP with passive waiting held up best both alone and shared (docs/performance.md);
+# where libgomp cannot be loaded (macOS without intel-openmp), the default falls back to
+# workqueue, which always loads.
+DEFAULT = "omp"
+FALLBACK = "workqueue"
+
+
+_implicit = True  # the layer in force is the default, not asked for
 
 
 class ThreadingError(ValueError):
@@ -93,6 +100,8 @@ def configure(name: str | None = None) -> str:
             raise ThreadingError(f"threading layer {name!r} chosen after numba started its "
                                  f"{running!r} pool")
         return running
+    global _implicit
+    _implicit = not explicit
     numba.config.THREADING_LAYER = layer.numba_name
     if layer.wait_policy is not None:
         # libgomp reads it when it is loaded, at numba's first parallel launch; a user's
@@ -109,7 +118,14 @@ def start_pool() -> None:
     try:
         numba.get_num_threads()
     except ValueError as e:  # numba: "No threading layer could be loaded" and a hint
+        if _implicit and numba.config.THREADING_LAYER == LAYERS[DEFAULT].numba_name:
+            numba.config.THREADING_LAYER = LAYERS[FALLBACK].numba_name  # nothing asked for
+            numba.get_num_threads()
+            return
         hint = " ".join(str(e).split())
+        if numba.config.THREADING_LAYER == "tbb":
+            hint += ("; the tbb package puts libtbb in the environment's lib folder, which "
+                     "the loader may need on LD_LIBRARY_PATH")
         raise ThreadingError(f"threading layer {numba.config.THREADING_LAYER!r} cannot be "
                              f"loaded ({hint})") from None
 

@@ -194,7 +194,7 @@ def test_threading_layer_from_the_environment(tmp_path):
     proc = sphcli("run", CASE_2D, *TINY, "-o", tmp_path / "bad", env=env)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
-    assert "'openmp' is not one of 'workqueue', 'omp', 'tbb', 'default'" in proc.stderr
+    assert "'openmp' is not one of 'omp', 'workqueue', 'tbb', 'default'" in proc.stderr
     assert not (tmp_path / "bad").exists()
 
 
@@ -241,3 +241,39 @@ except parallel.ThreadingError as e:
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == ("threading layer 'omp' chosen after numba started its "
                                    "'workqueue' pool")
+
+
+def test_default_layer_falls_back_to_workqueue_where_openmp_cannot_load():
+    code = """
+import sys
+sys.modules["numba.np.ufunc.omppool"] = None  # as where libgomp is missing
+from sphcli import parallel
+assert parallel.configure() == "omp"
+parallel.start_pool()
+print(parallel.in_use()["threading_layer"])
+"""
+    env = {k: v for k, v in os.environ.items() if k != "SPHCLI_THREADING_LAYER"}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=scaled(60))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "workqueue"
+    # asked for by name, omp that cannot load is an error, not a silent fallback
+    code = code.replace("parallel.configure()", "parallel.configure('omp')")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=scaled(60))
+    assert proc.returncode == 1 and "threading layer 'omp' cannot be loaded" in proc.stderr
+
+
+def test_bench_records_the_layer_and_sweep_members_get_it(tmp_path):
+    proc = sphcli("bench", CASE_2D, "--threads", "1", "--steps", "2", "--set",
+                  "particles.dx=0.1", "--json", "--threading-layer", "workqueue")
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout)
+    assert res["threading_layer"] == "workqueue" and res["omp_wait_policy"] is None
+    from sphcli.sweep.runner import Task
+
+    task = Task("m", "case.toml", str(tmp_path), (), 1, False, threading_layer="omp")
+    cmd = task.command()
+    assert cmd[cmd.index("--threading-layer") + 1] == "omp"
+    assert "--threading-layer" not in Task("m", "case.toml", str(tmp_path), (), 1,
+                                           False).command()
