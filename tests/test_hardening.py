@@ -277,3 +277,35 @@ def test_bench_records_the_layer_and_sweep_members_get_it(tmp_path):
     assert cmd[cmd.index("--threading-layer") + 1] == "omp"
     assert "--threading-layer" not in Task("m", "case.toml", str(tmp_path), (), 1,
                                            False).command()
+
+
+# --- files that are not case files, at the command line (defect 8) ---------------------
+
+@pytest.mark.parametrize("content,what", [
+    (b"\x7fELF\x02\x01\x01\x00" + bytes(range(256)), "a binary file, not a text case file"),
+    ("[meta]\ndescription = \"caf\xe9\"\n".encode("latin-1"), "not UTF-8 text: byte 0xe9"),
+    (None, "not a regular file (a device)"),
+])
+def test_check_and_run_refuse_a_file_that_is_not_a_case_file(tmp_path, content, what):
+    path = Path("/dev/zero")
+    if content is not None:
+        path = tmp_path / "case.toml"
+        path.write_bytes(content)
+    for args in (("check", path), ("run", path, "-o", tmp_path / "out")):
+        proc = sphcli(*args, timeout=60)
+        assert proc.returncode == 2, proc.stderr
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+        assert lines[0].startswith(f"sphcli: error: {path}") and what in lines[0], lines[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_study_file_that_is_not_text_is_refused(tmp_path):
+    from sphcli.sweep import load_study
+    from sphcli.sweep.study import StudyError
+
+    path = tmp_path / "study.toml"
+    path.write_bytes(b'case = "x.toml"\n\x00\x00')
+    with pytest.raises(StudyError) as e:
+        load_study(path)
+    assert str(e.value).startswith(f"{path}:2: a binary file, not a text study file")
