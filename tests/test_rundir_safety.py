@@ -45,7 +45,9 @@ def start(*args) -> subprocess.Popen:
 
 
 def error_line(proc) -> str:
-    lines = proc.stderr.strip().splitlines()
+    """The one error line (warnings before it, such as --force's, allowed)."""
+    lines = [ln for ln in proc.stderr.strip().splitlines()
+             if not ln.startswith("sphcli: warning: ")]
     assert len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     assert lines[0].startswith("sphcli: error: "), lines[0]
@@ -202,7 +204,7 @@ def test_run_on_a_full_tmpfs_stops_cleanly(tmp_path):
     mnt.mkdir()
     script = (f"mount -t tmpfs -o size=2m tmpfs {mnt} && "
               f"{sys.executable} -m sphcli.cli run {CASE_2D} --set particles.dx=0.05 "
-              f"--end-time 2.0 --threads 1 -q -o {mnt}/r 2> {tmp_path}/err; "
+              f"--end-time 2.0 --threads 1 -q --force -o {mnt}/r 2> {tmp_path}/err; "
               f"echo $? > {tmp_path}/rc; cp -r {mnt}/r {tmp_path}/r")
     subprocess.run(["unshare", "-rm", "sh", "-c", script], check=True,
                    timeout=scaled(300))
