@@ -20,6 +20,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
+from sphcli.io.diagnostics import cut_lines
 from sphcli.io.rundir import Frame
 from sphcli.kernels import get_kernel
 
@@ -189,7 +190,9 @@ PROBE_KINDS = {"point": PointProbe, "gauge": GaugeProbe}
 class ProbeSampler:
     """The case's [[probes]], sampled into run_dir/probes.csv (a row per sample, flushed)."""
 
-    def __init__(self, case, model, run_dir: Path):
+    def __init__(self, case, model, run_dir: Path, keep: int | None = None):
+        """keep: append after the first `keep` rows of an existing probes.csv (a resumed
+        run; the later rows go)."""
         self.probes = case.probes
         self.dim = model.dim
         self.up = model.dim - 1
@@ -203,9 +206,13 @@ class ProbeSampler:
         self.columns = ["time", "step"]
         for p in self.probes:
             self.columns += PROBE_KINDS[p.kind].columns(p, self.dim)
-        self._fh = open(Path(run_dir) / "probes.csv", "w", newline="")
+        path = Path(run_dir) / "probes.csv"
+        if keep is not None:
+            cut_lines(path, keep + 1, ",".join(self.columns))
+        self._fh = open(path, "w" if keep is None else "a", newline="")
         self._w = csv.writer(self._fh, lineterminator="\n")
-        self._w.writerow(self.columns)
+        if keep is None:
+            self._w.writerow(self.columns)
         self._fh.flush()
 
     def sample(self, t: float, step: int, pos, vel, rho, p, kind) -> None:

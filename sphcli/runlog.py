@@ -127,11 +127,14 @@ def callback_logging(fn: Callable[[str], None] | None, level: int = logging.INFO
 
 
 @contextlib.contextmanager
-def run_logging(run_dir: Path, level: int = logging.INFO) -> Iterator[logging.Handler]:
+def run_logging(run_dir: Path, level: int = logging.INFO,
+                append: bool = False) -> Iterator[logging.Handler]:
     """Context: RUN_DIR/run.log receives sphcli's messages at `level` and above, and the
     Python warnings (numpy's, say) shown meanwhile. The warnings are shown as before too:
-    they reach only this file's handler, not the other handlers of the "sphcli" logger."""
-    h = logging.FileHandler(Path(run_dir) / LOG_FILE, mode="w", encoding="utf-8")
+    they reach only this file's handler, not the other handlers of the "sphcli" logger.
+    append: add to an existing run.log (a resumed run) instead of starting it anew."""
+    h = logging.FileHandler(Path(run_dir) / LOG_FILE, mode="a" if append else "w",
+                            encoding="utf-8")
     h.setLevel(level)
     h.setFormatter(logging.Formatter(FILE_FORMAT, datefmt="%Y-%m-%d %H:%M:%S"))
     shown = warnings.showwarning

@@ -4,9 +4,10 @@
 output.probe_every of simulated time, both hit exactly) and the stop conditions (end time,
 time.max_steps, Ctrl-C/SIGTERM, a non-finite state); everything that consumes the run is an
 `Output` with the same few hooks (frame writers, bodies, diagnostics, probes, progress,
-run.json; checkpoints later). Every finished frame is on disk before the next step, so an
+run.json, checkpoints). Every finished frame is on disk before the next step, so an
 interrupted or crashed run keeps what it wrote; run.json says how it ended. `run_case` wires
-a case to a Simulation with the standard outputs and RUN_DIR/run.log.
+a case to a Simulation with the standard outputs and RUN_DIR/run.log; `resume_run` carries a
+run on from its last checkpoint (sphcli.checkpoint), its outputs first cut back to it.
 """
 from __future__ import annotations
 
@@ -29,7 +30,8 @@ import numba
 import numpy as np
 
 from sphcli import __version__
-from sphcli.case import Case, case_to_toml
+from sphcli import checkpoint as ckpt
+from sphcli.case import Case, case_to_toml, load_case
 from sphcli.diagnostics import diagnostics_columns, frame_diagnostics
 from sphcli.io import WRITERS, DiagnosticsCSV, output_note
 from sphcli.io.bodies import BodiesWriter
@@ -43,7 +45,8 @@ log = logging.getLogger(__name__)
 
 # What sphcli writes into a run directory: only these are removed by --overwrite.
 RUN_FILES = ("case.toml", "run.json", LOG_FILE, "diagnostics.csv", "particles.vtkhdf",
-             "particles.pvd", "vtu", "bodies.csv", "bodies.h5", "bodies", "probes.csv", "export")
+             "particles.pvd", "vtu", "bodies.csv", "bodies.h5", "bodies", "probes.csv", "export",
+             *ckpt.FILES)
 
 
 class OutputExists(Exception):
@@ -163,7 +166,8 @@ class Simulation:
     only what is not a stop (a bug, an I/O error), after on_end."""
 
     def __init__(self, case: Case, model: Model, init, *, threads: int,
-                 outputs: Sequence[Output], sample_every: float | None = None):
+                 outputs: Sequence[Output], sample_every: float | None = None,
+                 resume: ckpt.Checkpoint | None = None):
         self.case = case
         self.model = model
         self.init = init
@@ -179,12 +183,21 @@ class Simulation:
         self.signum: int | None = None  # the signal that stopped the run
         self.frames = 0
         self.samples = 0
+        self.checkpoints = 0  # checkpoints written, and the wall time they took
+        self.checkpoint_s = 0.0
         self.last_frame_t = math.nan
         self.output_s = 0.0  # wall time in frame and sample hooks, after setup
         self.wall0 = time.perf_counter()
         self.setup_s = math.nan  # wall time to the end of the first step: compilation, loading
         self.steps0 = 0  # steps before the timed stepping (the first one)
         self._k_sample = 0  # the next sample is at _k_sample * sample_every
+        self.k_out = 1  # the next frame is at k_out * every (or time.end)
+        self.k_checkpoint = 1  # the next output.checkpoint_every checkpoint, likewise
+        self.frame_times: list[float] = []
+        # True between steps, where the state is complete (a checkpoint may be taken);
+        # False from the start of a step to the end of its frame, sample and hooks.
+        self.at_boundary = False
+        self.resume = resume  # a checkpoint to start from instead of t = 0
         self._stats: dict | None = None
 
     @property
@@ -201,13 +214,16 @@ class Simulation:
                       integrator=c.time.integrator, cfl=c.time.cfl, force=c.time.force,
                       viscous=c.time.viscous, dt_fixed=c.time.dt, body_of=init.body_of)
 
-    def _frame(self, stop) -> None:
-        """on_frame for every output (the state computed at a frame time)."""
+    def _frame(self, stop=None) -> None:
+        """on_frame for every output (the state computed at a frame time). stop: raise
+        KeyboardInterrupt after the frame if a signal came (in the loop, the next step
+        boundary stops instead, with the frame's sample and hooks done)."""
         t0 = time.perf_counter()
         for o in self.outputs:
             o.on_frame(self)
         self.frames += 1
         self.last_frame_t = self.solver.t
+        self.frame_times.append(self.solver.t)
         dt_out = time.perf_counter() - t0
         self.output_s += dt_out
         log.debug("frame %d: t = %.9g s, step %d, dt = %.4g s (%.3f s to write)",
@@ -247,23 +263,29 @@ class Simulation:
         with _StopRequest() as stop:
             try:
                 self.solver = solver = self._build_solver()
+                if self.resume is not None:
+                    ckpt.restore(self, self.resume)
+                    if self.t_end != self.resume.meta["t_end"]:  # --end-time: re-aim
+                        self.k_out = ckpt.next_index(self.last_frame_t, self.every)
                 for o in self.outputs:
                     o.on_start(self)
-                solver.compute()
-                self._frame(stop)
-                self._sample()
-                k_out = 1
+                if self.resume is None:
+                    solver.compute()
+                    self._frame(stop)
+                    self._sample()
                 every, t_end = self.every, self.t_end
                 while solver.t < t_end * (1 - 1e-12):
+                    self.at_boundary = True
                     if stop:
                         raise KeyboardInterrupt
                     if self.max_steps and solver.steps >= self.max_steps:
                         status = "stopped at time.max_steps"
                         break
-                    frame_t = min(k_out * every, t_end)
+                    frame_t = min(self.k_out * every, t_end)
                     target = frame_t
                     if self.sample_every is not None:
                         target = min(frame_t, self._k_sample * self.sample_every)
+                    self.at_boundary = False
                     solver.step(dt_max=target - solver.t)
                     if not math.isfinite(self.setup_s):
                         self._start_stepping()
@@ -271,14 +293,19 @@ class Simulation:
                         solver.t = target  # snap: output and probe times are hit exactly
                         if target == frame_t:
                             solver.compute()
-                            self._frame(stop)
-                            k_out += 1
+                            self._frame()
+                            self.k_out += 1
                     self._sample()
                     for o in self.outputs:
                         o.on_step(self)
+                self.at_boundary = True
                 if solver.t != self.last_frame_t:  # stopped between output times (max_steps)
+                    self.at_boundary = False
                     solver.compute()
-                    self._frame(stop)
+                    self._frame()
+                    self.at_boundary = True
+                    if stop:
+                        raise KeyboardInterrupt
             except KeyboardInterrupt:
                 status = "interrupted"
             except BlowUp as e:
@@ -323,6 +350,7 @@ class Simulation:
                 "ms_per_step": {**{p: per * timers.get(p, 0.0) for p in PHASES},
                                 "output": per * self.output_s, "total": per * stepping},
                 "output_fraction": self.output_s / stepping if stepping > 0 else 0.0,
+                "checkpoints": self.checkpoints, "checkpoint_time_s": self.checkpoint_s,
             }
         return self._stats
 
@@ -348,14 +376,17 @@ class FrameWriters(Output):
 class BodiesOutput(Output):
     """bodies.csv / bodies.h5 / bodies/ of a case with [[bodies]], per frame."""
 
-    def __init__(self, run_dir: Path, attrs: dict[str, str]):
+    def __init__(self, run_dir: Path, attrs: dict[str, str],
+                 frame_times: list[float] | None = None):
         self.run_dir = run_dir
         self.attrs = attrs
+        self.frame_times = frame_times  # a resumed run: append after these frames
         self.writer: BodiesWriter | None = None
 
     def on_start(self, sim):
         if sim.solver.bodies is not None and sim.case.bodies:
-            self.writer = BodiesWriter(self.run_dir, sim.solver.bodies, sim.model.dim, self.attrs)
+            self.writer = BodiesWriter(self.run_dir, sim.solver.bodies, sim.model.dim, self.attrs,
+                                       frame_times=self.frame_times)
 
     def on_frame(self, sim):
         if self.writer is not None:
@@ -369,8 +400,8 @@ class BodiesOutput(Output):
 class DiagnosticsOutput(Output):
     """diagnostics.csv: a row of global quantities per frame (flushed)."""
 
-    def __init__(self, run_dir: Path, dim: int):
-        self.csv = DiagnosticsCSV(run_dir / "diagnostics.csv", diagnostics_columns(dim))
+    def __init__(self, run_dir: Path, dim: int, keep: int | None = None):
+        self.csv = DiagnosticsCSV(run_dir / "diagnostics.csv", diagnostics_columns(dim), keep)
 
     def on_frame(self, sim):
         s, m = sim.solver, sim.model
@@ -386,12 +417,13 @@ class DiagnosticsOutput(Output):
 class ProbesOutput(Output):
     """probes.csv: the case's [[probes]] at each sample time."""
 
-    def __init__(self, run_dir: Path):
+    def __init__(self, run_dir: Path, keep: int | None = None):
         self.run_dir = run_dir
+        self.keep = keep  # a resumed run: append after this many samples
         self.sampler: ProbeSampler | None = None
 
     def on_start(self, sim):
-        self.sampler = ProbeSampler(sim.case, sim.model, self.run_dir)
+        self.sampler = ProbeSampler(sim.case, sim.model, self.run_dir, self.keep)
 
     def on_sample(self, sim):
         s = sim.solver
@@ -420,6 +452,45 @@ class ProgressOutput(Output):
         self.progress.close()
 
 
+class CheckpointOutput(Output):
+    """RUN_DIR/checkpoint.h5 (sphcli.checkpoint): at the first step boundary at or after
+    each multiple of output.checkpoint_every (simulated time; a step is never shortened for
+    it, so checkpoints change no result), every output.checkpoint_wall minutes of wall time,
+    and at a clean stop (the end, time.max_steps, Ctrl-C/SIGTERM at a step boundary)."""
+
+    CLEAN = ("completed", "stopped at time.max_steps", "interrupted")
+
+    def __init__(self, run_dir: Path, every: float | None, wall_minutes: float):
+        self.run_dir = run_dir
+        self.every = every
+        self.wall_s = 60.0 * wall_minutes if wall_minutes > 0 else None
+        self.last = time.perf_counter()
+
+    def on_start(self, sim):
+        self.last = time.perf_counter()
+
+    def on_step(self, sim):
+        if ((self.every is not None and sim.t >= sim.k_checkpoint * self.every)
+                or (self.wall_s is not None and time.perf_counter() - self.last >= self.wall_s)):
+            self.save(sim)
+
+    def on_end(self, sim):
+        if sim.at_boundary and sim.status in self.CLEAN and sim.solver is not None:
+            self.save(sim)
+
+    def save(self, sim) -> None:
+        t0 = time.perf_counter()
+        if self.every is not None:
+            sim.k_checkpoint = ckpt.next_index(sim.t, self.every)
+        ckpt.write(self.run_dir, *ckpt.capture(sim))
+        self.last = time.perf_counter()
+        sim.checkpoints += 1
+        sim.checkpoint_s += self.last - t0
+        sim.output_s += self.last - t0
+        log.debug("checkpoint: t = %.9g s, step %d (%.3f s to write)", sim.t, sim.steps,
+                  self.last - t0)
+
+
 class RunJSON(Output):
     """run.json: the provenance at the start (status "running"), how the run ended and its
     timings at the end (written last, atomically)."""
@@ -430,12 +501,16 @@ class RunJSON(Output):
         _write_json(path, info)
 
     def on_end(self, sim):
+        finished = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         self.info.update({"status": sim.status, "steps": sim.steps, "frames": sim.frames,
-                          "t_end": sim.t, **sim.stats(),
-                          "finished": _dt.datetime.now(_dt.UTC)
-                          .isoformat(timespec="seconds")})
+                          "t_end": sim.t, **sim.stats(), "finished": finished})
+        self.info.pop("signal", None)
         if sim.signum is not None:
             self.info["signal"] = signal.Signals(sim.signum).name
+        if self.info.get("resumes"):  # this segment's end, in its own record too
+            self.info["resumes"][-1].update({"status": sim.status, "t_end": sim.t,
+                                             "steps": sim.steps, "finished": finished,
+                                             "wall_time_s": sim.stats()["wall_time_s"]})
         _write_json(self.path, self.info)
 
 
@@ -475,35 +550,63 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
         "mass": model.mass, "output_every": case.output.every,
         "output_formats": list(case.output.formats), "command": sys.argv,
         "started": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "status": "running",
+        "status": "running", "pid": os.getpid(), "host": platform.node(),
     }
-    run_json = RunJSON(run_dir / "run.json", info)
-    attrs = {"case": case.meta.name, "sphcli_version": __version__, "threads": str(threads),
-             "numba_version": numba.__version__}
-    # The call order of the hooks is this list's: within a frame the particles, then the
-    # bodies, then the diagnostics row; run.json last, once everything else is closed.
-    outputs: list[Output] = [
-        FrameWriters(WRITERS[f](run_dir, model.dim, attrs, compression=case.output.compression)
-                     for f in case.output.formats),
-        BodiesOutput(run_dir, attrs),
-        DiagnosticsOutput(run_dir, model.dim),
-    ]
-    if case.probes:
-        outputs.append(ProbesOutput(run_dir))
-    outputs += [ProgressOutput(case.time.end, bar, progress_every), run_json]
     log.info(f"sphcli {__version__}: {case.meta.name}: {n} particles ({model.dim}D), "
              f"dx = {model.dx:g} m, H = {model.H:g} m, c0 = {model.c0:.4g} m/s, "
              f"threads = {threads}")
     log.info(output_note(case.output.formats, run_dir))
+    for name, count in init.removed.items():
+        log.info(f"body {name}: {count} fluid particles in or within dx/2 of its solid were "
+                 f"left out")
+    return _simulate(case, model, run_dir, init, info, threads=threads, bar=bar,
+                     progress_every=progress_every)
+
+
+def _outputs(case: Case, model: Model, run_dir: Path, threads: int,
+             resume: ckpt.Checkpoint | None) -> list[Output]:
+    """The standard outputs, new or (resume) reopened after the checkpoint's frames and
+    samples, every later row, frame and file cut away. The call order of the hooks is this
+    list's: within a frame the particles, then the bodies, then the diagnostics row; the
+    checkpoint after everything of a step is written."""
+    attrs = {"case": case.meta.name, "sphcli_version": __version__, "threads": str(threads),
+             "numba_version": numba.__version__}
+    o = case.output
+    if resume is None:
+        writers = [WRITERS[f](run_dir, model.dim, attrs, compression=o.compression)
+                   for f in o.formats]
+        frame_times = samples = frames = None
+    else:
+        m = resume.meta
+        frames, samples, frame_times = m["frames"], m["samples"], m["frame_times"]
+        # Each writer's resume takes what it needs to find its frames again.
+        cut = {"vtkhdf": dict(frames=frames), "vtu": dict(frame_times=frame_times)}
+        writers = [WRITERS[f].resume(run_dir, model.dim, attrs, compression=o.compression,
+                                     **cut[f]) for f in o.formats]
+    outputs: list[Output] = [FrameWriters(writers), BodiesOutput(run_dir, attrs, frame_times),
+                             DiagnosticsOutput(run_dir, model.dim, frames)]
+    if case.probes:
+        outputs.append(ProbesOutput(run_dir, samples))
+    outputs.append(CheckpointOutput(run_dir, o.checkpoint_every, o.checkpoint_wall))
+    return outputs
+
+
+def _simulate(case: Case, model: Model, run_dir: Path, init, info: dict, *,
+              threads: int, bar: bool, progress_every: float,
+              resume: ckpt.Checkpoint | None = None) -> RunResult:
+    """Open the outputs (resume: cut back to the checkpoint), then run.json (status
+    "running"), and run."""
+    outputs = _outputs(case, model, run_dir, threads, resume)
+    # run.json last, once everything else is closed.
+    outputs += [ProgressOutput(case.time.end, bar, progress_every),
+                RunJSON(run_dir / "run.json", info)]
+    n = init.pos.shape[1]
     sample_every = (case.output.probe_every or case.output.every) if case.probes else None
     log.debug("run directory %s; frames every %g s, probe samples every %s s; outputs: %s",
               run_dir, case.output.every, sample_every,
               ", ".join(type(o).__name__ for o in outputs))
-    for name, count in init.removed.items():
-        log.info(f"body {name}: {count} fluid particles in or within dx/2 of its solid were "
-                 f"left out")
     sim = Simulation(case, model, init, threads=threads, outputs=outputs,
-                     sample_every=sample_every)
+                     sample_every=sample_every, resume=resume)
     status = sim.run()
     s = sim.stats()
     wall, psps = s["wall_time_s"], s["particle_steps_per_s"]
@@ -517,3 +620,99 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
     if status.startswith("failed"):
         raise BlowUp(status[len("failed: "):])
     return result
+
+
+class ResumeError(Exception):
+    """The run directory cannot be resumed (the message says why and what to do)."""
+
+
+def _running(run_dir: Path) -> str | None:
+    """A description of the process that still runs into run_dir (run.json says running,
+    and its pid is alive on this host), else None."""
+    try:
+        info = json.loads((run_dir / "run.json").read_text())
+    except (OSError, ValueError):
+        return None
+    pid = info.get("pid") if isinstance(info, dict) else None
+    if info.get("status") != "running" or not isinstance(pid, int):
+        return None
+    if info.get("host") != platform.node() or pid == os.getpid():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        pass
+    return f"process {pid} on {info.get('host')}"
+
+
+def resume_run(run_dir: Path, *, end_time: float | None = None, threads: int | None = None,
+               progress: bool = False, log: Callable[[str], None] | None = None,
+               progress_every: float | None = None,
+               log_level: int = logging.INFO) -> RunResult:
+    """Carry a run on from its last checkpoint (sphcli.checkpoint): a killed, interrupted or
+    failed run, or (end_time later than its end) a finished one. The case is the run's own
+    RUN_DIR/case.toml; only time.end may change (end_time). Every output is first cut back
+    to the checkpoint (frames, rows, samples and surface files after it go), then appended
+    to; run.json gets a "resumes" record; run.log is appended to. threads defaults to the
+    checkpoint's (bit-identical results need the same). Raises ResumeError or
+    CheckpointError before touching anything, then as run_case."""
+    run_dir = Path(run_dir)
+    case_file = run_dir / "case.toml"
+    if not run_dir.is_dir():
+        raise ResumeError(f"{run_dir}: no such run directory")
+    if not case_file.is_file():
+        raise ResumeError(f"{run_dir}: no case.toml: not a run directory")
+    running = _running(run_dir)
+    if running:
+        raise ResumeError(f"{run_dir}: the run is still running ({running}): stop it first")
+    ck = ckpt.load(run_dir)
+    overrides = (f"time.end={end_time!r}",) if end_time is not None else ()
+    case = load_case(case_file, overrides)
+    ckpt.check_case(ck, case)
+    t_end = case.time.end
+    if t_end < ck.t:
+        raise ResumeError(f"{run_dir}: --end-time {t_end:g} s is before the checkpoint's "
+                          f"t = {ck.t:.6g} s")
+    if ck.t >= t_end * (1 - 1e-12):
+        raise ResumeError(f"{run_dir}: the run is finished (t = {ck.t:.6g} s = time.end): "
+                          f"give --end-time T with T > {ck.t:.6g} to extend it")
+    if ck.meta["status"] == "stopped at time.max_steps" and case.time.max_steps \
+            and ck.steps >= case.time.max_steps:
+        raise ResumeError(f"{run_dir}: the run stopped at time.max_steps = "
+                          f"{case.time.max_steps}: nothing to resume")
+    model: Model = derive(case)
+    threads = int(threads or ck.meta["threads"])
+    if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
+        raise ValueError(f"threads = {threads}: allowed 1 to {numba.config.NUMBA_NUM_THREADS} "
+                         f"on this machine")
+    init = initial_state(case, model.bodies)
+    if init.pos.shape[1] != ck.meta["particles"]:
+        raise ckpt.CheckpointError(f"{ck.path}: {ck.meta['particles']} particles, the case "
+                                   f"{init.pos.shape[1]}")
+    if progress_every is None:
+        progress_every = progress_every_default()
+    try:
+        info = json.loads((run_dir / "run.json").read_text())
+        if not isinstance(info, dict):
+            raise ValueError("not an object")
+    except (OSError, ValueError):
+        info = {"case": case.meta.name, "versions": versions(), "particles": init.pos.shape[1],
+                "dimension": model.dim}
+    info.setdefault("resumes", []).append({
+        "started": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "checkpoint": ck.path.name, "from_t": ck.t, "from_step": ck.steps,
+        "from_status": info.get("status"), "threads": threads, "end_time": t_end,
+        "command": sys.argv, "versions": versions()})
+    info.update({"status": "running", "pid": os.getpid(), "host": platform.node(),
+                 "threads": threads})
+    with run_logging(run_dir, log_level, append=True), callback_logging(log):
+        if end_time is not None:
+            (run_dir / "case.toml").write_text(case_to_toml(case))
+        logging.getLogger(__name__).info(
+            f"sphcli {__version__}: resuming {case.meta.name} from {ck.path.name}: "
+            f"t = {ck.t:.6g} s, step {ck.steps}, {ck.meta['frames']} frames; to t = "
+            f"{t_end:g} s, threads = {threads}")
+        return _simulate(case, model, run_dir, init, info, threads=threads, bar=progress,
+                         progress_every=progress_every, resume=ck)

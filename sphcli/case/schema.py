@@ -360,6 +360,14 @@ class Output:
     compression: int = _f(1, "gzip level of the HDF5 datasets (0: none).", "-", min=0, max=9)
     probe_every: float | None = _f(None, "Simulated time between probe samples (default: "
                                    "every; hit exactly, like the frames).", "s", gt=0.0)
+    checkpoint_every: float | None = _f(None, "Simulated time between checkpoints "
+                                        "(RUN_DIR/checkpoint.h5, for `sphcli run --resume`), "
+                                        "taken at the first step at or after each multiple: "
+                                        "never shortens a step (default: none, only "
+                                        "checkpoint_wall and the end).", "s", gt=0.0)
+    checkpoint_wall: float = _f(10.0, "Wall time between checkpoints (0: none; a checkpoint "
+                                "is also written when the run ends, is interrupted or stops "
+                                "at time.max_steps).", "min", min=0.0)
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,8 @@ import pathlib
 import h5py
 import numpy as np
 
-from .vtu import write_pvd, write_vtu
+from .diagnostics import cut_lines
+from .vtu import cut_numbered, write_pvd, write_vtu
 
 VTK_POLYGON = 7
 BODY_DIR = "bodies"
@@ -35,7 +36,10 @@ def _quaternion(R: np.ndarray) -> np.ndarray:
 
 
 class BodiesWriter:
-    def __init__(self, run_dir: pathlib.Path, bodies, dim: int, attrs: dict[str, str]):
+    def __init__(self, run_dir: pathlib.Path, bodies, dim: int, attrs: dict[str, str],
+                 frame_times: list[float] | None = None):
+        """frame_times: reopen the files of a resumed run to append after these frames
+        (every later row, dataset entry and surface file goes) instead of new ones."""
         self.run_dir = pathlib.Path(run_dir)
         self.bodies = bodies  # sphcli.bodies.BodySet
         self.dim = dim
@@ -47,6 +51,10 @@ class BodiesWriter:
                         + (["omega"] if dim == 2 else ["omega_x", "omega_y", "omega_z"])
                         + [f"f{a}" for a in ax]
                         + (["torque"] if dim == 2 else ["torque_x", "torque_y", "torque_z"]))
+        self._pvd = {s.name: [] for s in bodies.specs if s.polytope is not None}
+        if frame_times is not None:
+            self._reopen(frame_times)
+            return
         self._csv_fh = open(self.run_dir / "bodies.csv", "w", newline="")
         self._csv = csv.writer(self._csv_fh)
         self._csv.writerow(self.columns)
@@ -67,7 +75,28 @@ class BodiesWriter:
                 g.create_dataset(name, shape=(0,) + tail, maxshape=(None,) + tail,
                                  dtype="f8", chunks=(64,) + tail)
         (self.run_dir / BODY_DIR).mkdir(exist_ok=True)
-        self._pvd = {s.name: [] for s in bodies.specs if s.polytope is not None}
+
+    def _reopen(self, frame_times: list[float]) -> None:
+        keep = len(frame_times)
+        specs = self.bodies.specs
+        cut_lines(self.run_dir / "bodies.csv", 1 + keep * len(specs), ",".join(self.columns))
+        self._csv_fh = open(self.run_dir / "bodies.csv", "a", newline="")
+        self._csv = csv.writer(self._csv_fh)
+        self._h5 = h5py.File(self.run_dir / "bodies.h5", "a", locking=False)
+        for s in specs:
+            g = self._h5[s.name]
+            if g["time"].shape[0] < keep:
+                raise ValueError(f"{self.run_dir / 'bodies.h5'}: {s.name} holds "
+                                 f"{g['time'].shape[0]} frames, the checkpoint {keep}")
+            for ds in g.values():
+                ds.resize(keep, axis=0)
+        self._h5.flush()
+        for name, entries in self._pvd.items():
+            entries += [(float(t), f"{BODY_DIR}/{name}_{k:06d}.vtu")
+                        for k, t in enumerate(frame_times)]
+            cut_numbered(self.run_dir / BODY_DIR, name, keep)
+            write_pvd(self.run_dir / BODY_DIR / f"{name}.pvd",
+                      [(t, pathlib.Path(r).name) for t, r in entries], self.attrs)
 
     def write(self, time: float, step: int) -> None:
         b = self.bodies

@@ -121,6 +121,50 @@ class VTKHDFWriter:
             self._small(steps, "CellOffsets", np.int64, (4,))
             self._small(steps, "ConnectivityIdOffsets", np.int64, (4,))
 
+    @classmethod
+    def resume(cls, run_dir: pathlib.Path, dimension: int, attrs: dict[str, str],
+               frames: int, compression: int = 1) -> VTKHDFWriter:
+        """Reopen run_dir/particles.vtkhdf to append after its first `frames` frames: every
+        dataset is cut back to them (what a killed run wrote after them, complete or not,
+        goes) and NSteps set to `frames`. ValueError if the file holds fewer."""
+        check_writer_args(dimension, compression)
+        self = cls.__new__(cls)
+        self.dimension = dimension
+        self.compression = compression
+        self.path = pathlib.Path(run_dir) / FILENAME
+        with h5py.File(self.path, "a", locking=False) as f:
+            root = f["VTKHDF"]
+            steps = root["Steps"]
+            have = int(steps.attrs["NSteps"])
+            if have < frames:
+                raise ValueError(f"{self.path}: holds {have} frames, the checkpoint {frames}")
+            counts = root["NumberOfPoints"][:frames]
+            p = int(counts.sum())
+            for ds in (root["NumberOfPoints"], *(steps[k] for k in steps)):
+                ds.resize(frames, axis=0)
+            if "Points" in root:
+                root["Points"].resize(p, axis=0)
+                for ds in root["PointData"].values():
+                    ds.resize(p, axis=0)
+            for topo in TOPOLOGIES:
+                g = root[topo]
+                g["NumberOfCells"].resize(frames, axis=0)
+                g["NumberOfConnectivityIds"].resize(frames, axis=0)
+                if topo == "Vertices":
+                    if "Connectivity" in g:
+                        g["Connectivity"].resize(p, axis=0)
+                        g["Offsets"].resize(p + frames, axis=0)
+                else:
+                    g["Offsets"].resize(frames, axis=0)
+            self._layout = ({name: (ds.dtype, ds.shape[1:])
+                             for name, ds in root["PointData"].items()}
+                            if "Points" in root else None)
+            f.flush()
+            steps.attrs.modify("NSteps", np.int64(frames))
+        self._n_steps = frames
+        self._n_points = p
+        return self
+
     @property
     def n_frames(self) -> int:
         return self._n_steps

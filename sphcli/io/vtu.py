@@ -109,6 +109,25 @@ class VTUWriter:
         self._cells: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._write_pvd()
 
+    @classmethod
+    def resume(cls, run_dir: pathlib.Path, dimension: int, attrs: dict[str, str],
+               frame_times: list[float], compression: int = 0) -> VTUWriter:
+        """Reopen to append after the frames at frame_times (the first len(frame_times)
+        files): later frame files are removed and particles.pvd lists exactly these.
+        ValueError if one of them is missing."""
+        self = cls.__new__(cls)
+        check_writer_args(dimension, compression)
+        self.dimension = dimension
+        self.run_dir = pathlib.Path(run_dir)
+        self.pvd_path = self.run_dir / PVD_NAME
+        self.attrs = {str(k): str(v) for k, v in attrs.items()}
+        self._cells = None
+        self._entries = [(float(t), f"{VTU_DIR}/particles_{k:06d}.vtu")
+                         for k, t in enumerate(frame_times)]
+        cut_numbered(self.run_dir / VTU_DIR, "particles", len(frame_times))
+        self._write_pvd()
+        return self
+
     @property
     def n_frames(self) -> int:
         return len(self._entries)
@@ -162,3 +181,18 @@ def write_pvd(path: pathlib.Path, entries: list[tuple[float, str]], attrs: dict[
         lines.append(f'<DataSet timestep="{t!r}" group="" part="0" file={quoteattr(rel)}/>')
     lines += ["</Collection>", "</VTKFile>", ""]
     _replace_write(path, ["\n".join(lines).encode()])
+
+
+def cut_numbered(folder: pathlib.Path, stem: str, keep: int) -> None:
+    """Keep folder/STEM_000000.vtu .. STEM_{keep-1}.vtu (ValueError if one is missing);
+    remove the later ones and any temporary file of a write that did not finish."""
+    for k in range(keep):
+        p = folder / f"{stem}_{k:06d}.vtu"
+        if not p.is_file():
+            raise ValueError(f"{p}: missing (a frame before the checkpoint)")
+    for p in folder.glob(f"{stem}_*.vtu*"):
+        num = p.name[len(stem) + 1:].split(".", 1)[0]
+        if not num.isdigit():
+            continue
+        if p.name.endswith(".tmp") or int(num) >= keep:
+            p.unlink()
