@@ -294,6 +294,18 @@ def load(run_dir: Path) -> Checkpoint:
     raise CheckpointError("; ".join(errors) + ": no usable checkpoint left")
 
 
+def peek(run_dir: Path) -> dict | None:
+    """The metadata of the newest checkpoint file of a run directory that opens (checksum
+    not verified: a quick look, e.g. for a sweep's plan), or None."""
+    for name in (CHECKPOINT, PREVIOUS):
+        try:
+            with h5py.File(Path(run_dir) / name, "r", locking=False) as f:
+                return json.loads(str(f.attrs["meta"]))
+        except (OSError, KeyError, ValueError):
+            continue
+    return None
+
+
 def check_case(ck: Checkpoint, case: Case) -> None:
     """Refuse a case other than the checkpoint's (time.end aside)."""
     if ck.meta["case_identity"] != case_identity(case):

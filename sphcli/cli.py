@@ -86,9 +86,13 @@ def cli():
 
 
 @cli.command()
-@click.argument("case_file", type=click.Path(dir_okay=False))
+@click.argument("case_file", required=False, type=click.Path(dir_okay=False))
 @click.option("-o", "--out", "out", type=click.Path(file_okay=False),
               help="Run directory (default: runs/<case file stem>/).")
+@click.option("--resume", "resume", type=click.Path(file_okay=False), metavar="RUN_DIR",
+              help="Continue the run in RUN_DIR from its last checkpoint (a killed, "
+                   "interrupted or failed run; with --end-time a finished one), with the "
+                   "case it recorded; no CASE_FILE.")
 @click.option("--end-time", type=float, help="Override time.end (s).")
 @click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
@@ -105,23 +109,43 @@ def cli():
               metavar="SECONDS",
               help="Wall time between progress lines when stderr is not a terminal (batch "
                    "jobs; a bar is drawn on a terminal); also env SPHCLI_PROGRESS_EVERY.")
-def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
+def run(case_file, out, resume, end_time, threads, overrides, overwrite, quiet, verbose,
         progress_every):
     """Run CASE_FILE and write its frames, diagnostics and provenance to a run directory
-    (messages also go to RUN_DIR/run.log)."""
-    from sphcli.runlog import level_of, stderr_logging
-    from sphcli.simulation import Interrupted, OutputExists, run_case
-    from sphcli.solver import BlowUp
+    (messages also go to RUN_DIR/run.log); or, with --resume RUN_DIR, carry a run on from
+    its last checkpoint."""
+    from sphcli.runlog import level_of
 
     if quiet and verbose:
         _fail("-q/--quiet and -v/--verbose: give one of them, not both")
     if end_time is not None and not (math.isfinite(end_time) and end_time > 0):
         _fail(f"--end-time: must be > 0, got {end_time:g} (allowed: > 0)")
-    overrides = tuple(overrides) + ((f"time.end={end_time!r}",) if end_time is not None else ())
-    case = _load(case_file, overrides)
     if threads is not None and threads > _default_threads():
         _fail(f"--threads: {threads} is more than the {_default_threads()} this machine offers "
               f"(allowed: 1 to {_default_threads()})")
+    if resume is not None:
+        given = [n for n, v in (("CASE_FILE", case_file), ("-o/--out", out),
+                                ("--set", overrides), ("--overwrite", overwrite)) if v]
+        if given:
+            _fail(f"--resume: {given[0]} cannot be given with it (the run's own case.toml is "
+                  f"used; only --end-time, --threads and the output options apply)")
+        _resume(Path(resume), end_time, threads, level_of(quiet, verbose), quiet,
+                progress_every)
+        return
+    if case_file is None:
+        _fail("missing CASE_FILE (or --resume RUN_DIR)")
+    _run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
+         progress_every)
+
+
+def _run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
+         progress_every):
+    from sphcli.runlog import level_of, stderr_logging
+    from sphcli.simulation import Interrupted, OutputExists, run_case
+    from sphcli.solver import BlowUp
+
+    overrides = tuple(overrides) + ((f"time.end={end_time!r}",) if end_time is not None else ())
+    case = _load(case_file, overrides)
     threads = threads or _default_threads()
     run_dir = Path(out) if out else Path("runs") / Path(case_file).stem
     level = level_of(quiet, verbose)
@@ -139,6 +163,32 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose,
         click.echo(f"sphcli: interrupted; the frames written so far are in {run_dir}", err=True)
         sys.exit(EXIT_INTERRUPTED)
     except OSError as e:  # name the path that failed (a cache, say), not only the run's
+        _fail(f"{e.filename or run_dir}: {e.strerror or e}", EXIT_FAILED)
+    except BlowUp as e:
+        _fail(f"simulation failed: {e}", EXIT_FAILED)
+
+
+def _resume(run_dir: Path, end_time, threads, level, quiet, progress_every):
+    from sphcli.case import CaseError
+    from sphcli.checkpoint import CheckpointError
+    from sphcli.runlog import stderr_logging
+    from sphcli.simulation import Interrupted, ResumeError, resume_run
+    from sphcli.solver import BlowUp
+
+    try:
+        with stderr_logging(level):
+            resume_run(run_dir, end_time=end_time, threads=threads,
+                       progress=not quiet and sys.stderr.isatty(),
+                       progress_every=progress_every, log_level=min(level, logging.INFO))
+    except (ResumeError, CheckpointError, CaseError) as e:
+        _fail(f"--resume: {e}")
+    except ValueError as e:
+        _fail(f"--resume: {run_dir}: {e}")
+    except (Interrupted, KeyboardInterrupt):
+        click.echo(f"sphcli: interrupted; the frames written so far are in {run_dir} "
+                   f"(sphcli run --resume {run_dir} continues it)", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    except OSError as e:
         _fail(f"{e.filename or run_dir}: {e.strerror or e}", EXIT_FAILED)
     except BlowUp as e:
         _fail(f"simulation failed: {e}", EXIT_FAILED)

@@ -71,6 +71,22 @@ def is_finished(study: Study, member: Member, run_dir: Path) -> bool:
         return False
 
 
+def is_resumable(study: Study, member: Member, run_dir: Path) -> bool:
+    """The member's run did not finish but left a checkpoint, with this very case: `sphcli
+    run --resume` carries it on (sphcli.simulation.resume_run checks the checkpoint)."""
+    from sphcli.checkpoint import peek
+
+    meta = peek(run_dir)
+    if meta is None:
+        return False
+    try:
+        recorded = (run_dir / "case.toml").read_text()
+        case = load_case(study.case, member.overrides)
+    except (OSError, CaseError, ValueError):
+        return False
+    return recorded == case_to_toml(case) and meta["t"] < case.time.end * (1 - 1e-12)
+
+
 def reused_row(study: Study, run_dir: Path) -> dict:
     metrics = collect(run_dir, study.metrics)
     record = (read_record(run_dir) or {}).get("result", {})
@@ -114,8 +130,11 @@ def format_plan(plan: Plan, resume: bool = False) -> str:
             rows.append([m.name, *params, "-", "-", "-", "-", f"invalid: {e['error']}"])
             continue
         total += e["estimated_particle_steps"]
-        note = ("finished: reused" if resume and is_finished(study, m, plan.run_dir(m))
-                else "")
+        note = ""
+        if resume and is_finished(study, m, plan.run_dir(m)):
+            note = "finished: reused"
+        elif resume and is_resumable(study, m, plan.run_dir(m)):
+            note = "resumed from its checkpoint"
         rows.append([m.name, *params, str(e["particles"]), str(e["estimated_steps"]),
                      format_si(e["estimated_particle_steps"], ""),
                      format_si(e["memory_bytes"], "B"), note])
@@ -196,8 +215,10 @@ def run_sweep(plan: Plan, *, executor: str = "local", workers: int | None = None
         if resume and is_finished(study, m, run_dir):
             reused[m.name] = reused_row(study, run_dir)
             continue
+        resumable = resume and is_resumable(study, m, run_dir)
         tasks.append(Task(m.name, str(study.case), str(run_dir.resolve()), m.overrides,
-                          study.threads, overwrite=resume or overwrite, metrics=study.metrics))
+                          study.threads, overwrite=(resume or overwrite) and not resumable,
+                          metrics=study.metrics, resume=resumable))
     costs = {n: e.get("estimated_particle_steps", 0) for n, e in plan.estimates.items()}
     progress = Progress(costs, enabled=not quiet)
     summary = Summary(study, plan.members, out, {"executor": executor})

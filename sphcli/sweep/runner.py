@@ -42,8 +42,12 @@ class Task:
     threads: int
     overwrite: bool
     metrics: tuple[Metric, ...] = ()
+    resume: bool = False  # carry the member's run on from its checkpoint (run --resume)
 
     def command(self) -> list[str]:
+        if self.resume:
+            return [sys.executable, "-m", "sphcli", "run", "--resume", self.run_dir,
+                    "--threads", str(self.threads), "--quiet"]
         cmd = [sys.executable, "-m", "sphcli", "run", self.case, "--out", self.run_dir,
                "--threads", str(self.threads), "--quiet"]
         for item in self.overrides:
