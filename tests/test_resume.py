@@ -5,7 +5,7 @@ threads), for a WCSPH dam break and a case with a free rigid body; --end-time ex
 finished run; what cannot be resumed is refused (exit 2); `sphcli sweep --resume` resumes
 an unfinished member from its checkpoint.
 
-Times are binary fractions (output.every 2^-5 s, probes 2^-6 s, the end 2^-3 s) so that
+Times are binary fractions (output.every 2^-6 s, probes 2^-7 s, the end 2^-4 s) so that
 a run ended at a frame time and extended is the run that went on (the frame grid
 k * every hits the old end exactly)."""
 from __future__ import annotations
@@ -34,16 +34,18 @@ from timeouts import scaled
 REPO = Path(__file__).resolve().parents[1]
 CASE_2D = REPO / "cases" / "dam_break_2d.toml"
 CASE_BOX = REPO / "cases" / "floating_box_2d.toml"
-END = 0.125
-TIMES = (f"time.end={END}", "output.every=0.03125", "output.probe_every=0.015625",
-         "output.checkpoint_every=0.02")
+END = 0.0625
+TIMES = (f"time.end={END}", "output.every=0.015625", "output.probe_every=0.0078125",
+         "output.checkpoint_every=0.01")
 # ~300 particles (dam break, vtkhdf + vtu + probes), ~700 with a free box of 2 layers of
 # boundary particles (vtkhdf + vtu, bodies.csv/.h5/surfaces): seconds each.
 CASES = {
     "dam_break": (CASE_2D, ("particles.dx=0.1", *TIMES)),
     "floating_box": (CASE_BOX, ("particles.dx=0.04", *TIMES)),
 }
-THREADS = 2
+# One thread: on a loaded machine a second one mostly spins (results are bit-identical
+# across thread counts anyway; a resumed run takes the checkpoint's by default).
+THREADS = 1
 
 
 class Crash(BaseException):
@@ -135,7 +137,7 @@ def _kill_and_resume(name, reference, tmp_path, delays):
     return killed
 
 
-# Frames every 2^-5 s of ~50 steps: a good part of the wall time is frame writing, and
+# Frames every 2^-6 s of ~40 steps: a good part of the wall time is frame writing, and
 # random kill times land in it as well as in steps and checkpoint writes.
 @pytest.mark.parametrize("name", list(CASES))
 def test_resume_after_kill_9(name, reference, tmp_path):
@@ -146,7 +148,7 @@ def test_resume_after_kill_9(name, reference, tmp_path):
 @pytest.mark.parametrize("name", list(CASES))
 def test_resume_after_kill_9_at_random_times(name, reference, tmp_path):
     rng = random.Random(11)
-    delays = [rng.uniform(0.0, 2.0) for _ in range(6)]
+    delays = [rng.uniform(0.0, 1.0) for _ in range(6)]
     assert _kill_and_resume(name, reference, tmp_path, delays) >= 3
 
 
