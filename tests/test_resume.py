@@ -103,6 +103,41 @@ def test_resume_after_a_crash_is_bit_identical(name, reference, tmp_path, monkey
     assert "resuming" in (out / "run.log").read_text()
 
 
+def test_resume_after_a_death_inside_a_frame_write(reference, tmp_path, monkeypatch):
+    """Torn frames: the process dies half-way through writing particles.vtkhdf (datasets
+    grown, NSteps not), or a body's surface file after its bodies.csv rows and bodies.h5
+    entries: the resume cuts them away and writes them again."""
+    import sphcli.io.bodies as bodies_io
+    import sphcli.io.vtkhdf as vtkhdf
+
+    for name, module, attr, nth in (("dam_break", vtkhdf, "_put", 7),
+                                    ("floating_box", bodies_io, "write_vtu", 1)):
+        path, sets = CASES[name]
+        armed = {"calls": 0}
+        orig_step, orig = simulation.ProgressOutput.on_step, getattr(module, attr)
+
+        def on_step(self, sim, orig_step=orig_step, half=_steps(reference[name]) // 2):
+            orig_step(self, sim)
+            armed["on"] = sim.steps >= half
+
+        def dying(*a, orig=orig, nth=nth, **k):
+            if armed.get("on"):
+                armed["calls"] += 1
+                if armed["calls"] == nth:
+                    raise Crash
+            return orig(*a, **k)
+
+        monkeypatch.setattr(simulation.ProgressOutput, "on_step", on_step)
+        monkeypatch.setattr(module, attr, dying)
+        out = tmp_path / name
+        with pytest.raises(Crash):
+            run_case(load_case(path, sets), out, threads=THREADS)
+        monkeypatch.undo()
+        assert differences(reference[name], out) != []  # a torn frame on disk
+        simulation.resume_run(out)
+        assert differences(reference[name], out) == [], name
+
+
 def _kill_trial(src: Path, sets, out: Path, delay: float) -> bool:
     """Start `sphcli run`, SIGKILL it `delay` s after its first checkpoint; True if it was
     killed (False: it finished first)."""
@@ -116,22 +151,25 @@ def _kill_trial(src: Path, sets, out: Path, delay: float) -> bool:
             assert time.monotonic() < deadline, "no checkpoint"
             time.sleep(0.005)
         time.sleep(delay)
-        killed = proc.poll() is None
         proc.send_signal(signal.SIGKILL)
     finally:
         proc.kill()
         proc.wait()
-    return killed
+    # Killed while running, or (run.json written) already done with the run.
+    return json.loads((out / "run.json").read_text())["status"] == "running"
 
 
-def _kill_and_resume(name, reference, tmp_path, delays):
+def _kill_and_resume(name, reference, tmp_path, fractions):
+    """Kill trials at these fractions of the reference run's stepping wall time after the
+    first checkpoint (at 16 % of the run), so that on any machine most land mid-run."""
     path, sets = CASES[name]
+    info = json.loads((reference[name] / "run.json").read_text())
+    stepping = info["wall_time_s"] - info["setup_time_s"]
     killed = 0
-    for k, delay in enumerate(delays):
+    for k, delay in enumerate(f * stepping for f in fractions):
         out = tmp_path / f"{name}_{k}"
         if _kill_trial(path, sets, out, delay):
             killed += 1
-            assert json.loads((out / "run.json").read_text())["status"] == "running"
             simulation.resume_run(out)
         assert differences(reference[name], out) == [], f"trial {k}: killed at +{delay:.3f} s"
     return killed
@@ -141,15 +179,15 @@ def _kill_and_resume(name, reference, tmp_path, delays):
 # random kill times land in it as well as in steps and checkpoint writes.
 @pytest.mark.parametrize("name", list(CASES))
 def test_resume_after_kill_9(name, reference, tmp_path):
-    assert _kill_and_resume(name, reference, tmp_path, [0.3]) == 1
+    assert _kill_and_resume(name, reference, tmp_path, [0.4]) == 1
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(CASES))
 def test_resume_after_kill_9_at_random_times(name, reference, tmp_path):
     rng = random.Random(11)
-    delays = [rng.uniform(0.0, 1.0) for _ in range(6)]
-    assert _kill_and_resume(name, reference, tmp_path, delays) >= 3
+    assert _kill_and_resume(name, reference, tmp_path,
+                            [rng.uniform(0.0, 0.8) for _ in range(6)]) >= 3
 
 
 def test_resume_after_interrupt_from_the_stop(reference, tmp_path, monkeypatch):
