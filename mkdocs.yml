@@ -36,6 +36,7 @@ nav:
   - Case files: case-files.md
   - Command line: cli.md
   - Outputs: outputs.md
+  - Reliability: reliability.md
   - Opening results in ParaView: paraview.md
   - Physics and models: physics.md
   - Bodies and probes: bodies.md

@@ -31,10 +31,13 @@ def csv_rows(path: Path) -> tuple[list[str], list[list[str]]]:
     return [header[i] for i in keep], [[r[i] for i in keep] for r in body]
 
 
-def differences(a: Path, b: Path) -> list[str]:
-    """What differs between run directories a and b (empty: bit-identical outputs)."""
+def differences(a: Path, b: Path, skip: tuple[str, ...] = ()) -> list[str]:
+    """What differs between run directories a and b (empty: bit-identical outputs), the
+    files named in skip aside."""
     out = []
     for name in ("particles.vtkhdf", "bodies.h5"):
+        if name in skip:
+            continue
         pa, pb = a / name, b / name
         if pa.exists() != pb.exists():
             out.append(f"{name}: only in one")
@@ -49,6 +52,8 @@ def differences(a: Path, b: Path) -> list[str]:
             if x.dtype != y.dtype or x.shape != y.shape or x.tobytes() != y.tobytes():
                 out.append(f"{name}:{k}: differs ({x.shape} vs {y.shape})")
     for name in ("diagnostics.csv", "probes.csv", "bodies.csv"):
+        if name in skip:
+            continue
         pa, pb = a / name, b / name
         if pa.exists() != pb.exists():
             out.append(f"{name}: only in one")

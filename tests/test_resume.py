@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -103,39 +104,43 @@ def test_resume_after_a_crash_is_bit_identical(name, reference, tmp_path, monkey
     assert "resuming" in (out / "run.log").read_text()
 
 
-def test_resume_after_a_death_inside_a_frame_write(reference, tmp_path, monkeypatch):
+@pytest.mark.parametrize("name, where, nth", [("dam_break", "vtkhdf._put", 7),
+                                              ("floating_box", "bodies.write_vtu", 1)])
+def test_resume_after_a_death_inside_a_frame_write(name, where, nth, reference, tmp_path,
+                                                   monkeypatch):
     """Torn frames: the process dies half-way through writing particles.vtkhdf (datasets
     grown, NSteps not), or a body's surface file after its bodies.csv rows and bodies.h5
     entries: the resume cuts them away and writes them again."""
     import sphcli.io.bodies as bodies_io
     import sphcli.io.vtkhdf as vtkhdf
 
-    for name, module, attr, nth in (("dam_break", vtkhdf, "_put", 7),
-                                    ("floating_box", bodies_io, "write_vtu", 1)):
-        path, sets = CASES[name]
-        armed = {"calls": 0}
-        orig_step, orig = simulation.ProgressOutput.on_step, getattr(module, attr)
+    module, attr = {"vtkhdf": vtkhdf, "bodies": bodies_io}[where.split(".")[0]], \
+        where.split(".")[1]
+    path, sets = CASES[name]
+    half = _steps(reference[name]) // 2
+    armed = {"on": False, "calls": 0}
+    orig_step, orig = simulation.ProgressOutput.on_step, getattr(module, attr)
 
-        def on_step(self, sim, orig_step=orig_step, half=_steps(reference[name]) // 2):
-            orig_step(self, sim)
-            armed["on"] = sim.steps >= half
+    def on_step(self, sim):
+        orig_step(self, sim)
+        armed["on"] = sim.steps >= half
 
-        def dying(*a, orig=orig, nth=nth, **k):
-            if armed.get("on"):
-                armed["calls"] += 1
-                if armed["calls"] == nth:
-                    raise Crash
-            return orig(*a, **k)
+    def dying(*a, **k):
+        if armed["on"]:
+            armed["calls"] += 1
+            if armed["calls"] == nth:
+                raise Crash
+        return orig(*a, **k)
 
-        monkeypatch.setattr(simulation.ProgressOutput, "on_step", on_step)
-        monkeypatch.setattr(module, attr, dying)
-        out = tmp_path / name
-        with pytest.raises(Crash):
-            run_case(load_case(path, sets), out, threads=THREADS)
-        monkeypatch.undo()
-        assert differences(reference[name], out) != []  # a torn frame on disk
-        simulation.resume_run(out)
-        assert differences(reference[name], out) == [], name
+    monkeypatch.setattr(simulation.ProgressOutput, "on_step", on_step)
+    monkeypatch.setattr(module, attr, dying)
+    out = tmp_path / name
+    with pytest.raises(Crash):
+        run_case(load_case(path, sets), out, threads=THREADS)
+    monkeypatch.undo()
+    assert differences(reference[name], out) != []  # a torn frame on disk
+    simulation.resume_run(out)
+    assert differences(reference[name], out) == []
 
 
 def _kill_trial(src: Path, sets, out: Path, delay: float) -> bool:
@@ -308,3 +313,24 @@ def test_sweep_resume_resumes_an_unfinished_member(reference, tmp_path, monkeypa
     assert info["status"] == "completed" and len(info["resumes"]) == 1
     assert differences(reference["dam_break"], run_dir) == []
     assert not is_resumable(study, member, run_dir)  # finished now: reused next time
+
+
+@pytest.mark.slow  # 2 threads: on a loaded machine the second one mostly spins (minutes)
+def test_results_do_not_depend_on_threads_even_across_a_resume(reference, tmp_path,
+                                                              monkeypatch):
+    """A 1-thread run crashed and resumed on 2 threads: the same bits as the 1-thread
+    reference in the frames and probes (every pass gathers per particle in a fixed
+    order). diagnostics.csv's global sums are parallel reductions, whose order follows the
+    threads: equal to rounding only."""
+    out = _crashed_run(tmp_path, monkeypatch, "dam_break",
+                       _steps(reference["dam_break"]) // 3)
+    simulation.resume_run(out, threads=2)
+    assert differences(reference["dam_break"], out, skip=("diagnostics.csv",)) == []
+    from sphcli.io import read_diagnostics
+
+    a = read_diagnostics(reference["dam_break"] / "diagnostics.csv")
+    b = read_diagnostics(out / "diagnostics.csv")
+    for col in a:
+        if col != "wall_time":
+            np.testing.assert_allclose(b[col], a[col], rtol=1e-12, atol=1e-9, err_msg=col)
+    assert json.loads((out / "run.json").read_text())["resumes"][0]["threads"] == 2
