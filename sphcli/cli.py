@@ -160,7 +160,8 @@ def _run(case_file, out, end_time, threads, overrides, overwrite, quiet, verbose
     except ValueError as e:
         _fail(f"{case_file}: {e}")
     except (Interrupted, KeyboardInterrupt):
-        click.echo(f"sphcli: interrupted; the frames written so far are in {run_dir}", err=True)
+        click.echo(f"sphcli: interrupted; the frames written so far are in {run_dir} "
+                   f"(sphcli run --resume {run_dir} continues it)", err=True)
         sys.exit(EXIT_INTERRUPTED)
     except OSError as e:  # name the path that failed (a cache, say), not only the run's
         _fail(f"{e.filename or run_dir}: {e.strerror or e}", EXIT_FAILED)
