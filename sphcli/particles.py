@@ -1,4 +1,5 @@
-"""The particle state: what a checkpoint would save to carry a run on.
+"""The particle state: most of what a checkpoint saves to carry a run on (sphcli.checkpoint
+also saves the work arrays a step reads before it recomputes them, and the bodies).
 
 The arrays are kept in cell order (sorted by the neighbour grid every step, see
 sphcli.neighbours); ``ids`` maps them back to particles. Everything else the solver holds
