@@ -104,18 +104,27 @@ def test_resume_after_a_crash_is_bit_identical(name, reference, tmp_path, monkey
     assert "resuming" in (out / "run.log").read_text()
 
 
-@pytest.mark.parametrize("name, where, nth", [("dam_break", "vtkhdf._put", 7),
-                                              ("floating_box", "bodies.write_vtu", 1)])
-def test_resume_after_a_death_inside_a_frame_write(name, where, nth, reference, tmp_path,
-                                                   monkeypatch):
+def _disk_full(*a, **k):
+    raise OSError(28, "No space left on device", "vtu/particles_000005.vtu")
+
+
+@pytest.mark.parametrize("name, where, nth, error", [
+    ("dam_break", "vtkhdf._put", 7, Crash),
+    ("floating_box", "bodies.write_vtu", 1, Crash),
+    ("dam_break", "vtu.write_vtu", 1, OSError),
+])
+def test_resume_after_a_death_inside_a_frame_write(name, where, nth, error, reference,
+                                                   tmp_path, monkeypatch):
     """Torn frames: the process dies half-way through writing particles.vtkhdf (datasets
     grown, NSteps not), or a body's surface file after its bodies.csv rows and bodies.h5
-    entries: the resume cuts them away and writes them again."""
+    entries; or a frame's VTU file fails on a full disk (the run stops, exit 1): the resume
+    cuts them away and writes them again."""
     import sphcli.io.bodies as bodies_io
     import sphcli.io.vtkhdf as vtkhdf
+    import sphcli.io.vtu as vtu
 
-    module, attr = {"vtkhdf": vtkhdf, "bodies": bodies_io}[where.split(".")[0]], \
-        where.split(".")[1]
+    module = {"vtkhdf": vtkhdf, "bodies": bodies_io, "vtu": vtu}[where.split(".")[0]]
+    attr = where.split(".")[1]
     path, sets = CASES[name]
     half = _steps(reference[name]) // 2
     armed = {"on": False, "calls": 0}
@@ -129,16 +138,19 @@ def test_resume_after_a_death_inside_a_frame_write(name, where, nth, reference, 
         if armed["on"]:
             armed["calls"] += 1
             if armed["calls"] == nth:
+                if error is OSError:
+                    _disk_full()
                 raise Crash
         return orig(*a, **k)
 
     monkeypatch.setattr(simulation.ProgressOutput, "on_step", on_step)
     monkeypatch.setattr(module, attr, dying)
     out = tmp_path / name
-    with pytest.raises(Crash):
+    with pytest.raises(error):
         run_case(load_case(path, sets), out, threads=THREADS)
     monkeypatch.undo()
     assert differences(reference[name], out) != []  # a torn frame on disk
+    assert json.loads((out / "run.json").read_text())["status"].startswith("failed: ")
     simulation.resume_run(out)
     assert differences(reference[name], out) == []
 
