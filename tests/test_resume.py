@@ -346,3 +346,21 @@ def test_results_do_not_depend_on_threads_even_across_a_resume(reference, tmp_pa
         if col != "wall_time":
             np.testing.assert_allclose(b[col], a[col], rtol=1e-12, atol=1e-9, err_msg=col)
     assert json.loads((out / "run.json").read_text())["resumes"][0]["threads"] == 2
+
+
+def test_checkpoints_change_no_result_and_max_steps_checkpoints(reference, tmp_path):
+    """A checkpoint after nearly every step (checkpoint_wall tiny): the same bits as the
+    reference, which wrote a few. time.max_steps stops cleanly with a checkpoint there, and
+    a resume of it is refused (nothing to do)."""
+    path, sets = CASES["dam_break"]
+    out = tmp_path / "often"
+    run_case(load_case(path, sets + ("output.checkpoint_wall=1e-9",)), out, threads=THREADS)
+    info = json.loads((out / "run.json").read_text())
+    assert info["checkpoints"] >= info["steps"] > 0
+    assert differences(reference["dam_break"], out) == []
+    stopped = tmp_path / "stopped"
+    run_case(load_case(path, sets + ("time.max_steps=30",)), stopped, threads=THREADS)
+    ck = ckpt.load(stopped)
+    assert ck.steps == 30 and ck.meta["status"] == "stopped at time.max_steps"
+    res = CliRunner().invoke(cli, ["run", "--resume", str(stopped)])
+    assert res.exit_code == 2 and "time.max_steps" in res.output
