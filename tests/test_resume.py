@@ -302,7 +302,7 @@ def test_refusals(reference, tmp_path):
 
 def test_sweep_resume_resumes_an_unfinished_member(reference, tmp_path, monkeypatch):
     from sphcli.sweep import load_study
-    from sphcli.sweep.driver import is_resumable, make_plan, run_sweep
+    from sphcli.sweep.driver import format_plan, is_resumable, make_plan, run_sweep
 
     path, sets = CASES["dam_break"]
     lines = "\n".join(f'"{s.split("=")[0]}" = {s.split("=", 1)[1]}' for s in sets
@@ -319,6 +319,7 @@ def test_sweep_resume_resumes_an_unfinished_member(reference, tmp_path, monkeypa
         run_case(load_case(path, member.overrides), run_dir, threads=THREADS)
     monkeypatch.undo()
     assert is_resumable(study, member, run_dir)
+    assert "resumed from its checkpoint" in format_plan(plan, resume=True)
     summary = run_sweep(plan, workers=1, resume=True, quiet=True, warn=lambda s: None)
     assert summary.all_ok()
     info = json.loads((run_dir / "run.json").read_text())
