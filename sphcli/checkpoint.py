@@ -16,9 +16,10 @@ What a checkpoint holds (RUN_DIR/checkpoint.h5, an HDF5 file):
 - the clock (t, steps, the last dt) and the run loop's counters (frames, probe samples, the
   next frame, sample and checkpoint indices, the frame times for the VTU indexes);
 - the case's identity: a hash of the resolved case with time.end left out (the one key a
-  resume may change, with --end-time), and the case's name, the threads and sphcli's
-  version. No random numbers are drawn after the initial state (particles.jitter uses
-  particles.seed once), so there is no generator state to save.
+  resume may change, with --end-time) and of the motion schedules it reads; the case's
+  name, the threads and sphcli's version. No random numbers are drawn after the initial
+  state (particles.jitter uses particles.seed once), so there is no generator state to
+  save.
 
 Everything else a solver holds is rebuilt from the case: the neighbour grid, lists and
 their capacity (which changes no result), the passes' scratch arrays.
@@ -82,10 +83,17 @@ class Checkpoint:
 
 
 def case_identity(case: Case) -> str:
-    """SHA-256 of the resolved case with time.end left out: what a resumed run must share
-    with the checkpoint's."""
+    """SHA-256 of the resolved case with time.end left out, and of the files it reads
+    (motion schedules): what a resumed run must share with the checkpoint's."""
     neutral = dataclasses.replace(case, time=dataclasses.replace(case.time, end=1.0))
-    return hashlib.sha256(case_to_toml(neutral).encode()).hexdigest()
+    h = hashlib.sha256(case_to_toml(neutral).encode())
+    for b in case.bodies:
+        if b.motion.file is not None:
+            try:
+                h.update(Path(b.motion.file).read_bytes())
+            except OSError as e:
+                raise CheckpointError(f"{b.motion.file}: cannot read ({e.strerror})") from None
+    return h.hexdigest()
 
 
 # --- capture and restore -------------------------------------------------------------------

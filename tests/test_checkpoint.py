@@ -199,3 +199,21 @@ def test_csv_cut_drops_later_and_unfinished_rows(tmp_path):
         cut_lines(p, 9)
     with pytest.raises(ValueError, match="header"):
         DiagnosticsCSV(p, ["time", "dt"], keep=1)
+
+
+def test_case_identity_covers_the_motion_schedule(tmp_path):
+    (tmp_path / "rock.csv").write_text("time,angle\n0,0\n1,0.1\n")
+    text = BASE + """
+[[bodies]]
+name = "paddle"
+shape = "box"
+lower = [0.7, 0.1]
+upper = [0.8, 0.4]
+[bodies.motion]
+kind = "schedule"
+file = "rock.csv"
+"""
+    (tmp_path / "case.toml").write_text(text)
+    before = ckpt.case_identity(load_case(tmp_path / "case.toml"))
+    (tmp_path / "rock.csv").write_text("time,angle\n0,0\n1,0.2\n")
+    assert ckpt.case_identity(load_case(tmp_path / "case.toml")) != before
