@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -16,7 +17,8 @@ from sphcli.io.diagnostics import DiagnosticsCSV, cut_lines
 from sphcli.io.vtkhdf import VTKHDFWriter
 from sphcli.io.vtu import VTUWriter
 from sphcli.simulation import RUN_FILES
-from test_resume import CASE_2D
+
+CASE_2D = Path(__file__).resolve().parents[1] / "cases" / "dam_break_2d.toml"
 
 
 def _arrays(seed=0):
