@@ -37,6 +37,7 @@ nav:
   - Command line: cli.md
   - Troubleshooting: troubleshooting.md
   - Outputs: outputs.md
+  - Reliability: reliability.md
   - Reliability of the run directory: reliability-rundir.md
   - Opening results in ParaView: paraview.md
   - Physics and models: physics.md

@@ -43,15 +43,19 @@ class Task:
     overwrite: bool
     metrics: tuple[Metric, ...] = ()
     threading_layer: str | None = None  # the member's --threading-layer (None: its default)
+    resume: bool = False  # carry the member's run on from its checkpoint (run --resume)
 
     def command(self) -> list[str]:
+        layer = ([] if self.threading_layer is None
+                 else ["--threading-layer", self.threading_layer])
+        if self.resume:
+            return [sys.executable, "-m", "sphcli", "run", "--resume", self.run_dir,
+                    "--threads", str(self.threads), "--quiet", *layer]
         cmd = [sys.executable, "-m", "sphcli", "run", self.case, "--out", self.run_dir,
                "--threads", str(self.threads), "--quiet"]
         for item in self.overrides:
             cmd += ["--set", item]
-        if self.threading_layer is not None:
-            cmd += ["--threading-layer", self.threading_layer]
-        return cmd + (["--overwrite"] if self.overwrite else [])
+        return cmd + layer + (["--overwrite"] if self.overwrite else [])
 
     def env(self) -> dict[str, str]:
         """numba's pool and any OpenMP sized to the member's threads: a member never starts
