@@ -208,6 +208,7 @@ def test_case_identity_covers_the_motion_schedule(tmp_path):
     text = BASE + """
 [[bodies]]
 name = "paddle"
+role = "obstacle"
 shape = "box"
 lower = [0.7, 0.1]
 upper = [0.8, 0.4]
