@@ -283,19 +283,22 @@ def test_refusals(reference, tmp_path):
     assert res.exit_code == 2 and "CASE_FILE cannot be given" in res.output
     res = run.invoke(cli, ["run", "--resume", str(other), "--set", "fluid.c0=1"])
     assert res.exit_code == 2 and "--set cannot be given" in res.output
-    # a run that is still running
+    # a run that is still running: a live process holds the run directory's lock
     live = tmp_path / "live"
     shutil.copytree(reference["dam_break"], live)
-    sleeper = subprocess.Popen(["sleep", "60"])
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\nfrom sphcli.io.lock import RunLock\n"
+         "lock = RunLock(sys.argv[1])\nlock.__enter__()\nprint('held', flush=True)\n"
+         "time.sleep(120)", str(live)], stdout=subprocess.PIPE, text=True)
     try:
-        info = json.loads((live / "run.json").read_text())
-        (live / "run.json").write_text(json.dumps({**info, "status": "running",
-                                                   "pid": sleeper.pid}))
+        assert holder.stdout.readline().strip() == "held"
         res = run.invoke(cli, ["run", "--resume", str(live), "--end-time", "1"])
-        assert res.exit_code == 2 and f"still running (process {sleeper.pid}" in res.output
+        assert res.exit_code == 2, res.output
+        assert f"another sphcli is writing this run directory (process {holder.pid}" \
+            in res.output
     finally:
-        sleeper.kill()
-        sleeper.wait()
+        holder.kill()
+        holder.wait()
     # nothing was touched by a refusal
     assert differences(reference["dam_break"], other) == []
 

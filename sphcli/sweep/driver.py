@@ -83,7 +83,7 @@ def is_resumable(study: Study, member: Member, run_dir: Path) -> bool:
     if meta is None:
         return False
     try:
-        recorded = (run_dir / "case.toml").read_text()
+        recorded = (run_dir / "case.toml").read_text().removeprefix(CASE_HEADER)
         case = load_case(study.case, member.overrides)
     except (OSError, CaseError, ValueError):
         return False
