@@ -173,8 +173,7 @@ def _run(case_file, out, end_time, threads, overrides, overwrite, force, quiet, 
          progress_every, threading_layer):
     from sphcli.io.lock import RunLocked
     from sphcli.runlog import level_of, stderr_logging
-    from sphcli.simulation import Interrupted, OutputExists, run_case
-    from sphcli.solver import BlowUp
+    from sphcli.simulation import OutputExists, run_case
 
     overrides = tuple(overrides) + ((f"time.end={end_time!r}",) if end_time is not None else ())
     case = _load(case_file, overrides)
@@ -192,14 +191,26 @@ def _run(case_file, out, end_time, threads, overrides, overwrite, force, quiet, 
         _fail(str(e))
     except ValueError as e:
         _fail(f"{case_file}: {e}")
-    except (Interrupted, KeyboardInterrupt):
+    except BaseException as e:  # noqa: BLE001 - mapped to an exit code, or raised again
+        _run_ended(e, run_dir)
+
+
+def _run_ended(e: BaseException, run_dir: Path):
+    """The exit of a run or resume that raised e: 130 for an interrupt, 1 for an I/O error
+    (naming the path that failed, a cache say, not only the run's) or a blow-up; anything
+    else is raised again."""
+    from sphcli.simulation import Interrupted
+    from sphcli.solver import BlowUp
+
+    if isinstance(e, (Interrupted, KeyboardInterrupt)):
         click.echo(f"sphcli: interrupted; the frames written so far are in {run_dir} "
                    f"(sphcli run --resume {run_dir} continues it)", err=True)
         sys.exit(EXIT_INTERRUPTED)
-    except OSError as e:  # name the path that failed (a cache, say), not only the run's
+    if isinstance(e, OSError):
         _fail(f"{e.filename or run_dir}: {e.strerror or e}", EXIT_FAILED)
-    except BlowUp as e:
+    if isinstance(e, BlowUp):
         _fail(f"simulation failed: {e}", EXIT_FAILED)
+    raise e
 
 
 def _resume(run_dir: Path, end_time, threads, level, quiet, progress_every, threading_layer):
@@ -207,8 +218,7 @@ def _resume(run_dir: Path, end_time, threads, level, quiet, progress_every, thre
     from sphcli.checkpoint import CheckpointError
     from sphcli.io.lock import RunLocked
     from sphcli.runlog import stderr_logging
-    from sphcli.simulation import Interrupted, ResumeError, resume_run
-    from sphcli.solver import BlowUp
+    from sphcli.simulation import ResumeError, resume_run
 
     _start_threads(threading_layer)
     try:
@@ -220,14 +230,8 @@ def _resume(run_dir: Path, end_time, threads, level, quiet, progress_every, thre
         _fail(f"--resume: {e}")
     except ValueError as e:
         _fail(f"--resume: {run_dir}: {e}")
-    except (Interrupted, KeyboardInterrupt):
-        click.echo(f"sphcli: interrupted; the frames written so far are in {run_dir} "
-                   f"(sphcli run --resume {run_dir} continues it)", err=True)
-        sys.exit(EXIT_INTERRUPTED)
-    except OSError as e:
-        _fail(f"{e.filename or run_dir}: {e.strerror or e}", EXIT_FAILED)
-    except BlowUp as e:
-        _fail(f"simulation failed: {e}", EXIT_FAILED)
+    except BaseException as e:  # noqa: BLE001 - mapped to an exit code, or raised again
+        _run_ended(e, run_dir)
 
 
 @cli.command()

@@ -20,8 +20,6 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from sphcli.neighbours import list_capacity
 from sphcli.physics import layout
 
@@ -63,13 +61,9 @@ def _block_count(lower, upper, dx: float) -> int:
 def _layer_box_count(spec, lower, dx: float) -> int:
     """Lattice sites in the box that sphcli.bodies.boundary_layer_sites searches (an upper
     bound of a body's boundary particles and of the fluid it removes)."""
-    poly = spec.polytope
-    pad = (spec.layers + 1) * dx
-    lo = poly.vertices.min(axis=0) - pad
-    hi = poly.vertices.max(axis=0) + pad
-    lower = np.asarray(lower, dtype=np.float64)
-    k0 = np.floor((lo - lower) / dx - 0.5)
-    k1 = np.ceil((hi - lower) / dx - 0.5)
+    from sphcli.bodies import layer_box
+
+    k0, k1 = layer_box(spec, lower, dx)
     return math.prod(int(b - a) + 1 for a, b in zip(k0, k1))
 
 

@@ -108,17 +108,23 @@ def depth(spec: BodySpec, pts: np.ndarray) -> np.ndarray:
     return depth_into_solid(np.ascontiguousarray(pts), spec.planes, spec.container)
 
 
-def boundary_layer_sites(spec: BodySpec, lower, dx: float) -> np.ndarray:
-    """Sites of the domain's particle lattice (lower + (k + 1/2) dx) on the body's solid
-    side within layers * dx of its faces: the body's boundary particles."""
+def layer_box(spec: BodySpec, lower, dx: float) -> tuple[np.ndarray, np.ndarray]:
+    """The lattice index range k0..k1 (per axis, inclusive) of the box that
+    boundary_layer_sites searches: the body's bounding box padded by layers + 1 dx."""
     poly = spec.polytope
-    dim = poly.dim
     pad = (spec.layers + 1) * dx
     lo = poly.vertices.min(axis=0) - pad
     hi = poly.vertices.max(axis=0) + pad
     lower = np.asarray(lower, dtype=np.float64)
-    k0 = np.floor((lo - lower) / dx - 0.5)
-    k1 = np.ceil((hi - lower) / dx - 0.5)
+    return np.floor((lo - lower) / dx - 0.5), np.ceil((hi - lower) / dx - 0.5)
+
+
+def boundary_layer_sites(spec: BodySpec, lower, dx: float) -> np.ndarray:
+    """Sites of the domain's particle lattice (lower + (k + 1/2) dx) on the body's solid
+    side within layers * dx of its faces: the body's boundary particles."""
+    dim = spec.polytope.dim
+    lower = np.asarray(lower, dtype=np.float64)
+    k0, k1 = layer_box(spec, lower, dx)
     axes = [lower[k] + (np.arange(k0[k], k1[k] + 1) + 0.5) * dx for k in range(dim)]
     pts = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")])
     d = depth(spec, pts)
