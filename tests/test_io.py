@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import h5py
 import meshio
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from sphcli.io import (
     read_pvd,
     read_vtkhdf,
 )
+from sphcli.io import framelock
 from sphcli.io import vtkhdf as vtkhdf_module
 
 ATTRS = {"case": "dam_break", "sphcli_version": "0.1.0", "threads": "2"}
@@ -243,12 +245,14 @@ def test_diagnostics_csv_round_trip(tmp_path):
     assert got["time"].dtype == np.float64
 
 
-def test_vtkhdf_writer_not_blocked_by_an_open_reader(tmp_path):
-    """A reader holding the file (ParaView, `sphcli info`) must never make a run fail."""
+def test_vtkhdf_writer_not_blocked_by_an_open_reader(tmp_path, monkeypatch, caplog):
+    """A reader holding the file (ParaView, `sphcli info`) must never make a run fail: the
+    writer waits for its shared lock once, briefly, says so, then writes without waiting."""
     import subprocess
     import sys
     import textwrap
 
+    monkeypatch.setattr(framelock, "WAIT_S", 0.2)
     w = VTKHDFWriter(tmp_path, 2, {})
     pts = np.random.default_rng(0).random((50, 2))
     fields = {"density": np.ones(50)}
@@ -268,3 +272,75 @@ def test_vtkhdf_writer_not_blocked_by_an_open_reader(tmp_path):
         holder.kill()
         holder.wait()
     assert read_vtkhdf(tmp_path / "particles.vtkhdf").n_frames == 3
+    assert w._lock.unlocked_frames == 2 and not w._lock._patient
+    said = [r.getMessage() for r in caplog.records if "holds the file open" in r.getMessage()]
+    assert len(said) == 1 and "particles.vtkhdf" in said[0]  # once, not per frame
+    w.write(0.3, 3, pts, fields)  # the reader has gone: locked again, patient again
+    assert w._lock.unlocked_frames == 2 and w._lock._patient
+
+
+def test_reader_waits_for_the_frame_being_written(tmp_path):
+    """While the writer holds its frame lock, sphcli's reader retries instead of reading
+    the file half-written; it reads once the lock is released."""
+    import threading
+
+    w = VTKHDFWriter(tmp_path, 2, {})
+    w.write(0.0, 0, np.zeros((5, 2)), {"density": np.ones(5)})
+    inside, release = threading.Event(), threading.Event()
+
+    def hold():
+        with w._lock.writing() as held:
+            assert held
+            inside.set()
+            release.wait(30)
+
+    t = threading.Thread(target=hold)
+    t.start()
+    try:
+        assert inside.wait(30)
+        with pytest.raises(OSError, match="lock"):  # what a non-retrying reader meets
+            h5py.File(tmp_path / "particles.vtkhdf", "r")
+        with pytest.raises(framelock.FrameBeingWritten, match="in writing for over 0.1 s"):
+            with framelock.reading(tmp_path / "particles.vtkhdf", wait_s=0.1):
+                pass  # a writer stopped mid-frame: the reader gives up, saying why
+        threading.Timer(0.3, release.set).start()
+        run = read_vtkhdf(tmp_path / "particles.vtkhdf")  # retries until released
+        assert release.is_set() and run.n_frames == 1
+    finally:
+        release.set()
+        t.join()
+
+
+def test_live_reads_never_see_a_half_written_frame(tmp_path):
+    """A writer in another process appends frames as fast as it can while this one reads
+    the index and the last frame again and again: every read succeeds and frame k holds
+    exactly what was written as frame k (without the frame lock this failed with HDF5's
+    "addr overflow" within a few hundred reads)."""
+    import subprocess
+    import sys
+    import textwrap
+
+    n_frames, n = 300, 2000
+    writer = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import numpy as np
+        from sphcli.io import VTKHDFWriter
+        w = VTKHDFWriter({str(tmp_path)!r}, 2, {{}})
+        for k in range({n_frames}):
+            w.write(0.01 * k, k, np.full(({n}, 2), float(k)), {{"density": np.full({n}, k)}})
+            if k == 0:
+                print("first", flush=True)
+    """)], stdout=subprocess.PIPE, text=True)
+    reads = 0
+    try:
+        assert writer.stdout.readline().strip() == "first"
+        while writer.poll() is None or reads == 0:
+            run = read_vtkhdf(tmp_path / "particles.vtkhdf")
+            k = run.n_frames - 1
+            points, fields = run.frame(k)
+            assert points.shape == (n, 3) and np.all(points[:, :2] == k), k
+            assert np.all(fields["density"] == k) and run.times[k] == 0.01 * k
+            reads += 1
+    finally:
+        writer.kill()
+        writer.wait()
+    assert read_vtkhdf(tmp_path / "particles.vtkhdf").n_frames == n_frames

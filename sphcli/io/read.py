@@ -3,25 +3,24 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import pathlib
-import time as _time
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
 
 import h5py
 import numpy as np
 
+from .framelock import reading
 
-def _open(path: pathlib.Path, retries: int = 20, wait: float = 0.1) -> h5py.File:
-    """Open read-only, retrying while a running simulation holds the file for one frame."""
-    for attempt in range(retries):
-        try:
-            return h5py.File(path, "r")
-        except (OSError, BlockingIOError) as exc:
-            if "lock" not in str(exc).lower() or attempt == retries - 1:
-                raise
-            _time.sleep(wait)
-    raise AssertionError("unreachable")
+
+@contextlib.contextmanager
+def _open(path: pathlib.Path) -> Iterator[h5py.File]:
+    """Open read-only under the frame lock's shared side: a running simulation appending a
+    frame is waited for (sphcli.io.framelock), never read half-written."""
+    with reading(path), h5py.File(path, "r", locking=False) as f:
+        yield f
 
 
 def _text(v) -> str:

@@ -17,6 +17,7 @@ import h5py
 import numpy as np
 
 from .atomic import output_error
+from .framelock import FrameLock
 
 FILENAME = "particles.vtkhdf"
 TOPOLOGIES = ("Vertices", "Lines", "Polygons", "Strips")
@@ -103,6 +104,7 @@ class VTKHDFWriter:
         # failed write leaves the next one to overwrite (and trim) its partial data.
         self._n_steps = 0
         self._n_points = 0
+        self._lock = FrameLock(self.path)
         with h5py.File(self.path, "w", locking=False) as f:
             for key, value in attrs.items():
                 f.attrs[key] = str(value)
@@ -141,7 +143,8 @@ class VTKHDFWriter:
         self.dimension = dimension
         self.compression = compression
         self.path = pathlib.Path(run_dir) / FILENAME
-        with h5py.File(self.path, "a", locking=False) as f:
+        self._lock = FrameLock(self.path)
+        with self._lock.writing(), h5py.File(self.path, "a", locking=False) as f:
             root = f["VTKHDF"]
             steps = root["Steps"]
             have = int(steps.attrs["NSteps"])
@@ -218,25 +221,28 @@ class VTKHDFWriter:
         # is flushed explicitly: HDF5 writes a dataset's cached chunks when it is closed, and
         # h5py ignores errors there (a full disk then passed silently as frames of zeros).
         # locking=False: a reader that holds the file open (ParaView, a postprocess script,
-        # `sphcli info`) must never make the run fail.
+        # `sphcli info`) must never make the run fail; the frame lock keeps readers that
+        # lock (HDF5's default) out while the frame is appended (sphcli.io.framelock).
         created = self._layout is None
         need = RESERVE_BYTES + (5 * (points.nbytes + sum(a.nbytes for a in fields.values())
                                      + 16 * (n + 1))) // 4
-        try:
-            _reserve(self.path, need)
-        except OSError as e:
-            raise output_error(e, self.path, f"frame {s} not written: no room for its "
-                                             f"{need / 2**20:.2f} MiB; {_before(s)}") from e
         failure: BaseException | None = None
-        with _unraisable() as ignored:
+        with self._lock.writing():
             try:
-                self._write_frame(s, p, n, time, step, points, fields, layout, ignored)
-            except (OSError, RuntimeError) as e:
-                # No rollback in this process: after a failed write HDF5's state is not to
-                # be trusted (measured: cutting the datasets back zeroed the frame before).
-                # NSteps was not advanced, so every reader sees the s complete frames; the
-                # rows past them are overwritten by the next writer (a resume) or ignored.
-                failure = e.with_traceback(None)  # its frames hold the failed handle
+                _reserve(self.path, need)
+            except OSError as e:
+                raise output_error(e, self.path, f"frame {s} not written: no room for its "
+                                                 f"{need / 2**20:.2f} MiB; {_before(s)}") from e
+            with _unraisable() as ignored:
+                try:
+                    self._write_frame(s, p, n, time, step, points, fields, layout, ignored)
+                except (OSError, RuntimeError) as e:
+                    # No rollback in this process: after a failed write HDF5's state is not
+                    # to be trusted (measured: cutting the datasets back zeroed the frame
+                    # before). NSteps was not advanced, so every reader sees the s complete
+                    # frames; the rows past them are overwritten by the next writer (a
+                    # resume) or ignored.
+                    failure = e.with_traceback(None)  # its frames hold the failed handle
         if failure is not None:
             raise output_error(failure, self.path,
                                f"frame {s} not written; {_before(s)}") from failure

@@ -22,6 +22,7 @@ import h5py
 import numpy as np
 
 from .atomic import output_error, write_atomic
+from .framelock import FrameLock
 from .vtkhdf import RESERVE_BYTES, _reserve, _unraisable, check_writer_args, prepare_frame
 
 XDMF_NAME = "particles.xdmf"
@@ -62,6 +63,7 @@ class XDMFWriter:
         self.attrs = {str(k): str(v) for k, v in attrs.items()}
         self._grids: list[str] = []  # one <Grid> element per finished frame
         self._connectivity: set[int] = set()  # particle counts with a /connectivity/N dataset
+        self._lock = FrameLock(self.h5_path)
         with h5py.File(self.h5_path, "w", locking=False) as f:
             for key, value in self.attrs.items():
                 f.attrs[key] = value
@@ -114,7 +116,7 @@ class XDMFWriter:
         self._write_index()
 
     def _write_h5(self, group, time, step, points, fields, n, kw) -> None:
-        with h5py.File(self.h5_path, "a", locking=False) as f:
+        with self._lock.writing(), h5py.File(self.h5_path, "a", locking=False) as f:
             if group in f:  # left by a write that failed part-way
                 del f[group]
             g = f.create_group(group)
