@@ -95,7 +95,8 @@ def format_bench(res: dict) -> str:
         f"{res['kernel']}, H = {res['h_over_dx']:g} dx, {res['neighbours_per_particle']:.1f} "
         f"neighbours/particle, {res['search']} stencil, {res['precision']}, "
         f"{res['steps']} steps, threading layer {res['threading_layer']}"
-        + (f" (OMP_WAIT_POLICY {res['omp_wait_policy']})" if res["omp_wait_policy"] else ""),
+        + (f" (OMP_WAIT_POLICY {res['omp_wait_policy']}, GOMP_SPINCOUNT "
+           f"{res['omp_spin_count']})" if res["omp_wait_policy"] else ""),
         "wall time per step (ms)",
         f"{'threads':>8} " + " ".join(f"{c:>11}" for c in cols) + f" {'M part-steps/s':>15}"
         f" {'M pairs/s':>10}",

@@ -82,7 +82,8 @@ def _threading_layer_option(f):
     return click.option(
         "--threading-layer", type=click.Choice(layer_names()), envvar=ENV_LAYER,
         show_envvar=True,
-        help=f"numba's thread pool: omp (OpenMP; OMP_WAIT_POLICY=passive unless set), "
+        help=f"numba's thread pool: omp (OpenMP; OMP_WAIT_POLICY=passive, GOMP_SPINCOUNT=1000 "
+             f"unless either is set), "
              f"workqueue (numba's own), tbb (needs the tbb package) or default (numba's "
              f"choice). Default: {DEFAULT} ({FALLBACK} where OpenMP cannot load). See "
              f"docs/performance.md.")(f)

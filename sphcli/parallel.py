@@ -23,6 +23,11 @@ import os
 from dataclasses import dataclass
 
 ENV_LAYER = "SPHCLI_THREADING_LAYER"
+# libgomp's spins before a waiting thread sleeps (GOMP_SPINCOUNT; passive alone means none):
+# 1000 (some 50 us here) bridge the gaps between a step's parallel loops, so the thread is
+# not woken for each of them, yet are too few to take a shared core from a thread with work
+# (docs/performance.md: 3000 already lost under load, 1000 did not).
+SPIN_COUNT = "1000"
 
 
 @dataclass(frozen=True)
@@ -31,19 +36,21 @@ class Layer:
     doc: str
     numba_name: str  # the value of numba.config.THREADING_LAYER
     wait_policy: str | None = None  # OMP_WAIT_POLICY to export, unless the user set one
+    spin_count: str | None = None  # GOMP_SPINCOUNT to export, unless the user set either
 
 
 LAYERS = {
     layer.name: layer
     for layer in (
-        Layer("omp", "OpenMP (libgomp); waiting threads sleep (OMP_WAIT_POLICY=passive) "
-              "unless OMP_WAIT_POLICY says otherwise", "omp", "PASSIVE"),
+        Layer("omp", "OpenMP (libgomp); waiting threads spin briefly, then sleep "
+              "(OMP_WAIT_POLICY=passive, GOMP_SPINCOUNT=1000) unless OMP_WAIT_POLICY or "
+              "GOMP_SPINCOUNT says otherwise", "omp", "PASSIVE", SPIN_COUNT),
         Layer("workqueue", "numba's own pool; waiting threads sleep; always available",
               "workqueue"),
         Layer("tbb", "Intel TBB; needs the tbb package, its libtbb on the loader path",
               "tbb"),
         Layer("default", "numba's own choice: tbb, omp, workqueue, the first that loads "
-              "(omp as for omp)", "default", "PASSIVE"),
+              "(omp as for omp)", "default", "PASSIVE", SPIN_COUNT),
     )
 }
 
@@ -106,7 +113,12 @@ def configure(name: str | None = None) -> str:
     if layer.wait_policy is not None:
         # libgomp reads it when it is loaded, at numba's first parallel launch; a user's
         # own OMP_WAIT_POLICY (active, say, on cores of one's own) wins.
+        user_set = "OMP_WAIT_POLICY" in os.environ or "GOMP_SPINCOUNT" in os.environ
         os.environ.setdefault("OMP_WAIT_POLICY", layer.wait_policy)
+        if layer.spin_count is not None and not user_set:
+            # With a user's policy a spin count of ours would override it (libgomp lets
+            # GOMP_SPINCOUNT win over OMP_WAIT_POLICY): only with neither set.
+            os.environ["GOMP_SPINCOUNT"] = layer.spin_count
     return name
 
 
@@ -140,5 +152,8 @@ def in_use() -> dict[str, str | None]:
     except ValueError:  # no parallel launch yet
         layer = None
     policy = os.environ.get("OMP_WAIT_POLICY") if layer == "omp" else None
+    spins = os.environ.get("GOMP_SPINCOUNT") if layer == "omp" else None
     return {"threading_layer": layer, "omp_wait_policy": policy.lower() if policy else
-            ("libgomp default" if layer == "omp" else None)}
+            ("libgomp default" if layer == "omp" else None),
+            "omp_spin_count": spins if spins else ("libgomp default" if layer == "omp"
+                                                   else None)}

@@ -120,7 +120,7 @@ def layer_runs(tmp_path_factory):
     floating box (a free body: collision impulses move it) on workqueue and omp."""
     root = tmp_path_factory.mktemp("layers")
     env = {k: v for k, v in os.environ.items()
-           if k not in ("OMP_WAIT_POLICY", "SPHCLI_THREADING_LAYER")}
+           if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "SPHCLI_THREADING_LAYER")}
     runs = {}
     jobs = [(CASE_2D, TINY[:4], layer, threads)
             for layer in ("workqueue", "omp", "default") for threads in (1, 2)]
@@ -143,8 +143,9 @@ def test_threading_layer_and_wait_policy_in_run_json(layer_runs):
             assert info["threading_layer"] in ("tbb", "omp", "workqueue")
         else:
             assert info["threading_layer"] == layer
-        want = "passive" if info["threading_layer"] == "omp" else None
-        assert info["omp_wait_policy"] == want, (layer, info["omp_wait_policy"])
+        omp = info["threading_layer"] == "omp"
+        assert info["omp_wait_policy"] == ("passive" if omp else None), layer
+        assert info["omp_spin_count"] == ("1000" if omp else None), layer
 
 
 @pytest.mark.parametrize("stem", ["dam_break_2d", "floating_box_2d"])
@@ -174,14 +175,20 @@ def test_results_bit_identical_across_layers_and_threads(layer_runs, stem):
                 assert (out / csv_file).read_text() == (ref_dir / csv_file).read_text(), key
 
 
-def test_a_user_wait_policy_wins_and_is_recorded(tmp_path):
-    env = dict(os.environ, OMP_WAIT_POLICY="active")
+@pytest.mark.parametrize("user, want", [
+    ({"OMP_WAIT_POLICY": "active"}, ("active", "libgomp default")),  # no spin count of ours
+    ({"GOMP_SPINCOUNT": "20"}, ("passive", "20")),
+])
+def test_a_user_wait_policy_wins_and_is_recorded(tmp_path, user, want):
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
+    env.update(user)
     out = tmp_path / "run"
     proc = sphcli("run", CASE_2D, *TINY, "-o", out, "-q", "--threading-layer", "omp",
                   env=env)
     assert proc.returncode == 0, proc.stderr
     info = json.loads((out / "run.json").read_text())
-    assert (info["threading_layer"], info["omp_wait_policy"]) == ("omp", "active")
+    assert info["threading_layer"] == "omp"
+    assert (info["omp_wait_policy"], info["omp_spin_count"]) == want
 
 
 def test_threading_layer_from_the_environment(tmp_path):

@@ -17,11 +17,11 @@ from sphcli.io import (
     DiagnosticsCSV,
     VTKHDFWriter,
     VTUWriter,
+    framelock,
     read_diagnostics,
     read_pvd,
     read_vtkhdf,
 )
-from sphcli.io import framelock
 from sphcli.io import vtkhdf as vtkhdf_module
 
 ATTRS = {"case": "dam_break", "sphcli_version": "0.1.0", "threads": "2"}

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-_CHUNK = 2048  # particles per piece of collide_body's sums
+_CHUNK = 512  # particles per piece of collide_body's sums
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -90,7 +90,7 @@ def collide_body(pos, vel, kind, planes, container, elasticity, X, V, omega):
     return int(tot[0]), tot[1:4].copy(), tot[4:7].copy()
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _collide_one(pos, vel, i, planes, container, elasticity, X, V, omega, dim,
                  bad, jx, jy, jz, lx, ly, lz):
     """collide_body for particle i; returns the sums with its share added."""
