@@ -306,12 +306,21 @@ def peek(run_dir: Path) -> dict | None:
     """The metadata of the newest checkpoint file of a run directory that opens (checksum
     not verified: a quick look, e.g. for a sweep's plan), or None."""
     for name in (CHECKPOINT, PREVIOUS):
-        try:
-            with h5py.File(Path(run_dir) / name, "r", locking=False) as f:
-                return json.loads(str(f.attrs["meta"]))
-        except (OSError, KeyError, ValueError):
-            continue
+        meta = peek_file(Path(run_dir) / name)
+        if meta is not None:
+            return meta
     return None
+
+
+def peek_file(path: Path) -> dict | None:
+    """The metadata of one checkpoint file (checksum not verified), or None if it does not
+    open or holds none."""
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            meta = json.loads(str(f.attrs["meta"]))
+    except (OSError, KeyError, ValueError):
+        return None
+    return meta if isinstance(meta, dict) else None
 
 
 def check_case(ck: Checkpoint, case: Case) -> None:

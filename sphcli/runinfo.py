@@ -108,8 +108,29 @@ def run_info(run_dir: Path) -> dict:
     if probes is not None:
         out["probes"] = {"columns": list(probes)[2:],
                          "samples": len(next(iter(probes.values()))) if probes else 0}
+    out["checkpoints"] = _checkpoints(run_dir, problems)
     out["state"] = run_state(out)
     return out
+
+
+def _checkpoints(run_dir: Path, problems: list[str]) -> list[dict]:
+    """The checkpoint files and what each holds (t, step, frames, writer's version): what
+    `sphcli run --resume` would start from. Their checksums are verified by the resume."""
+    from sphcli import checkpoint as ckpt
+
+    found = []
+    for name in (ckpt.CHECKPOINT, ckpt.PREVIOUS):
+        path = run_dir / name
+        if not path.exists():
+            continue
+        meta = ckpt.peek_file(path)
+        if meta is None:
+            problems.append(f"{path}: unreadable (a resume uses the other checkpoint, if any)")
+            continue
+        found.append({"file": name, "t": meta.get("t"), "step": meta.get("steps"),
+                      "frames": meta.get("frames"), "sphcli_version": meta.get("sphcli_version"),
+                      "status": meta.get("status")})
+    return found
 
 
 def _count_pvd_entries(path: Path) -> int:
@@ -194,6 +215,9 @@ def format_info(r: dict) -> str:
         pr = r["probes"]
         lines.append(f"  probes      {pr['samples']} samples of {', '.join(pr['columns'])} "
                      f"in probes.csv")
+    for c in r.get("checkpoints", []):
+        lines.append(f"  checkpoint  {c['file']}: t = {c['t']:.6g} s, step {c['step']}, "
+                     f"{c['frames']} frames (sphcli {c['sphcli_version']})")
     for problem in r.get("problems", []):
         lines.append(f"  problem     {problem}")
     return "\n".join(lines)

@@ -903,5 +903,13 @@ def _resume_locked(run_dir: Path, *, end_time, threads, progress, log, progress_
             f"sphcli {__version__}: resuming {case.meta.name} from {ck.path.name}: "
             f"t = {ck.t:.6g} s, step {ck.steps}, {ck.meta['frames']} frames; to t = "
             f"{t_end:g} s, threads = {threads}")
+        written_by = ck.meta.get("sphcli_version")
+        if written_by != __version__:
+            # The state reads back (the format is checked), but the code that goes on from
+            # it is another: the rest of the run need not match what the first would give.
+            logging.getLogger(__name__).warning(
+                f"{ck.path}: written by sphcli {written_by}, resumed by sphcli "
+                f"{__version__}: the resumed part is not guaranteed to be bit-identical to "
+                f"an uninterrupted run of either version")
         return _simulate(case, model, run_dir, init, info, threads=threads, bar=progress,
                          progress_every=progress_every, resume=ck)

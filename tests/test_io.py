@@ -344,3 +344,23 @@ def test_live_reads_never_see_a_half_written_frame(tmp_path):
         writer.kill()
         writer.wait()
     assert read_vtkhdf(tmp_path / "particles.vtkhdf").n_frames == n_frames
+
+
+def test_bodies_file_is_read_under_the_frame_lock(tmp_path, monkeypatch):
+    """bodies.h5 is appended to while `sphcli info` reads it: the body writer holds the
+    frame lock around each append, the run-directory reader waits for it."""
+    from sphcli.io.rundir import Run
+
+    (tmp_path / "run.json").write_text("{}")
+    with h5py.File(tmp_path / "bodies.h5", "w") as f:
+        g = f.create_group("paddle")
+        g.attrs["role"], g.attrs["motion"] = "obstacle", "oscillation"
+        g["time"] = np.zeros(3)
+    run = Run(tmp_path)
+    assert run.bodies() == {"paddle": {"role": "obstacle", "motion": "oscillation",
+                                       "frames": 3}}
+    monkeypatch.setattr(framelock, "READ_WAIT_S", 0.1)
+    with framelock.FrameLock(tmp_path / "bodies.h5").writing() as held:
+        assert held
+        with pytest.raises(framelock.FrameBeingWritten):
+            run.bodies()

@@ -368,3 +368,28 @@ def test_checkpoints_change_no_result_and_max_steps_checkpoints(reference, tmp_p
     assert ck.steps == 30 and ck.meta["status"] == "stopped at time.max_steps"
     res = CliRunner().invoke(cli, ["run", "--resume", str(stopped)])
     assert res.exit_code == 2 and "time.max_steps" in res.output
+
+
+def test_info_lists_checkpoints_and_another_version_is_warned(reference, tmp_path, monkeypatch,
+                                                              caplog):
+    """`sphcli info` shows what a resume would start from; a checkpoint of another sphcli
+    version resumes with a warning that bit-identity is not guaranteed."""
+    from sphcli.runinfo import format_info, run_info
+
+    out = _crashed_run(tmp_path, monkeypatch, "dam_break", _steps(reference["dam_break"]) * 2 // 3)
+    r = run_info(out)
+    files = [c["file"] for c in r["checkpoints"]]
+    assert files[0] == ckpt.CHECKPOINT
+    newest = r["checkpoints"][0]
+    assert newest["t"] == ckpt.load(out).t and newest["step"] == ckpt.load(out).steps
+    assert f"checkpoint  {ckpt.CHECKPOINT}: t = {newest['t']:.6g} s" in format_info(r)
+    (out / ckpt.PREVIOUS).write_bytes(b"not HDF5")
+    r = run_info(out)
+    assert [c["file"] for c in r["checkpoints"]] == [ckpt.CHECKPOINT]
+    assert any(ckpt.PREVIOUS in p and "unreadable" in p for p in r["problems"])
+    monkeypatch.setattr(simulation, "__version__", "0.0.other")
+    with caplog.at_level("WARNING"):
+        simulation.resume_run(out, threads=THREADS)
+    said = [m.getMessage() for m in caplog.records if "resumed by sphcli 0.0.other" in
+            m.getMessage()]
+    assert len(said) == 1 and "not guaranteed to be bit-identical" in said[0]

@@ -12,6 +12,7 @@ import numpy as np
 
 from .atomic import OutputWriteError, output_error
 from .diagnostics import cut_lines
+from .framelock import FrameLock
 from .vtu import cut_numbered, write_pvd, write_vtu
 
 VTK_POLYGON = 7
@@ -53,6 +54,7 @@ class BodiesWriter:
                         + [f"f{a}" for a in ax]
                         + (["torque"] if dim == 2 else ["torque_x", "torque_y", "torque_z"]))
         self._pvd = {s.name: [] for s in bodies.specs if s.polytope is not None}
+        self._lock = FrameLock(self.run_dir / "bodies.h5")
         if frame_times is not None:
             self._reopen(frame_times)
             return
@@ -109,6 +111,12 @@ class BodiesWriter:
                                f"bodies at t = {time:g} s not written") from e
 
     def _write(self, time: float, step: int) -> None:
+        # Under the frame lock: `sphcli info` reads bodies.h5 while the run appends to it
+        # (sphcli.io.framelock).
+        with self._lock.writing():
+            self._write_locked(time, step)
+
+    def _write_locked(self, time: float, step: int) -> None:
         b = self.bodies
         force, torque = b.frame_loads()
         written = []  # kept open to be flushed: h5py drops errors in a dataset's destructor

@@ -191,7 +191,9 @@ class Run:
             return None
         import h5py
 
-        with h5py.File(path, "r", locking=False) as f:
+        from sphcli.io.framelock import reading
+
+        with reading(path), h5py.File(path, "r", locking=False) as f:
             return {name: {"role": str(g.attrs.get("role", "")),
                            "motion": str(g.attrs.get("motion", "")),
                            "frames": int(g["time"].shape[0])}
