@@ -364,3 +364,27 @@ def test_bodies_file_is_read_under_the_frame_lock(tmp_path, monkeypatch):
         assert held
         with pytest.raises(framelock.FrameBeingWritten):
             run.bodies()
+
+
+def test_frame_lock_on_a_file_system_without_flock(tmp_path, monkeypatch):
+    """Where flock is not supported (ENOLCK: some network file systems) frames are written
+    and read unlocked, as before the lock, instead of failing."""
+    import errno
+    import fcntl
+
+    w = VTKHDFWriter(tmp_path, 2, {})
+
+    def no_locks(fd, op):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    w.write(0.0, 0, np.zeros((4, 2)), {"density": np.ones(4)})
+    assert read_vtkhdf(tmp_path / "particles.vtkhdf").n_frames == 1
+    assert w._lock.unlocked_frames == 0  # not counted as a frame written past a reader
+
+    def broken(fd, op):
+        raise OSError(errno.EBADF, "Bad file descriptor")
+
+    monkeypatch.setattr(fcntl, "flock", broken)
+    with pytest.raises(OSError, match="Bad file descriptor"):
+        read_vtkhdf(tmp_path / "particles.vtkhdf")  # any other error is not hidden
