@@ -18,11 +18,12 @@ components), then a column per gauge.
   0.1 has no fluid within reach and reads NaN.
 - Water height at a gauge x (2D) or x,y (3D): c(x) above is 1 in the bulk (the particle
   mass makes the initial lattice's density sum rho0) and falls through 0.5 at the free
-  surface. Walking up the vertical line from the bottom of the container (domain), through
-  any boundary particles (they count in c, so a floor of wall particles is not a dry gap),
-  the height is the first elevation where c falls below 0.5, interpolated linearly between
+  surface. Walking up the whole vertical line from the bottom of the container (domain),
+  the first sample where c reaches 0.5 is the bottom (the lowest water, or boundary
+  particles: they count in c, so a floor of wall particles is not a dry gap); the height is
+  the first elevation above it where c falls below 0.5, interpolated linearly between
   samples dx/8 apart. Spray and droplets above the surface are not counted (as in
-  DualSPHysics' GaugeSwl). A dry gauge reads the bottom's elevation. The height is an
+  DualSPHysics' GaugeSwl). A dry gauge reads the container's floor. The height is an
   elevation in the case's coordinates: the water depth where the floor is at 0.
 
 The kernel is the run's density kernel (case.toml), H and the particle mass come from
@@ -107,7 +108,7 @@ def main(argv=None) -> int:
                     row += list(v[:dim]) if name == "velocity" else [float(v[0])]
         for g in gauges:
             row.append(surface_height(interp, frame, g, up, lo[up], hi[up],
-                                      GAUGE_STEP * dx, mass, rho0))
+                                      GAUGE_STEP * dx, mass, rho0, dry=lo[up]))
         rows.append(row)
 
     out = Path(args.out)

@@ -484,6 +484,8 @@ def _outside_box(poly, lower, upper) -> bool:
 
 
 def _check_probes(case: Case, ctx: _Context) -> None:
+    from sphcli.probes import SensorError, check_probe
+
     seen: dict[str, int] = {}
     lo, hi = case.domain.lower, case.domain.upper
     for i, p in enumerate(case.probes):
@@ -498,8 +500,10 @@ def _check_probes(case: Case, ctx: _Context) -> None:
         if not all(a <= x <= b for a, x, b in zip(lo, p.position, hi)):
             raise ctx.error(f"{key}.position", f"outside the domain (lower = {_show(lo)}, "
                             f"upper = {_show(hi)})", related=["domain.lower", "domain.upper"])
-        if p.kind == "point" and not p.fields:
-            raise ctx.error(f"{key}.fields", "a point probe needs at least one field")
+        try:
+            check_probe(case, p)  # the kind's own keys (sphcli.probes.PROBE_KINDS)
+        except SensorError as e:
+            raise ctx.error(f"{key}.{e.key}", str(e), e.allowed) from None
 
 
 def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:

@@ -344,14 +344,32 @@ class Time:
 @dataclass(frozen=True)
 class Probe:
     name: str = _req("Name: the probes.csv columns are NAME.FIELD (NAME.height for a "
-                     "gauge).")
-    position: tuple[float, ...] = _req("Where.", "m", length="dim")
+                     "gauge, NAME.pressure for a sensor; NAME.FIELD_avg for the moving "
+                     "average).")
+    position: tuple[float, ...] = _req("Where; for a sensor, the centre of the transducer on "
+                                       "the wall.", "m", length="dim")
     kind: str = _f("point", "point: fields at a point; gauge: water height along the "
-                   "vertical through position (its last component is ignored).",
-                   choices=_probe_kinds)
+                   "vertical through position (its last component is ignored; the lowest "
+                   "water or wall particles on it are the bottom; a dry gauge reads the "
+                   "container's floor, NaN without one, and the run warns once); sensor: "
+                   "wall pressure averaged over a transducer's face (a segment in 2D, a disc "
+                   "in 3D) of the given diameter, sampled half a particle spacing into the "
+                   "fluid; where no fluid is within reach the sensor reads 0 (ambient), "
+                   "never NaN.", choices=_probe_kinds)
     fields: tuple[str, ...] = _f(("pressure",), "point: what to sample, kernel-interpolated "
-                                 "over the fluid.",
+                                 "over the fluid (a sensor samples pressure only).",
                                  choices=lambda: ["density", "pressure", "velocity"])
+    diameter: float | None = _f(None, "sensor (required): diameter of the transducer's "
+                                "face.", "m", gt=0.0)
+    normal: tuple[float, ...] | None = _f(
+        None, "sensor: the wall's normal into the fluid, any length (default: that of the "
+        "container or fixed body face nearest to position, within one kernel support H, "
+        "and position is moved onto that face). Give it for walls of boundary blocks.",
+        "-", length="dim")
+    average: float | None = _f(None, "Window of a trailing moving average over the probe's "
+                               "samples (those in (t - average, t]), written as extra "
+                               "NAME.FIELD_avg columns next to the raw ones (default: none).",
+                               "s", gt=0.0)
 
 
 @dataclass(frozen=True)
