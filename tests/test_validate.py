@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sphcli.validation.dam_break_gate import arrival_times
-from sphcli.validation.runner import BENCHMARKS
+from sphcli.validation.runner import BENCHMARKS, quick_benchmarks
 from timeouts import scaled
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -90,7 +90,8 @@ def test_metrics_json_structure(suite, metrics):
     out, _ = suite
     assert metrics["version"] == 1 and metrics["quick"] is True and metrics["threads"] == 1
     assert metrics["passed"] is True and metrics["wall_time_s"] > 0
-    assert list(metrics["benchmarks"]) == list(BENCHMARKS)
+    assert list(metrics["benchmarks"]) == list(quick_benchmarks())
+    assert "dam_break_pressure" in BENCHMARKS and "dam_break_pressure" not in quick_benchmarks()
     for name, entry in metrics["benchmarks"].items():
         assert entry["error"] is None and entry["passed"] is True, name
         assert entry["title"] and entry["wall_time_s"] >= 0
@@ -124,11 +125,11 @@ def test_metric_within_physical_bound(metrics, key):
 def test_report_has_a_section_per_benchmark(suite):
     out, _ = suite
     text = (out / "report.md").read_text()
-    for bench in BENCHMARKS.values():
+    for bench in quick_benchmarks().values():
         assert f"\n## {bench.TITLE}\n" in text
     assert "Wall time" in text and "**NO**" not in text
     pngs = sorted(out.glob("*.png"))
-    assert len(pngs) == len(BENCHMARKS)
+    assert len(pngs) == len(quick_benchmarks())
     for png in pngs:
         assert f"]({png.name})" in text
     assert sum(p.stat().st_size for p in pngs) < 2_000_000

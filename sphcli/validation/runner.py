@@ -1,6 +1,8 @@
 """Run the benchmarks, write report.md and metrics.json.
 
-Each benchmark (a module with NAME, TITLE and run(ctx) -> Result) runs in turn; one that
+Each benchmark (a module with NAME, TITLE and run(ctx) -> Result) runs in turn; one whose
+module sets QUICK = False (a comparison that needs a resolution --quick cannot give, e.g. the
+dam-break wall pressure) is left out of --quick runs unless named with --only; one that
 cannot run (a missing reference file, a failed simulation) is reported as an error and the
 others go on. metrics.json holds, per benchmark, its metrics, its bounds (with the reason
 for each) and whether they hold; report.md a section per benchmark with its set-up, numbers
@@ -24,6 +26,7 @@ from sphcli.validation import (
     dam_break,
     dam_break_3d,
     dam_break_gate,
+    dam_break_pressure,
     hydrostatic,
     taylor_green,
     viscous,
@@ -35,12 +38,23 @@ BENCHMARKS = {
     dam_break.NAME: dam_break,
     dam_break_3d.NAME: dam_break_3d,
     dam_break_gate.NAME: dam_break_gate,
+    dam_break_pressure.NAME: dam_break_pressure,
     hydrostatic.NAME: hydrostatic,
     viscous.POISEUILLE.NAME: viscous.POISEUILLE,
     viscous.COUETTE.NAME: viscous.COUETTE,
     taylor_green.NAME: taylor_green,
 }
 METRICS_VERSION = 1
+
+
+def in_quick(bench) -> bool:
+    """Whether `sphcli validate --quick` (without --only) runs the benchmark."""
+    return getattr(bench, "QUICK", True)
+
+
+def quick_benchmarks() -> dict:
+    """The benchmarks of a --quick suite, in report order."""
+    return {n: b for n, b in BENCHMARKS.items() if in_quick(b)}
 
 
 @dataclass
@@ -178,6 +192,9 @@ def run_suite(out: Path, *, quick: bool = False, threads: int = 1,
     outcomes = []
     for name, bench in BENCHMARKS.items():
         if only and name not in only:
+            continue
+        if quick and not only and not in_quick(bench):
+            log(f"{name}: not in --quick (full suite only)")
             continue
         log(f"{name}: {bench.TITLE}")
         t1 = time.perf_counter()
