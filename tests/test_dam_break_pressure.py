@@ -141,3 +141,10 @@ def test_full_benchmark_runs_and_reports(full):
 def test_full_benchmark_holds_its_bounds(full):
     _, r = full
     assert r.passed, {b.metric: (v, ok) for b, v, ok in r.checks()}
+
+
+def test_registered_in_the_full_suite_only():
+    from sphcli.validation.runner import BENCHMARKS, quick_benchmarks
+
+    assert BENCHMARKS[dbp.NAME] is dbp and dbp.NAME not in quick_benchmarks()
+    assert list(quick_benchmarks()) == [n for n in BENCHMARKS if n != dbp.NAME]

@@ -371,3 +371,31 @@ def test_dry_gauge_without_a_container_floor_reads_nan(tmp_path):
     warned = [ln for ln in (tmp_path / "run" / "run.log").read_text().splitlines()
               if "probe g: no water" in ln]
     assert len(warned) == 1 and " WARNING " in warned[0] and "reads NaN" in warned[0]
+
+
+def test_sensor_in_3d_finds_the_container_face():
+    c = load_case_text("""
+[domain]
+dimension = 3
+lower = [0.0, 0.0, 0.0]
+upper = [1.0, 0.5, 0.8]
+
+[particles]
+dx = 0.05
+
+[time]
+end = 0.1
+
+[[blocks]]
+lower = [0.0, 0.0, 0.0]
+upper = [1.0, 0.5, 0.3]
+
+[[probes]]
+name = "s"
+kind = "sensor"
+position = [0.5, 0.49, 0.1]
+diameter = 0.05
+""", file="case.toml")
+    centre, n = sensor_geometry(c, c.probes[0])
+    np.testing.assert_allclose(centre, [0.5, 0.5, 0.1])
+    np.testing.assert_allclose(n, [0.0, -1.0, 0.0], atol=1e-12)

@@ -52,7 +52,8 @@ CASE = "dam_break_buchner_2d.toml"
 H = 0.6  # column height (m)
 RHO0 = 1000.0
 G = 9.81
-TANK = 5.366 * H
+TANK = 3.2196  # tank length 5.366 H (m), the case's domain.upper
+TANK_HEIGHT = 1.8  # 3 H
 SENSORS = {"P1": 0.16, "P2": 0.584}  # centre heights on the right wall (m)
 ARRIVAL = 0.1  # p* of the arrival
 PEAK_WINDOW = 1.0  # t* after the arrival in which the first peak is sought
@@ -179,9 +180,9 @@ def wall_overrides(walls: str, dx: float, layers: int = 3) -> tuple[str, ...]:
         raise ValidationError(f"walls {walls!r} (allowed: collision, particles)")
     pad = layers * dx
     return ("container.enabled=false", "bodies.0.name=tank", "bodies.0.lower=[0.0, 0.0]",
-            f"bodies.0.upper=[{TANK!r}, {3 * H!r}]", f"bodies.0.boundary_layers={layers}",
-            f"domain.lower=[{-pad!r}, {-pad!r}]",
-            f"domain.upper=[{TANK + pad!r}, {3 * H + pad!r}]")
+            f"bodies.0.upper=[{TANK!r}, {TANK_HEIGHT!r}]", f"bodies.0.boundary_layers={layers}",
+            f"domain.lower=[{-pad:.6g}, {-pad:.6g}]",
+            f"domain.upper=[{TANK + pad:.6g}, {TANK_HEIGHT + pad:.6g}]")
 
 
 def overrides(dx: float, t_end: float, extra: tuple[str, ...] = ()) -> tuple[str, ...]:
