@@ -4,7 +4,7 @@ each run measured as the validation benchmark measures it (sphcli/validation/
 dam_break_pressure.py: P1's arrival and moving-averaged first peak against Buchner 2002),
 into a markdown table and a plot.
 
-    python postprocess/dam_break_pressure_study.py -o runs/pressure_study            # the 4 variants
+    python postprocess/dam_break_pressure_study.py -o runs/pressure_study   # the 4 variants
     python postprocess/dam_break_pressure_study.py --dx 0.005 --end 1.11 \\
         --variant "delta=0.1:physics.density_diffusion.delta=0.1" \\
         --variant "delta+particles:physics.density_diffusion.delta=0.1,@walls=particles"
