@@ -9,7 +9,7 @@ import numpy as np
 
 from sphcli.case import Case
 from sphcli.integrate import dt_limits
-from sphcli.model import derive
+from sphcli.model import derive, fluid_height
 from sphcli.resources import (
     ResourceError,
     available_memory,
@@ -19,6 +19,8 @@ from sphcli.resources import (
     output_estimate,
     output_warning,
 )
+from sphcli.state import block_rounding, format_block_rounding
+from sphcli.velocity_fields import VELOCITY_FIELDS
 
 MACH_WARN = 0.3  # weakly compressible SPH: density errors ~ Mach^2 stay small below it
 
@@ -75,24 +77,47 @@ def selected_models(case: Case) -> dict[str, str]:
     }
 
 
+def mach_speed(case: Case, m) -> tuple[float, str]:
+    """The speed check's Mach estimate is based on, and what set it: the largest of
+    fluid.v_ref (when given), sqrt(2 |g| h_fluid) (h_fluid the fluid blocks' height along
+    gravity) and each block's initial speed, |velocity| plus the amplitude of its
+    velocity_field (U, or its peak |v| where larger: an upper bound of |v| over the block).
+    Ties go to the first listed."""
+    g = float(np.linalg.norm(m.gravity))
+    cands = []
+    if case.fluid.v_ref is not None:
+        cands.append((case.fluid.v_ref, "fluid.v_ref"))
+    h_fluid = fluid_height(case, m.gravity)
+    cands.append((math.sqrt(2.0 * g * h_fluid), f"sqrt(2 |g| h_fluid), h_fluid {h_fluid:.4g} m"))
+    for i, b in enumerate(case.blocks):
+        v = float(np.linalg.norm(b.velocity)) if b.velocity is not None else 0.0
+        field = VELOCITY_FIELDS[b.velocity_field].peak(b)
+        what = " + ".join(x for x, on in (("|velocity|", v > 0.0),
+                                          (f"{b.velocity_field} amplitude", field > 0.0)) if on)
+        cands.append((v + field, f"blocks.{i} initial speed ({what or 'at rest'})"))
+    return max(cands, key=lambda c: c[0])
+
+
 def check_warnings(case: Case, m, lim: dict) -> list[str]:
     """What `check` warns of: a fixed dt above a stability limit, a Mach number too high
     or one that cannot be derived."""
     out = []
     t = case.time
+    speed, source = mach_speed(case, m)
+    mach = speed / m.c0
     if t.dt is not None:
         name = min(lim, key=lim.get)
         if t.dt > lim[name]:
             out.append(f"time.dt = {t.dt:g} s is {t.dt / lim[name]:.3g} x the {name} limit "
-                       f"{lim[name]:.3e} s (estimated with |v| = v_ref, |a| = |g|): the run "
-                       f"will likely blow up; remove time.dt (adaptive stepping) or set it "
+                       f"{lim[name]:.3e} s (estimated with |v| = {speed:.4g} m/s, |a| = |g|): "
+                       f"the run will likely blow up; remove time.dt (adaptive stepping) or set it "
                        f"below {lim[name]:.3g} s")
-    if m.v_ref <= 0.0:
-        out.append(f"the Mach number cannot be derived: no gravity and no fluid.v_ref, so "
-                   f"fluid.c0 = {m.c0:g} m/s is not checked against the flow's speed; set "
-                   f"fluid.v_ref to the largest speed expected")
-    elif m.mach > MACH_WARN:
-        out.append(f"Mach {m.mach:.3g} (v_ref {m.v_ref:.4g} m/s, c0 {m.c0:.4g} m/s) is above "
+    if speed <= 0.0:
+        out.append(f"the Mach number cannot be derived: no gravity, no fluid.v_ref and every "
+                   f"block at rest, so fluid.c0 = {m.c0:g} m/s is not checked against the "
+                   f"flow's speed; set fluid.v_ref to the largest speed expected")
+    elif mach > MACH_WARN:
+        out.append(f"Mach {mach:.3g} ({source} {speed:.4g} m/s, c0 {m.c0:.4g} m/s) is above "
                    f"{MACH_WARN:g}: weakly compressible SPH needs density errors ~ Mach^2 to "
                    f"stay small; raise fluid.c0 or lower fluid.mach")
     if not (np.isfinite(m.eos_params).all() and np.isfinite(m.params).all()):
@@ -114,8 +139,9 @@ def check_report(case: Case, run_dir: Path | None = None) -> dict:
         raise ResourceError(msg)
     g = float(np.linalg.norm(m.gravity))
     t = case.time
-    # Before the run, |v|max and |a|max are estimated by v_ref and |g|.
-    lim = dt_limits(m.h, m.c0, m.v_ref, g, m.nu_eff, t.cfl, t.force, t.viscous)
+    # Before the run, |v|max and |a|max are estimated by the Mach estimate's speed and |g|.
+    speed, source = mach_speed(case, m)
+    lim = dt_limits(m.h, m.c0, speed, g, m.nu_eff, t.cfl, t.force, t.viscous)
     dt = t.dt if t.dt is not None else min(lim.values())
     steps = math.ceil(t.end / dt)
     if t.max_steps:
@@ -132,7 +158,8 @@ def check_report(case: Case, run_dir: Path | None = None) -> dict:
         "search": m.search,
         "neighbours_per_particle_lattice": m.lattice_neighbours,
         "neighbours_r_lt_H": nb_lt, "neighbours_r_le_H": nb_le,
-        "mass": m.mass, "rho0": m.rho0, "c0": m.c0, "v_ref": m.v_ref, "mach": m.mach,
+        "mass": m.mass, "rho0": m.rho0, "c0": m.c0, "v_ref": m.v_ref,
+        "mach": speed / m.c0, "mach_speed": speed, "mach_source": source,
         "eos": case.fluid.eos, "monaghan_alpha": m.alpha,
         "dt_limits": lim, "dt": dt, "dt_fixed": t.dt is not None,
         "estimated_steps": steps, "estimated_particle_steps": steps * n,
@@ -142,6 +169,7 @@ def check_report(case: Case, run_dir: Path | None = None) -> dict:
                    "compiling": mem.cold, "available_bytes": avail},
         "particles_exact": count.exact,
         "output_bytes_uncompressed": output_bytes,
+        "blocks_rounded": block_rounding(case),
         "models": selected_models(case),
         "warnings": warnings,
     }
@@ -167,12 +195,12 @@ def format_check(r: dict) -> str:
         f"{r['neighbours_r_le_H']} with r <= H (initial lattice, itself excluded)",
         f"  mass                 {r['mass']:.6g} kg",
         f"  c0, Mach             {r['c0']:.4g} m/s, {r['mach']:.3g} "
-        f"(v_ref {r['v_ref']:.4g} m/s)",
+        f"({r['mach_speed']:.4g} m/s: {r['mach_source']})",
         f"  eos                  {r['eos']}",
         f"  dt limits            cfl {lim['cfl']:.3e} s, force {lim['force']:.3e} s, "
         f"viscous {lim['viscous']:.3e} s",
         f"  dt                   {r['dt']:.3e} s ({'fixed' if r['dt_fixed'] else 'adaptive; '}"
-        f"{'' if r['dt_fixed'] else 'estimated with |v| = v_ref, |a| = |g|'})",
+        f"{'' if r['dt_fixed'] else 'estimated with |v| = the Mach speed, |a| = |g|'})",
         f"  steps (estimated)    {r['estimated_steps']} "
         f"({format_si(r['estimated_particle_steps'], 'particle-steps')})",
         f"  frames               {r['frames']}",
@@ -186,6 +214,9 @@ def format_check(r: dict) -> str:
         "models",
     ]
     lines += [f"  {k:<20} {v}" for k, v in r["models"].items()]
+    if r["blocks_rounded"]:
+        lines.append("blocks filled with a whole number of spacings dx (not as asked)")
+        lines += [f"  {format_block_rounding(k, b)}" for k, b in r["blocks_rounded"].items()]
     lines += [f"warning: {w}" for w in r["warnings"]]
     return "\n".join(lines)
 

@@ -42,7 +42,7 @@ from sphcli.probes import ProbeSampler
 from sphcli.resources import check_resources
 from sphcli.runlog import LOG_FILE, Progress, callback_logging, progress_every_default, run_logging
 from sphcli.solver import PHASES, BlowUp, Solver
-from sphcli.state import initial_state
+from sphcli.state import block_rounding, format_block_rounding, initial_state
 
 log = logging.getLogger(__name__)
 
@@ -757,6 +757,10 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
     for name, count in init.removed.items():
         log.info(f"body {name}: {count} fluid particles in or within dx/2 of its solid were "
                  f"left out")
+    rounded = block_rounding(case)
+    if rounded:  # one line: blocks are filled with whole spacings dx
+        log.warning("blocks filled with a whole number of spacings dx, not the extent asked "
+                    "for: " + "; ".join(format_block_rounding(k, r) for k, r in rounded.items()))
     for key, count in init.merged.items():
         log.warning(f"{key}: overlaps earlier blocks: {count} of its lattice sites lie in "
                     f"them and were left out (each point is filled once, by the first block)")

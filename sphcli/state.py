@@ -23,6 +23,38 @@ def block_lattice(lower, upper, dx: float) -> np.ndarray:
     return np.stack([g.ravel() for g in grids])
 
 
+def block_rounding(case: Case) -> dict[str, dict]:
+    """The blocks whose lattice (sphcli.state.block_lattice: a whole number of spacings dx
+    along each axis, from the block's lower corner) fills another extent than the one asked
+    for: {"blocks.N": {"requested_extent", "filled_extent", "requested_volume",
+    "filled_volume"}} (extents per axis in m, volumes in m^dim; the filled box is
+    [lower, lower + filled_extent]). A block that fills what it asks for is not listed."""
+    dx = case.particles.dx
+    out = {}
+    for i, b in enumerate(case.blocks):
+        req = np.subtract(b.upper, b.lower, dtype=np.float64)
+        filled = np.maximum(np.round(req / dx), 0.0) * dx
+        if np.any(np.abs(filled - req) > 1e-9 * dx):  # beyond the rounding of the floats
+            out[f"blocks.{i}"] = {
+                "requested_extent": [float(x) for x in req],
+                "filled_extent": [float(x) for x in filled],
+                "requested_volume": float(np.prod(req)),
+                "filled_volume": float(np.prod(filled)),
+            }
+    return out
+
+
+def format_block_rounding(key: str, r: dict) -> str:
+    """One block's rounding in words: `blocks.0: extent 0.6 x 0.3556 m requested, 0.6 x
+    0.36 m filled (volume 0.2134 -> 0.216 m^2, +1.24 %)`."""
+    dim = len(r["requested_extent"])
+    ext = [" x ".join(f"{x:.6g}" for x in r[k]) for k in ("requested_extent", "filled_extent")]
+    rel = (r["filled_volume"] / r["requested_volume"] - 1.0) * 100.0 \
+        if r["requested_volume"] > 0.0 else float("inf")
+    return (f"{key}: extent {ext[0]} m requested, {ext[1]} m filled (volume "
+            f"{r['requested_volume']:.6g} -> {r['filled_volume']:.6g} m^{dim}, {rel:+.3g} %)")
+
+
 class EmptyBlock(ValueError):
     """A block that places no particle (covered by earlier blocks, or in a body's solid)."""
 
