@@ -150,7 +150,10 @@ class Block:
         None, "Initial velocity (default: at rest); added to velocity_field.", "m/s",
         length="dim")
     velocity_field: str = _f("none", "A named initial velocity field (taylor_green: "
-                             "u = -U cos(2 pi x/L) sin(2 pi y/L), v = U sin cos).",
+                             "u = -U cos(2 pi x/L) sin(2 pi y/L), v = U sin cos; "
+                             "standing_wave: linear theory's first sloshing mode of the "
+                             "block's tank, flat surface rising at x = lower, U its "
+                             "surface speed, L twice the tank's length).",
                              choices=_field_names)
     amplitude: float = _f(1.0, "Amplitude U of velocity_field.", "m/s")
     wavelength: float = _f(1.0, "Wavelength L of velocity_field.", "m", gt=0.0)
