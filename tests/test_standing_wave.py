@@ -156,3 +156,36 @@ def test_benchmark_holds_its_bounds(tmp_path):
         # The fit and the zero crossings agree to a quarter of the bound.
         assert abs(m["metrics"][f"{key}_period_error"]
                    - m["metrics"][f"{key}_period_error_crossings"]) <= PERIOD_BOUND / 4
+
+
+def test_study_plan_covers_the_grid_shipped_spacing_first():
+    from sphcli.validation.standing_wave_study import SHIPPED_DX, SPACINGS, plan
+
+    p = plan()
+    assert len(p) == len(set(p)) == 2 * 3 * 3 * 2 * 2
+    first = p[:24]
+    assert all(dx == SHIPPED_DX[tank] for tank, dx, *_ in first)
+    # Every spacing fills its tank exactly (no block rounding) and the shallow tank has at
+    # least 10 particles per depth.
+    for tank in TANKS:
+        case = load_case(_case(tank.key))
+        for dx in SPACINGS[tank.key]:
+            c = load_case(_case(tank.key), (f"particles.dx={dx!r}",))
+            from sphcli.state import block_rounding
+
+            assert block_rounding(c) == {}, (tank.key, dx)
+            assert tank.depth / dx >= 10 - 1e-9
+        assert case.particles.dx == SHIPPED_DX[tank.key]
+
+
+def test_study_table_keeps_a_runs_last_row():
+    from sphcli.validation.standing_wave_study import latest, markdown
+
+    base = {"tank": "deep", "dx": "0.0125", "h_over_dx": "2.0", "kernel": "wendland_c2",
+            "density": "mass", "particles_per_depth": "28.0", "wall_s": "17.0"}
+    rows = [{**base, "status": "failed (2): x"},
+            {**base, "status": "ok", "error_fit": "-0.0364", "error_crossings": "-0.031",
+             "damping_ratio": "0.0129"}]
+    text = markdown(latest(rows))
+    assert "| deep | 0.0125 (28) | 2 | wendland_c2 | mass | -3.64 % | -3.10 % | 0.0129 | 17 |" \
+        in text and "failed" not in text

@@ -25,6 +25,7 @@ from sphcli.validation import (
     dam_break_3d,
     dam_break_gate,
     hydrostatic,
+    standing_wave,
     taylor_green,
     viscous,
 )
@@ -36,6 +37,7 @@ BENCHMARKS = {
     dam_break_3d.NAME: dam_break_3d,
     dam_break_gate.NAME: dam_break_gate,
     hydrostatic.NAME: hydrostatic,
+    standing_wave.NAME: standing_wave,
     viscous.POISEUILLE.NAME: viscous.POISEUILLE,
     viscous.COUETTE.NAME: viscous.COUETTE,
     taylor_green.NAME: taylor_green,

@@ -8,7 +8,8 @@ each run (`sphcli run --threads 1`, one run at a time).
     python -m sphcli.validation.standing_wave_study --out runs/standing_wave_study --table
 
 Rows are appended to OUT/study.csv as runs finish; a rerun skips the rows already there (so
-an interrupted study goes on where it stopped). The runs come in order of what they tell
+an interrupted study goes on where it stopped; a failed run is tried again, and `--table`
+shows a run's last row). The runs come in order of what they tell
 most: first every kernel x h_over_dx x density at each tank's shipped dx, then the other
 two spacings. `--table` prints the markdown table of study.csv (docs/validation.md).
 """
@@ -89,6 +90,14 @@ def read_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def latest(rows: list[dict]) -> list[dict]:
+    """The last row of each run (a failed run tried again has two)."""
+    out = {}
+    for r in rows:
+        out[_key([r[c] for c in COLUMNS[:5]])] = r
+    return list(out.values())
+
+
 def markdown(rows: list[dict]) -> str:
     head = ("| tank | dx (per depth) | h_over_dx | kernel | density | period error (fit) | "
             "(crossings) | damping ratio | wall s |\n|---|---|---|---|---|---|---|---|---|")
@@ -116,10 +125,11 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     path = a.out / "study.csv"
     if a.table:
-        print(markdown(read_rows(path)))
+        print(markdown(latest(read_rows(path))))
         return 0
     a.out.mkdir(parents=True, exist_ok=True)
-    done = {_key([r[c] for c in COLUMNS[:5]]) for r in read_rows(path)}
+    rows = read_rows(path)
+    done = {_key([r[c] for c in COLUMNS[:5]]) for r in rows if r["status"] == "ok"}
     todo = [p for p in plan() if _key(p) not in done][:a.limit]
     new = not path.exists()
     with path.open("a", newline="") as f:
