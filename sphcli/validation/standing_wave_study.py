@@ -98,22 +98,37 @@ def latest(rows: list[dict]) -> list[dict]:
     return list(out.values())
 
 
-def markdown(rows: list[dict]) -> str:
+def run_seconds(out: Path, r: dict) -> float | None:
+    """The run's time stepping alone (steps x ms_per_step total from its run.json): the wall
+    time less the set-up and the compiling of a model combination's first run."""
+    path = out / "runs" / (f"{r['tank']}_dx{float(r['dx']):g}_h{float(r['h_over_dx']):g}_"
+                           f"{r['kernel']}_{r['density']}") / "run.json"
+    try:
+        info = json.loads(path.read_text())
+        return info["steps"] * info["ms_per_step"]["total"] / 1000.0
+    except (OSError, KeyError, TypeError, ValueError):
+        return None
+
+
+def markdown(rows: list[dict], out: Path | None = None) -> str:
     head = ("| tank | dx (per depth) | h_over_dx | kernel | density | period error (fit) | "
-            "(crossings) | damping ratio | wall s |\n|---|---|---|---|---|---|---|---|---|")
+            "(crossings) | damping ratio | wall s | stepping s |\n"
+            "|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     order = sorted(rows, key=lambda r: (r["tank"], -float(r["dx"]), r["kernel"],
                                         r["density"], float(r["h_over_dx"])))
     for r in order:
         if r["status"] != "ok":
             lines.append(f"| {r['tank']} | {r['dx']} | {r['h_over_dx']} | {r['kernel']} | "
-                         f"{r['density']} | {r['status']} | | | {r['wall_s']} |")
+                         f"{r['density']} | {r['status']} | | | {r['wall_s']} | |")
             continue
-        lines.append(f"| {r['tank']} | {float(r['dx']):g} ({float(r['particles_per_depth']):g})"
+        run_s = run_seconds(out, r) if out is not None else None
+        lines.append(f"| {r['tank']} | {float(r['dx']):.4g} ({float(r['particles_per_depth']):g})"
                      f" | {float(r['h_over_dx']):g} | {r['kernel']} | {r['density']} | "
                      f"{100 * float(r['error_fit']):+.2f} % | "
                      f"{100 * float(r['error_crossings']):+.2f} % | "
-                     f"{float(r['damping_ratio']):.4f} | {float(r['wall_s']):.0f} |")
+                     f"{float(r['damping_ratio']):.4f} | {float(r['wall_s']):.0f} | "
+                     + (f"{run_s:.0f} |" if run_s is not None else "|"))
     return "\n".join(lines)
 
 
@@ -125,7 +140,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     path = a.out / "study.csv"
     if a.table:
-        print(markdown(latest(read_rows(path))))
+        print(markdown(latest(read_rows(path)), a.out))
         return 0
     a.out.mkdir(parents=True, exist_ok=True)
     rows = read_rows(path)
