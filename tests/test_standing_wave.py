@@ -187,5 +187,5 @@ def test_study_table_keeps_a_runs_last_row():
             {**base, "status": "ok", "error_fit": "-0.0364", "error_crossings": "-0.031",
              "damping_ratio": "0.0129"}]
     text = markdown(latest(rows))
-    assert "| deep | 0.0125 (28) | 2 | wendland_c2 | mass | -3.64 % | -3.10 % | 0.0129 | 17 | |" \
+    assert "| deep | 0.0125 (28) | 2 | wendland_c2 | mass | -3.64 % | -3.10 % | 0.0129 | | | 17 | |" \
         in text and "failed" not in text

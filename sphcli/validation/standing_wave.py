@@ -150,8 +150,9 @@ def damped_sine_fit(t: np.ndarray, s: np.ndarray, omega_guess: float,
                    math.sqrt(rss / t.size))
 
 
-def mode_signal(probes_csv: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Times and half the difference of the left and right gauges' heights."""
+def gauge_signals(probes_csv: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times, half the difference of the left and right gauges' heights (the first mode)
+    and their mean (the still-water level, which the first mode leaves unchanged)."""
     d = read_csv_columns(probes_csv)
     try:
         left, right = d["gauge_left.height"], d["gauge_right.height"]
@@ -159,7 +160,21 @@ def mode_signal(probes_csv: Path) -> tuple[np.ndarray, np.ndarray]:
         raise ValidationError(f"{probes_csv}: no column {e} (the case's gauges gauge_left "
                               f"and gauge_right)") from None
     ok = np.isfinite(left) & np.isfinite(right)
-    return d["time"][ok], 0.5 * (left[ok] - right[ok])
+    return d["time"][ok], 0.5 * (left[ok] - right[ok]), 0.5 * (left[ok] + right[ok])
+
+
+def mode_signal(probes_csv: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Times and half the difference of the left and right gauges' heights."""
+    t, s, _ = gauge_signals(probes_csv)
+    return t, s
+
+
+def settled_depth(t: np.ndarray, level: np.ndarray) -> float:
+    """The still-water depth after the start: the gauges' mean level over the second half
+    of the run (the floor at y = 0). Summation density starts the fluid near walls and
+    surface below rho0 (their kernels are cut), so the water settles lower than the blocks
+    were filled: the depth linear theory should then be read at."""
+    return float(np.mean(level[t >= 0.5 * t[-1]]))
 
 
 @dataclass(frozen=True)
@@ -194,10 +209,14 @@ def run(ctx: Context) -> Result:
         name = f"standing_wave_{tank.key}"  # ~20 s each: the same in quick mode
         run_dir = ctx.run(name, tank.case)
         names.append(name)
-        t, s = mode_signal(run_dir / "probes.csv")
+        t, s, level = gauge_signals(run_dir / "probes.csv")
         m = measure(t, s, tank.length, tank.depth)
         T0 = linear_period(tank.length, tank.depth)
         kh = math.pi / tank.length * tank.depth
+        h_set = settled_depth(t, level)
+        err_set = m.period / linear_period(tank.length, h_set) - 1.0
+        metrics[f"{tank.key}_settled_depth"] = h_set
+        metrics[f"{tank.key}_period_error_settled_depth"] = err_set
         metrics[f"{tank.key}_period_error"] = m.error
         metrics[f"{tank.key}_abs_period_error"] = abs(m.error)
         metrics[f"{tank.key}_period_error_crossings"] = m.error_crossings
@@ -210,7 +229,8 @@ def run(ctx: Context) -> Result:
                             f"well below 1 %)"))
         rows.append([tank.key, f"{tank.length:g} x {tank.depth:g} m", f"{kh:.3f}",
                      f"{T0:.4f} s", f"{m.period:.4f} s", f"{100 * m.error:+.2f} %",
-                     f"{100 * m.error_crossings:+.2f} %", f"{m.damping_ratio:.4f}"])
+                     f"{100 * m.error_crossings:+.2f} %", f"{m.damping_ratio:.4f}",
+                     f"{h_set:.4f} m", f"{100 * err_set:+.2f} %"])
         ax.plot(t, 1000 * s, ".", ms=2, label="SPH (gauges' half difference)")
         tt = np.linspace(t[0], t[-1], 600)
         a0 = tank.amplitude * math.cos(0.1 * math.pi)
@@ -227,7 +247,12 @@ def run(ctx: Context) -> Result:
         "sine fit (zero crossings as a check); damping ratio gamma / omega."
         ,
         table(["tank", "L x h", "k h", "T linear", "T SPH", "error (fit)",
-               "error (crossings)", "damping ratio"], rows),
+               "error (crossings)", "damping ratio", "settled depth",
+               "error against the settled depth"], rows),
+        "The settled depth is the gauges' mean level over the second half of the run: "
+        "with summation density the fluid by walls and surface starts below rho0 (its "
+        "kernels are cut) and the water settles lower than it was filled; the last column "
+        "reads linear theory at that depth (a diagnostic, not bounded).",
         f"![standing wave]({png})",
     ])
     return Result(NAME, TITLE, body, metrics, bounds, [png], names)

@@ -9,9 +9,10 @@ each run (`sphcli run --threads 1`, one run at a time).
 
 Rows are appended to OUT/study.csv as runs finish; a rerun skips the rows already there (so
 an interrupted study goes on where it stopped; a failed run is tried again, and `--table`
-shows a run's last row). The runs come in order of what they tell
-most: first every kernel x h_over_dx x density at each tank's shipped dx, then the other
-two spacings. `--table` prints the markdown table of study.csv (docs/validation.md).
+shows a run's last row). The runs come in order of what they tell most: first every
+kernel x h_over_dx x density at each tank's shipped dx, then the other two spacings,
+summation density first. `--table` prints the markdown table of study.csv
+(docs/convergence.md).
 """
 from __future__ import annotations
 
@@ -25,7 +26,13 @@ import sys
 from pathlib import Path
 
 from sphcli.data import cases_dir
-from sphcli.validation.standing_wave import TANKS, linear_period, measure, mode_signal
+from sphcli.validation.standing_wave import (
+    TANKS,
+    gauge_signals,
+    linear_period,
+    measure,
+    settled_depth,
+)
 
 # Each divides the tank's length and depth (no block rounding): deep 0.5 x 0.35 m at 21, 28
 # and 35 particles per depth, shallow 1.08 x 0.18 m at 10, 15 and 20.
@@ -42,13 +49,13 @@ COLUMNS = ("tank", "dx", "h_over_dx", "kernel", "density", "particles_per_depth"
 
 def plan() -> list[tuple]:
     """(tank, dx, h_over_dx, kernel, density) in the order they run."""
-    first, rest = [], []
+    first, rest = [], {d: [] for d in DENSITIES}
     for tank in TANKS:
         for dx, hod, kernel, dens in itertools.product(SPACINGS[tank.key], H_OVER_DX, KERNELS,
                                                        DENSITIES):
-            (first if dx == SHIPPED_DX[tank.key] else rest).append(
+            (first if dx == SHIPPED_DX[tank.key] else rest[dens]).append(
                 (tank.key, dx, hod, kernel, dens))
-    return first + rest
+    return first + [p for d in DENSITIES for p in rest[d]]
 
 
 def _key(row) -> tuple:
@@ -75,7 +82,7 @@ def run_one(out: Path, tank_key: str, dx: float, hod: float, kernel: str, dens: 
         row["status"] = f"failed ({proc.returncode}): " + (proc.stderr.strip().splitlines()
                                                            or ["?"])[-1][:120]
         return row
-    t, s = mode_signal(run_dir / "probes.csv")
+    t, s, _ = gauge_signals(run_dir / "probes.csv")
     m = measure(t, s, tank.length, tank.depth)
     row.update(T_fit=round(m.period, 5), error_fit=round(m.error, 5),
                error_crossings=round(m.error_crossings, 5),
@@ -98,36 +105,54 @@ def latest(rows: list[dict]) -> list[dict]:
     return list(out.values())
 
 
+def _run_dir(out: Path, r: dict) -> Path:
+    return out / "runs" / (f"{r['tank']}_dx{float(r['dx']):g}_h{float(r['h_over_dx']):g}_"
+                           f"{r['kernel']}_{r['density']}")
+
+
 def run_seconds(out: Path, r: dict) -> float | None:
     """The run's time stepping alone (steps x ms_per_step total from its run.json): the wall
     time less the set-up and the compiling of a model combination's first run."""
-    path = out / "runs" / (f"{r['tank']}_dx{float(r['dx']):g}_h{float(r['h_over_dx']):g}_"
-                           f"{r['kernel']}_{r['density']}") / "run.json"
     try:
-        info = json.loads(path.read_text())
+        info = json.loads((_run_dir(out, r) / "run.json").read_text())
         return info["steps"] * info["ms_per_step"]["total"] / 1000.0
     except (OSError, KeyError, TypeError, ValueError):
         return None
 
 
+def settled_error(out: Path, r: dict) -> tuple[float, float] | None:
+    """The settled depth and the period error against linear theory at it, from the run's
+    probes.csv (None without it)."""
+    tank = next(t for t in TANKS if t.key == r["tank"])
+    try:
+        t, _, level = gauge_signals(_run_dir(out, r) / "probes.csv")
+    except (OSError, ValueError):
+        return None
+    h = settled_depth(t, level)
+    return h, float(r["T_fit"]) / linear_period(tank.length, h) - 1.0
+
+
 def markdown(rows: list[dict], out: Path | None = None) -> str:
     head = ("| tank | dx (per depth) | h_over_dx | kernel | density | period error (fit) | "
-            "(crossings) | damping ratio | wall s | stepping s |\n"
-            "|---|---|---|---|---|---|---|---|---|---|")
+            "(crossings) | damping ratio | settled depth | error at it | wall s | "
+            "stepping s |\n|---|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     order = sorted(rows, key=lambda r: (r["tank"], -float(r["dx"]), r["kernel"],
                                         r["density"], float(r["h_over_dx"])))
     for r in order:
         if r["status"] != "ok":
             lines.append(f"| {r['tank']} | {r['dx']} | {r['h_over_dx']} | {r['kernel']} | "
-                         f"{r['density']} | {r['status']} | | | {r['wall_s']} | |")
+                         f"{r['density']} | {r['status']} | | | | | {r['wall_s']} | |")
             continue
         run_s = run_seconds(out, r) if out is not None else None
+        st = settled_error(out, r) if out is not None else None
         lines.append(f"| {r['tank']} | {float(r['dx']):.4g} ({float(r['particles_per_depth']):g})"
                      f" | {float(r['h_over_dx']):g} | {r['kernel']} | {r['density']} | "
                      f"{100 * float(r['error_fit']):+.2f} % | "
                      f"{100 * float(r['error_crossings']):+.2f} % | "
-                     f"{float(r['damping_ratio']):.4f} | {float(r['wall_s']):.0f} | "
+                     f"{float(r['damping_ratio']):.4f} | "
+                     + (f"{st[0]:.4f} m | {100 * st[1]:+.2f} % | " if st else "| | ")
+                     + f"{float(r['wall_s']):.0f} | "
                      + (f"{run_s:.0f} |" if run_s is not None else "|"))
     return "\n".join(lines)
 
