@@ -9,7 +9,7 @@ the start-up's change of the mean level, the same at both walls, cancel).
 
 The period is read by a least-squares fit of a damped sine,
 s(t) = exp(-gamma t) (A cos(omega t) + B sin(omega t)) + C, over every sample after the
-first eighth of a period (the acoustic start-up): all samples take part, so the gauge noise
+first half period (the water's settling, START_SKIP): all samples take part, so the gauge noise
 averages out, and the fit gives the damping rate gamma too. The zero crossings of
 s - mean (linearly interpolated, their times fitted by a straight line in their index: the
 slope is T / 2) are the check: the two should agree to a fraction of the bound.
@@ -37,6 +37,10 @@ NAME = "standing_wave"
 TITLE = "Standing wave in a rectangular tank"
 G = 9.81
 PERIOD_BOUND = 0.02  # |T / T_linear - 1|
+# The first half period is left out of the fits: with summation density the water settles
+# (its level drops by 1-2 dx in ~0.1 s, see settled_depth) and the settling's waves cross
+# zero several times there.
+START_SKIP = 0.5
 
 
 @dataclass(frozen=True)
@@ -193,11 +197,25 @@ def measure(t: np.ndarray, s: np.ndarray, length: float, depth: float,
             g: float = G) -> Measured:
     """The period, its error against linear theory and the damping of a run's signal."""
     T0 = linear_period(length, depth, g)
-    keep = t >= T0 / 8.0
+    keep = t >= START_SKIP * T0
     fit = damped_sine_fit(t[keep], s[keep], 2.0 * math.pi / T0)
     tc = crossing_period(t[keep], s[keep])
     return Measured(fit.period, tc, fit.period / T0 - 1.0, tc / T0 - 1.0, fit.gamma,
                     fit.gamma / fit.omega, fit.amplitude, fit.rms_residual)
+
+
+QUICK_DX = {"deep": 0.05 / 3, "shallow": 0.018}  # the study's coarsest: 21 and 10 per depth
+QUICK_PERIODS = 2.5
+
+
+def quick_overrides(tank: Tank, quick: bool) -> tuple[str, ...]:
+    """--quick: the coarsest spacing of the study (standing_wave_study.SPACINGS) and 2.5
+    periods, about a third of the full runs' cost."""
+    if not quick:
+        return ()
+    end = round(QUICK_PERIODS * linear_period(tank.length, tank.depth), 2)
+    return (f"particles.dx={QUICK_DX[tank.key]!r}", f"time.end={end!r}",
+            f"output.every={end!r}")
 
 
 def run(ctx: Context) -> Result:
@@ -206,8 +224,8 @@ def run(ctx: Context) -> Result:
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
     for tank, ax in zip(TANKS, axes):
-        name = f"standing_wave_{tank.key}"  # ~20 s each: the same in quick mode
-        run_dir = ctx.run(name, tank.case)
+        name = f"standing_wave_{tank.key}" + ("_quick" if ctx.quick else "")
+        run_dir = ctx.run(name, tank.case, *quick_overrides(tank, ctx.quick))
         names.append(name)
         t, s, level = gauge_signals(run_dir / "probes.csv")
         m = measure(t, s, tank.length, tank.depth)
@@ -245,7 +263,8 @@ def run(ctx: Context) -> Result:
         "2, summation density, Monaghan alpha = 0.02, c0 = 10 sqrt(2 g h)). Signal: half the "
         "difference of gauges at x = 0.1 L and 0.9 L. Period from a least-squares damped "
         "sine fit (zero crossings as a check); damping ratio gamma / omega."
-        ,
+        + (f" Quick mode: dx = {QUICK_DX['deep']:.4g} m (deep) and {QUICK_DX['shallow']:g} m "
+           f"(shallow), {QUICK_PERIODS:g} periods." if ctx.quick else ""),
         table(["tank", "L x h", "k h", "T linear", "T SPH", "error (fit)",
                "error (crossings)", "damping ratio", "settled depth",
                "error against the settled depth"], rows),

@@ -120,19 +120,24 @@ def run_seconds(out: Path, r: dict) -> float | None:
         return None
 
 
-def settled_error(out: Path, r: dict) -> tuple[float, float] | None:
-    """The settled depth and the period error against linear theory at it, from the run's
-    probes.csv (None without it)."""
+def remeasure(out: Path, r: dict) -> dict | None:
+    """The row's numbers measured again from its run's probes.csv with this module's code
+    (None without it): the period errors, damping ratio, settled depth and the period error
+    against linear theory at the settled depth."""
     tank = next(t for t in TANKS if t.key == r["tank"])
     try:
-        t, _, level = gauge_signals(_run_dir(out, r) / "probes.csv")
+        t, s, level = gauge_signals(_run_dir(out, r) / "probes.csv")
     except (OSError, ValueError):
         return None
+    m = measure(t, s, tank.length, tank.depth)
     h = settled_depth(t, level)
-    return h, float(r["T_fit"]) / linear_period(tank.length, h) - 1.0
+    return {"error_fit": m.error, "error_crossings": m.error_crossings,
+            "damping_ratio": m.damping_ratio, "settled_depth": h,
+            "error_settled": m.period / linear_period(tank.length, h) - 1.0}
 
 
 def markdown(rows: list[dict], out: Path | None = None) -> str:
+    """The study as a markdown table, remeasured from the runs where they are in `out`."""
     head = ("| tank | dx (per depth) | h_over_dx | kernel | density | period error (fit) | "
             "(crossings) | damping ratio | settled depth | error at it | wall s | "
             "stepping s |\n|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -145,13 +150,14 @@ def markdown(rows: list[dict], out: Path | None = None) -> str:
                          f"{r['density']} | {r['status']} | | | | | {r['wall_s']} | |")
             continue
         run_s = run_seconds(out, r) if out is not None else None
-        st = settled_error(out, r) if out is not None else None
+        m = remeasure(out, r) if out is not None else None
+        m = m or {k: float(r[k]) for k in ("error_fit", "error_crossings", "damping_ratio")}
         lines.append(f"| {r['tank']} | {float(r['dx']):.4g} ({float(r['particles_per_depth']):g})"
                      f" | {float(r['h_over_dx']):g} | {r['kernel']} | {r['density']} | "
-                     f"{100 * float(r['error_fit']):+.2f} % | "
-                     f"{100 * float(r['error_crossings']):+.2f} % | "
-                     f"{float(r['damping_ratio']):.4f} | "
-                     + (f"{st[0]:.4f} m | {100 * st[1]:+.2f} % | " if st else "| | ")
+                     f"{100 * m['error_fit']:+.2f} % | {100 * m['error_crossings']:+.2f} % | "
+                     f"{m['damping_ratio']:.4f} | "
+                     + (f"{m['settled_depth']:.4f} m | {100 * m['error_settled']:+.2f} % | "
+                        if "settled_depth" in m else "| | ")
                      + f"{float(r['wall_s']):.0f} | "
                      + (f"{run_s:.0f} |" if run_s is not None else "|"))
     return "\n".join(lines)
