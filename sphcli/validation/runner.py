@@ -28,6 +28,7 @@ from sphcli.validation import (
     dam_break_gate,
     dam_break_pressure,
     hydrostatic,
+    standing_wave,
     taylor_green,
     viscous,
 )
@@ -40,6 +41,7 @@ BENCHMARKS = {
     dam_break_gate.NAME: dam_break_gate,
     dam_break_pressure.NAME: dam_break_pressure,
     hydrostatic.NAME: hydrostatic,
+    standing_wave.NAME: standing_wave,
     viscous.POISEUILLE.NAME: viscous.POISEUILLE,
     viscous.COUETTE.NAME: viscous.COUETTE,
     taylor_green.NAME: taylor_green,
