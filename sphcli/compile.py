@@ -26,6 +26,7 @@ from pathlib import Path
 
 from sphcli import __version__, cachedirs
 from sphcli.kernels import KERNELS
+from sphcli.physics.diffusion import DIFFUSION_FORMS, NONE_CONSTANT
 from sphcli.physics.drivers import drivers_source
 from sphcli.physics.pressure import GRADIENT_FORMS
 from sphcli.physics.terms import TERMS
@@ -53,6 +54,9 @@ class Combination:
     near: bool = False
     buoyancy: bool = False
     continuity: bool = False
+    # Density diffusion in continuity's d rho/dt: a name in
+    # sphcli.physics.diffusion.DIFFUSION_FORMS, or None (off)
+    diffusion: str | None = None
     periodic: tuple[bool, bool, bool] = (False, False, False)
 
     def bindings(self) -> str:
@@ -61,6 +65,10 @@ class Combination:
                 raise KeyError(f"unknown kernel {k!r}")
         if self.gradient not in GRADIENT_FORMS:
             raise KeyError(f"unknown gradient form {self.gradient!r}")
+        if self.diffusion is not None and self.diffusion not in DIFFUSION_FORMS:
+            raise KeyError(f"unknown density diffusion form {self.diffusion!r}")
+        diffusion = (NONE_CONSTANT if self.diffusion is None
+                     else DIFFUSION_FORMS[self.diffusion].constant)
         px, py, pz = (bool(p) for p in self.periodic)
         return (
             f"from sphcli.kernels import {self.density_kernel}_f as W_F, "
@@ -75,6 +83,7 @@ class Combination:
             f"NEAR = {bool(self.near)}\n"
             f"BUOYANCY = {bool(self.buoyancy)}\n"
             f"CONTINUITY = {bool(self.continuity)}\n"
+            f"DIFFUSION = {diffusion}\n"
             f"PX = {px}\nPY = {py}\nPZ = {pz}\n"
         )
 

@@ -147,6 +147,7 @@ def derive(case: Case) -> Model:
         d0 = float(((1.0 - q) ** 2).sum())
 
     tv = case.transport
+    dd = case.density_diffusion  # the loader refused it with a summed density
     params = PassParams.make(
         mass=mass, inv_h=1.0 / H, h2=H * H, w_norm=w_norm,
         g_norm=get_kernel(grad_kernel).sigma[dim] / H ** (dim + 2),
@@ -154,7 +155,9 @@ def derive(case: Case) -> Model:
         nu_d=v.pse.nu_d, k_near=near.k, k_nn=near.k_near, d0=d0 or 0.0,
         rho_amb=case.forces.ambient_density, gain=v.radial_averaging.gain,
         p_b=(tv.background_pressure if tv.background_pressure is not None
-             else f.rho0 * c0 * c0) if tv.enabled else 0.0)
+             else f.rho0 * c0 * c0) if tv.enabled else 0.0,
+        # density diffusion: 2 delta h c0, the 2 of psi_ij (sphcli.physics.diffusion)
+        diffusion=2.0 * dd.delta * h * c0 if dd.enabled else 0.0)
 
     periodic = tuple(case.domain.periodic or (False,) * dim)
     try:
@@ -173,6 +176,7 @@ def derive(case: Case) -> Model:
         monaghan=v.monaghan.alpha > 0.0, laminar=v.laminar.nu > 0.0, pse=v.pse.nu_d > 0.0,
         near=near.enabled, buoyancy=case.forces.ambient_density > 0.0,
         continuity=DENSITY_FORMS[p.density].continuity,
+        diffusion=dd.form if dd.enabled else None,
         periodic=tuple(bool(x) for x in (periodic + (False,) * 3)[:3]))
     # Monaghan's term acts like nu = alpha h c0 / (2 (d + 2)) (Monaghan 2005); the viscous
     # dt limit sees the largest physical or effective viscosity.

@@ -83,10 +83,12 @@ class Passes:
                             self.accb)
 
     def divergence(self, s: ParticleState, nb: Neighbours) -> np.ndarray:
-        """d rho/dt at the current positions and velocities (into an aux row)."""
+        """d rho/dt at the current positions and velocities, with density diffusion if the
+        combination has it (into an aux row)."""
         drho = self.aux[layout.AUX_DRHO]
-        self._divergence(s.pos, s.vel, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
-                         self.params, nb.nl, nb.cnt, drho)
+        m = self.model
+        self._divergence(s.pos, s.vel, s.rho, s.kind, m.gravity, m.eos_params, nb.cell_start,
+                         nb.dims, nb.per, nb.box, nb.groups, self.params, nb.nl, nb.cnt, drho)
         return drho
 
     def radial(self, s: ParticleState, nb: Neighbours) -> np.ndarray:

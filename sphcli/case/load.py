@@ -81,6 +81,7 @@ def load_case_text(text: str, file: str = "<string>", overrides: Sequence[str] =
     _check_geometry(case, ctx)
     case = _check_bodies(case, ctx, Path(file).parent if not file.startswith("<") else Path.cwd())
     _check_probes(case, ctx)
+    _check_density_diffusion(case, ctx)
     if not case.meta.name and not file.startswith("<"):
         case = dataclasses.replace(case, meta=dataclasses.replace(case.meta, name=Path(file).stem))
     return case
@@ -500,6 +501,22 @@ def _check_probes(case: Case, ctx: _Context) -> None:
                             f"upper = {_show(hi)})", related=["domain.lower", "domain.upper"])
         if p.kind == "point" and not p.fields:
             raise ctx.error(f"{key}.fields", "a point probe needs at least one field")
+
+
+def _check_density_diffusion(case: Case, ctx: _Context) -> None:
+    """Density diffusion is a term of continuity's d rho/dt: a summed density has none."""
+    from sphcli.physics.density import DENSITY_FORMS
+
+    dd, density = case.density_diffusion, case.particles.density
+    if dd.enabled and not DENSITY_FORMS[density].continuity:
+        rate = sorted(n for n, f in DENSITY_FORMS.items() if f.continuity)
+        raise ctx.error("density_diffusion.enabled", f"density diffusion is a term of the "
+                        f"continuity equation d rho/dt, and particles.density = "
+                        f"{_show(density)} sums the density instead: set particles.density "
+                        f"to {' or '.join(_show(n) for n in rate)}, or enabled = false",
+                        allowed="true only with particles.density = "
+                        + " or ".join(_show(n) for n in rate),
+                        related=["particles.density"])
 
 
 def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:

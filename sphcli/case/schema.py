@@ -67,6 +67,12 @@ def _density_names():
     return sorted(DENSITY_FORMS)
 
 
+def _diffusion_names():
+    from sphcli.physics.diffusion import DIFFUSION_FORMS
+
+    return sorted(DIFFUSION_FORMS)
+
+
 def _gradient_names():
     from sphcli.physics.pressure import GRADIENT_FORMS
 
@@ -232,6 +238,20 @@ class NearPressure:
 
 
 @dataclass(frozen=True)
+class DensityDiffusion:
+    enabled: bool = _f(False, "Add density diffusion (delta-SPH, Molteni & Colagrossi 2009) "
+                       "to continuity's d rho/dt: damps the density and pressure noise. "
+                       "Needs particles.density = \"continuity\". Acts between fluid "
+                       "particles only.")
+    form: str = _f("fourtakas", "fourtakas: less the pair's hydrostatic density difference "
+                   "(Fourtakas et al. 2019), zero for a fluid at rest; molteni: "
+                   "uncorrected, drifts near the floor of a fluid at rest.",
+                   choices=_diffusion_names)
+    delta: float = _f(0.1, "Coefficient delta of delta h c0 sum_j psi_ij . grad W_ij V_j.",
+                      "-", gt=0.0, max=1.0)
+
+
+@dataclass(frozen=True)
 class Shifting:
     enabled: bool = _f(False, "Shift particles along -grad C each step (Skillen et al. 2013), "
                        "which keeps them evenly spread in strongly strained flows. For "
@@ -385,6 +405,8 @@ class Case:
     fluid: Fluid = _f(Fluid(), "Fluid properties and equation of state.")
     viscosity: Viscosity = _f(Viscosity(), "Viscous terms; any combination.")
     near_pressure: NearPressure = _f(NearPressure(), "Clustering relief (spec 5.1).")
+    density_diffusion: DensityDiffusion = _f(DensityDiffusion(), "Density diffusion "
+                                             "(delta-SPH) for continuity density.")
     shifting: Shifting = _f(Shifting(), "Particle shifting.")
     transport: Transport = _f(Transport(), "Transport-velocity formulation.")
     forces: Forces = _f(Forces(), "Body forces.")

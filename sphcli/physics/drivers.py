@@ -101,10 +101,12 @@ PAIR_PASSES: tuple[PairPass, ...] = (
         doc="The transport velocity's correction (added to acc) and background push (accb).",
         zero=(Zeroed("accb", "DIM"),)),
     PairPass(
-        "divergence", f"pos, vel, {_LIST}, drho",
-        "_divergence_i(pos, vel, i, cnt, nl, box, params, drho, {scatter})",
-        doc="Continuity d rho/dt (the caller integrates it with the velocities of the new "
-            "step, which keeps the density-velocity pair symplectic).",
+        "divergence", f"pos, vel, rho, kind, gravity, eos_params, {_LIST}, drho",
+        "_divergence_i(pos, vel, rho, kind, gravity, eos_params, i, cnt, nl, box, params, "
+        "drho, {scatter})",
+        doc="Continuity d rho/dt, with density diffusion if compiled in (the caller "
+            "integrates it with the velocities of the new step, which keeps the "
+            "density-velocity pair symplectic).",
         zero=(Zeroed("drho"),)),
 )
 

@@ -30,6 +30,7 @@ class PassParams(NamedTuple):
     rho_amb: float = 0.0  # ambient density of buoyancy
     gain: float = 0.0  # radial averaging gain
     p_b: float = 0.0  # transport velocity background pressure
+    diffusion: float = 0.0  # 2 delta h c0: density diffusion (the 2 is psi_ij's)
 
     @classmethod
     def make(cls, **fields: float) -> PassParams:

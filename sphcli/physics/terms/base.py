@@ -14,6 +14,8 @@ import numpy as np
 from sphcli.physics.layout import *  # noqa: F403
 # All three: the generated bindings below set GRADIENT to one of them.
 from sphcli.physics.pressure import CANONICAL, DIFFERENCE, SYMMETRIC  # noqa: F401
+# Likewise DIFFUSION (density diffusion in continuity's d rho/dt).
+from sphcli.physics.diffusion import FOURTAKAS, MOLTENI, NO_DIFFUSION  # noqa: F401
 
 # --- bindings ---
 # (The default combination's; the terms import these, hence F401 here.)
@@ -27,6 +29,7 @@ PSE = False
 NEAR = False
 BUOYANCY = False
 CONTINUITY = False
+DIFFUSION = NO_DIFFUSION
 PX = False
 PY = False
 PZ = False
