@@ -35,12 +35,16 @@ class Passes:
         self.aux = np.zeros((layout.N_AUX, n))
         # The background push of the transport velocity (not state: recomputed each step).
         self.accb = np.zeros((dim, n)) if model.transport else None
-        # Walls of boundary particles: the velocities the viscous terms see (no slip).
+        # Walls of boundary particles: the velocities the viscous terms see (ghost
+        # velocities of no slip or free slip at the walls).
         if walls:
             self.vv = np.zeros((dim, n))
             self.vsum = np.zeros((dim, n))
             self.psum = np.zeros(n)
             self.wsum = np.zeros(n)
+            # Free slip: each wall particle's unit normal into the fluid (zero: no slip),
+            # set by the solver after every sort (sphcli.bodies.place_normals).
+            self.normals = np.zeros((dim, n))
 
     def used(self) -> list[str]:
         """The names of the generated functions this combination calls (what a run
@@ -73,7 +77,7 @@ class Passes:
         if self.walls:
             self._walls(s.pos, s.vel, s.kind, self.aux, s.rho, m.gravity, m.eos_params,
                         nb.cell_start, nb.dims, nb.per, nb.box, nb.groups, self.params, nb.nl,
-                        nb.cnt, self.vsum, self.psum, self.wsum, self.vv)
+                        nb.cnt, self.vsum, self.psum, self.wsum, self.normals, self.vv)
             vel = self.vv
         self._forces(s.pos, vel, self.aux, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
                      self.params, m.gravity, nb.nl, nb.cnt, self.acc)

@@ -100,7 +100,8 @@ def per_particle_bytes(model, walls: bool, formats: tuple[str, ...],
       neighbours sphcli.neighbours.Neighbours: the grid's cells and order, the counts and
                 the neighbour lists (uint32, list_capacity columns);
       passes    sphcli.passes.Passes: acc, dvel, near (2), aux (N_AUX); accb (transport);
-                with boundary particles vv, vsum, psum, wsum;
+                with boundary particles vv, vsum, psum, wsum, normals; with free-slip
+                bodies the solver's reference normals (dim doubles);
       guard     sphcli.guards.Guard: the copy of the last good state;
       writers   the VTU writer's cached vertex cells (ids, types);
       transient the larger of writing a frame (the id-ordered copies of Solver.frame: pos,
@@ -118,7 +119,8 @@ def per_particle_bytes(model, walls: bool, formats: tuple[str, ...],
         "state": 8 + 8 + (2 * 8 * d + 1 + 8 + 8) + (2 * 8 * d if tv else 0),
         "neighbours": 8 + 8 + 8 + 4 * list_capacity(model.lattice_neighbours),
         "passes": 8 * (2 * d + 2 + layout.N_AUX) + (8 * d if tv else 0)
-        + ((2 * d + 2) * 8 if walls else 0),
+        + ((3 * d + 2) * 8 if walls else 0)
+        + (8 * d if any(b.slip == "free" and b.layers > 0 for b in model.bodies) else 0),
         "guard": 2 * 8 * d + 8 + 1 + 8 + (8 * d if tv else 0),
         "writers": 9 if "vtu" in formats else 0,
         "transient": max(frame, sample),

@@ -17,7 +17,13 @@ import numba
 import numpy as np
 
 from sphcli import compile as compiler
-from sphcli.bodies import BodySet, attached_particle_loads, place_attached
+from sphcli.bodies import (
+    BodySet,
+    attached_particle_loads,
+    place_attached,
+    place_normals,
+    slip_normals,
+)
 from sphcli.guards import BlowUp, Guard
 from sphcli.integrate import (
     INTEGRATORS,
@@ -77,6 +83,15 @@ class Solver:
             pivots = np.array([b.motion.pivot for b in model.bodies])
             self._ref = np.ascontiguousarray(
                 self.state.pos - pivots[np.maximum(self.body_of, 0)].T)
+        # Free-slip walls: the wall normals of their boundary particles in the bodies'
+        # reference frame (by particle id), turned with the bodies into the passes' normals
+        # after every sort (zero normals: no slip).
+        self._slip_ref = None
+        if self._attached and any(b.slip == "free" and b.layers > 0 for b in model.bodies):
+            g = model.grid
+            self._slip_ref = slip_normals(model.bodies, self.state.pos, self.body_of,
+                                          g.lower, np.asarray(g.lower) + g.length[:model.dim],
+                                          g.periodic[:model.dim].astype(bool))
         self.penetrations = 0
         self.vmax = 0.0
         self.amax = 0.0
@@ -127,6 +142,9 @@ class Solver:
         self.neighbours.sort(self.state)
         t1 = time.perf_counter()
         self.passes.density_eos(self.state, self.neighbours)
+        if self._slip_ref is not None:
+            place_normals(self.passes.normals, self.ids, self.body_of, self._slip_ref,
+                          self.bodies.Rs)
         t2 = time.perf_counter()
         self.passes.accelerations(self.state, self.neighbours)
         t3 = time.perf_counter()

@@ -14,6 +14,7 @@ import numpy as np
 from sphcli.bodies import geometry
 from sphcli.bodies.collide import attached_loads, collide_body, depth_into_solid
 from sphcli.bodies.collide import place_attached as place_attached  # re-exported for the solver
+from sphcli.bodies.collide import place_normals as place_normals  # likewise
 from sphcli.bodies.geometry import Polytope, rotation_matrix
 from sphcli.bodies.motion import MOTIONS, MotionSpec, Pose, cross, moment
 from sphcli.containers import box_planes
@@ -56,6 +57,7 @@ class BodySpec:
     elasticity: float
     layers: int
     motion: MotionSpec
+    slip: str = "no"  # the boundary layers' wall condition: "no" or "free"
 
     @property
     def free(self) -> bool:
@@ -98,7 +100,7 @@ def resolve_bodies(case, periodic) -> tuple[BodySpec, ...]:
     for b in case.bodies:
         poly = body_polytope(b, dim)
         out.append(BodySpec(b.name, b.role == "container", poly.planes, poly, b.elasticity,
-                            b.boundary_layers, _motion_spec(b.motion, dim, poly)))
+                            b.boundary_layers, _motion_spec(b.motion, dim, poly), b.slip))
     return tuple(out)
 
 
@@ -130,6 +132,45 @@ def boundary_layer_sites(spec: BodySpec, lower, dx: float) -> np.ndarray:
     d = depth(spec, pts)
     keep = (d > 0.0) & (d < spec.layers * dx)
     return np.ascontiguousarray(pts[:, keep])
+
+
+def slip_normals(specs, pos: np.ndarray, body_of: np.ndarray, lower, upper,
+                 periodic) -> np.ndarray:
+    """The wall normals (dim, n), in the bodies' reference frame (t = 0), of the boundary
+    particles of free-slip bodies, pointing into the fluid; zero for every other particle.
+    pos: the particles at t = 0, body_of: their body (or -1).
+
+    A particle takes the normal of the face it belongs to: for a container (solid outside
+    its faces) the face it lies farthest behind, for an obstacle (solid inside) the face it
+    lies nearest to, inside. The particles of a corner (behind two faces) so take the face
+    they lie deeper behind, the one whose wall they continue. A face on a periodic axis's
+    seam (perpendicular to it, at the domain's bound) is no wall: the fluid flows through
+    it into the periodic image, so it is never chosen."""
+    dim = pos.shape[0]
+    out = np.zeros_like(pos)
+    lower = np.asarray(lower, dtype=np.float64)
+    upper = np.asarray(upper, dtype=np.float64)
+    for b, spec in enumerate(specs):
+        sel = np.nonzero(body_of == b)[0]
+        if spec.slip != "free" or sel.size == 0:
+            continue
+        n, d = spec.planes[:, :dim], spec.planes[:, dim]
+        seam = np.zeros(n.shape[0], dtype=bool)
+        for k in range(dim):
+            if not periodic[k]:
+                continue
+            along = np.abs(np.abs(n[:, k]) - 1.0) < 1e-9
+            at = np.where(along, d / np.where(along, n[:, k], 1.0), np.nan)
+            tol = 1e-9 * (upper[k] - lower[k])
+            seam |= along & ((np.abs(at - lower[k]) < tol) | (np.abs(at - upper[k]) < tol))
+        # signed distances (particles, faces), > 0 on a face's inner side: a container's
+        # particle is farthest behind the face of least (most negative) distance, an
+        # obstacle's (inside every face) nearest to the face of least distance; the fluid
+        # is on the inner side of a container's faces, on the outer side of an obstacle's
+        signed = pos[:, sel].T @ n.T - d
+        face = np.argmin(np.where(seam, np.inf, signed), axis=1)
+        out[:, sel] = (n[face] if spec.container else -n[face]).T
+    return np.ascontiguousarray(out)
 
 
 # ---- the bodies during a run -------------------------------------------------------------

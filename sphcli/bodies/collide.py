@@ -180,6 +180,23 @@ def place_attached(pos, vel, ids, body_of, ref, Xs, Rs, Vs, omegas):
             vel[2, i] = Vs[b, 2] + w[0] * rot[1] - w[1] * rot[0]
 
 
+@nb.njit(cache=True, parallel=True, error_model="numpy")
+def place_normals(out, ids, body_of, nref, Rs):
+    """The wall normals of free-slip boundary particles in the world frame, in slot order:
+    R n_ref (nref and body_of indexed by particle id; a zero n_ref, no free slip, stays
+    zero, and so does every particle of no body)."""
+    dim = out.shape[0]
+    for i in nb.prange(out.shape[1]):
+        k = ids[i]
+        b = body_of[k]
+        for a in range(dim):
+            s = 0.0
+            if b >= 0:
+                for c in range(dim):
+                    s += Rs[b, a, c] * nref[c, k]
+            out[a, i] = s
+
+
 @nb.njit(cache=True, error_model="numpy")
 def attached_loads(pos, acc, ids, body_of, Xs, g, m, force, torque):
     """force[b] += m (a_i - g), torque[b] += (x_i - X_b) x m (a_i - g) over body b's

@@ -564,6 +564,12 @@ def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
                 raise ctx.error(item_key("blocks", j), f"the block fills no particle: it lies "
                                 f"wholly {where} {key} ({_show(b.name)}), where fluid is "
                                 f"left out", related=[key])
+        if b.slip == "free" and b.boundary_layers == 0:
+            raise ctx.error(f"{key}.slip", "free slip is a condition of the boundary "
+                            "particles' viscous sums, and the body has none: set "
+                            "boundary_layers > 0 (collisions alone never brake the "
+                            "tangential motion)", allowed="\"no\" with boundary_layers = 0",
+                            related=[f"{key}.boundary_layers"])
         m = b.motion
         mk = f"{key}.motion"
         if dim == 3 and m.axis is not None and (len(m.axis) != 3 or not any(m.axis)):

@@ -341,7 +341,14 @@ class Body:
     boundary_layers: int = _f(0, "Layers of boundary particles (spacing dx) filling the "
                               "body's solid side along its faces; they move with the body "
                               "and take part in the density, pressure and viscous sums "
-                              "(no slip). 0: collisions only.", "-", min=0, max=8)
+                              "(no slip unless slip = \"free\"). 0: collisions only.", "-",
+                              min=0, max=8)
+    slip: str = _f("no", "The boundary layers' wall condition on the fluid's tangential "
+                   "motion: no (the viscous terms see the ghost velocity 2 v_wall - "
+                   "<v_fluid>: the fluid sticks to the wall) or free (the ghost keeps the "
+                   "fluid's tangential velocity and mirrors its normal one: no shear, the "
+                   "normal approach still damped). Needs boundary_layers > 0.",
+                   choices=lambda: ["free", "no"])
     motion: Motion = _f(Motion(), "How the body moves.")
 
 

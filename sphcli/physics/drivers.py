@@ -82,14 +82,14 @@ PAIR_PASSES: tuple[PairPass, ...] = (
     PairPass(
         "walls",
         "pos, vel, kind, aux, rho, gravity, eos_params, cell_start, dims, per, box, groups, "
-        "params, nl, cnt, vsum, psum, wsum, vv",
+        "params, nl, cnt, vsum, psum, wsum, normals, vv",
         "_wall_sums_i(pos, vel, kind, aux, rho, gravity, i, cnt, nl, box, params, vsum, "
         "psum, wsum, {scatter})",
         doc="Wall particles' sums over their fluid neighbours, then their state (set only "
             "after every particle's sums: a gather must not see a wall state half-updated "
             "by another thread).",
         zero=(Zeroed("wsum"), Zeroed("psum"), Zeroed("vsum", "DIM")),
-        after="_wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, vv, i)"),
+        after="_wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, normals, vv, i)"),
     PairPass(
         "shift", f"pos, aux, {_LIST}, grad",
         "_concentration_gradient_i(pos, aux, i, cnt, nl, box, params, grad, {scatter})",

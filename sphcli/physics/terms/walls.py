@@ -39,19 +39,38 @@ def _wall_sums_i(pos, vel, kind, aux, rho, gravity, i, cnt, nl, box, params, vsu
 
 
 @_inline
-def _wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, vv, i):
+def _wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, normals, vv, i):
     """What a particle shows the fluid: its own velocity if fluid; for a wall particle next
-    to fluid, the ghost velocity 2 v_wall - <v_fluid>, which puts the no-slip condition on
-    the wall surface rather than half a spacing inside it, and the pressure of the fluid
-    extrapolated to it (with the density of that pressure), which holds the fluid up
-    without the summation deficit of the outer wall layers."""
+    to fluid, a ghost velocity, and the pressure of the fluid extrapolated to it (with the
+    density of that pressure), which holds the fluid up without the summation deficit of
+    the outer wall layers.
+
+    No slip (normals[:, i] = 0): the ghost velocity 2 v_wall - <v_fluid>, which puts the
+    no-slip condition on the wall surface rather than half a spacing inside it.
+    Free slip (normals[:, i] = n, the unit wall normal into the fluid): the ghost keeps the
+    fluid's tangential velocity <v_fluid> and mirrors its normal velocity relative to the
+    wall, v_g = <v_f> - 2 ((<v_f> - v_wall) . n) n. A fluid particle moving with its
+    neighbours then differs from the ghost by a normal velocity only: the viscous terms
+    (Monaghan's, which acts on v_ij . x_ij < 0, and the laminar one, along v_ij) damp its
+    approach to the wall as with no slip, but exert no shear on its motion along the wall
+    (the slip condition du_t/dn = 0); the pressure, untouched, holds the fluid as before."""
     wall = kind[i] != 0 and wsum[i] > 0.0
-    for k in range(DIM):
-        vv[k, i] = 2.0 * vel[k, i] - vsum[k, i] / wsum[i] if wall else vel[k, i]
     if wall:
-        p = psum[i] / wsum[i]
+        inv = 1.0 / wsum[i]
+        vn = 0.0
+        nn = 0.0
+        for k in range(DIM):
+            vn += (vsum[k, i] * inv - vel[k, i]) * normals[k, i]
+            nn += normals[k, i] * normals[k, i]
+        for k in range(DIM):
+            vf = vsum[k, i] * inv
+            vv[k, i] = vf - 2.0 * vn * normals[k, i] if nn > 0.0 else 2.0 * vel[k, i] - vf
+        p = psum[i] * inv
         r = EOS_INV(p, eos_params)
         inv = 1.0 / r
         aux[AUX_P, i] = p
         aux[AUX_INV_RHO, i] = inv
         aux[AUX_PR2, i] = p * inv * inv
+    else:
+        for k in range(DIM):
+            vv[k, i] = vel[k, i]

@@ -1,0 +1,73 @@
+#!/usr/bin/env python3
+"""Density diffusion in the hydrostatic tank (cases/hydrostatic_2d.toml): the pressure's
+band means against rho0 g (H - y) after T seconds, for summation density (the shipped
+case), continuity density without diffusion, with the corrected (Fourtakas et al. 2019) and
+with the uncorrected (Molteni & Colagrossi 2009) diffusion, one run after another.
+
+    python postprocess/diffusion_hydrostatic.py [--end 4] [--dx 0.02] [--threads 1] [-o DIR]
+
+Prints one row per variant: each depth band's mean error (% of rho0 g H; the bands of
+sphcli.validation.hydrostatic, below the top layer of particles) and the largest speed over
+sqrt(g H). The floor band (y < 0.05 m) shows the uncorrected form's drift.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from sphcli.validation.hydrostatic import BANDS, DEPTH, G, band_errors, fluid_frame
+
+REPO = Path(__file__).resolve().parents[1]
+CASE = REPO / "cases" / "hydrostatic_2d.toml"
+VARIANTS = {
+    "summation": [],
+    "continuity": ["particles.density=continuity"],
+    "fourtakas": ["particles.density=continuity", "density_diffusion.enabled=true",
+                  "density_diffusion.form=fourtakas"],
+    "molteni": ["particles.density=continuity", "density_diffusion.enabled=true",
+                "density_diffusion.form=molteni"],
+}
+
+
+def run(name: str, out: Path, end: float, dx: float, threads: int) -> Path:
+    run_dir = out / f"{name}_dx{dx:g}_t{end:g}"
+    sets = [f"time.end={end!r}", f"output.every={end!r}", "output.formats=[\"vtkhdf\"]",
+            *VARIANTS[name]]
+    if dx != 0.02:
+        sets.append(f"particles.dx={dx!r}")
+    cmd = [sys.executable, "-m", "sphcli.cli", "run", str(CASE), "-o", str(run_dir),
+           "--threads", str(threads), "-q", "--overwrite"]
+    for s in sets:
+        cmd += ["--set", s]
+    subprocess.run(cmd, check=True)
+    return run_dir
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--end", type=float, default=4.0)
+    ap.add_argument("--dx", type=float, default=0.02)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--variant", action="append", choices=sorted(VARIANTS))
+    ap.add_argument("-o", "--out", type=Path, default=Path("runs/diffusion_hydrostatic"))
+    a = ap.parse_args(argv)
+    names = a.variant or list(VARIANTS)
+    print("variant    " + "  ".join(f"y {lo:g}-{hi:g}" for lo, hi in BANDS)
+          + "  max|v|/sqrt(gH)")
+    for name in names:
+        d = run(name, a.out, a.end, a.dx, a.threads)
+        x, p, v = fluid_frame(d, a.end)
+        bands = band_errors(x, p)
+        speed = float(np.linalg.norm(v, axis=1).max() / math.sqrt(G * DEPTH))
+        print(f"{name:10s} " + "  ".join(f"{100 * m:+7.2f}%" for *_, m, _mx, _n in bands)
+              + f"  {speed:.4f}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

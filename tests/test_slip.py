@@ -1,0 +1,134 @@
+"""Free-slip and no-slip walls of boundary particles ([[bodies]] slip, with
+boundary_layers > 0).
+
+A layer of fluid 0.1 m deep slides at U along a floor of three layers of boundary particles
+(an obstacle body), periodic along x, under gravity, with a laminar viscosity nu (and
+Monaghan's default term). No slip is Stokes' first problem: the wall at rest brakes the
+layer through a boundary layer of thickness ~ sqrt(nu t), and the layer's mean speed falls
+by about 2 sqrt(nu t / pi) / depth (16 % here at t = 0.2 s). Free slip exerts no shear:
+the layer keeps its speed, while the pressure still holds it on the floor.
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sphcli.case import load_case_text
+from sphcli.case.load import CaseError
+from sphcli.io import read_vtkhdf
+from timeouts import scaled
+
+U = 0.5       # m/s, the layer's speed along the wall
+NU = 1e-3     # m^2/s
+DEPTH = 0.1   # m
+END = 0.2     # s
+L = 0.2       # m, the periodic length
+
+CASE = f"""
+[domain]
+dimension = 2
+lower = [0.0, -0.03]
+upper = [{L}, 0.2]
+periodic = [true, false]
+
+[particles]
+dx = 0.01
+
+[fluid]
+c0 = 20.0
+
+[viscosity.laminar]
+nu = {NU}
+
+[time]
+end = {END}
+
+[output]
+every = 0.1
+formats = ["vtkhdf"]
+
+[[blocks]]
+lower = [0.0, 0.0]
+upper = [{L}, {DEPTH}]
+velocity = [{U}, 0.0]
+
+[[bodies]]
+name = "floor"
+role = "obstacle"
+lower = [0.0, -0.03]
+upper = [{L}, 0.0]
+boundary_layers = 3
+"""
+
+
+def run(tmp_path, slip):
+    text = CASE + (f'slip = "{slip}"\n' if slip else "")
+    (tmp_path / "layer.toml").write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "run", "layer.toml", "-o", "run",
+                           "--threads", "1", "-q"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=scaled(300))
+    assert proc.returncode == 0, proc.stderr
+    r = read_vtkhdf(tmp_path / "run" / "particles.vtkhdf")
+    pts, f = r.frame(r.n_frames - 1)
+    fluid = f["kind"] == 0
+    return pts[fluid], f["velocity"][fluid]
+
+
+@pytest.fixture(scope="module")
+def layers(tmp_path_factory):
+    return {slip: run(tmp_path_factory.mktemp(slip or "default"), slip)
+            for slip in ("free", "no", None)}
+
+
+def test_free_slip_keeps_the_tangential_speed(layers):
+    pts, vel = layers["free"]
+    # No shear: the layer's mean speed along the wall is kept to the start-up waves'
+    # order (U / c0 = 2.5 %, of which a fraction goes into the mean), here 0.5 %.
+    assert vel[:, 0].mean() == pytest.approx(U, rel=0.005)
+    # and the fluid next to the wall moves like the rest of it: no boundary layer
+    near = pts[:, 1] < 0.02
+    assert vel[near, 0].mean() == pytest.approx(U, rel=0.01)
+
+
+def test_no_slip_brakes_the_layer(layers):
+    pts, vel = layers["no"]
+    # Stokes' first problem: the mean speed falls by 2 sqrt(nu t / pi) / depth = 16 %
+    # (the artificial viscosity adds to nu near the wall, the discrete wall sits within
+    # dx/2 of y = 0): within a third of it.
+    loss = 1.0 - vel[:, 0].mean() / U
+    stokes = 2.0 * np.sqrt(NU * END / np.pi) / DEPTH
+    assert loss == pytest.approx(stokes, rel=0.35)
+    near = pts[:, 1] < 0.02
+    assert vel[near, 0].mean() < 0.7 * U
+
+
+def test_no_slip_is_the_default(layers):
+    np.testing.assert_array_equal(layers[None][1], layers["no"][1])
+
+
+def test_the_wall_holds_the_fluid_either_way(layers):
+    """The pressure still holds the layer on the floor, and its normal motion is damped:
+    no particle below the wall's face, vertical speeds those of the start-up waves."""
+    rms = {}
+    for slip in ("free", "no"):
+        pts, vel = layers[slip]
+        assert pts[:, 1].min() > 0.0, slip
+        rms[slip] = float(np.sqrt((vel[:, 1] ** 2).mean()))
+    # the start-up waves: the layer settles under gravity from a uniform pressure, with
+    # speeds of order g depth / c0 = 0.05 m/s (measured rms: 0.057 free, 0.047 no slip),
+    # and the free-slip wall damps them about as the no-slip one does
+    assert max(rms.values()) < 2 * 9.81 * DEPTH / 20.0, rms
+    assert rms["free"] < 1.5 * rms["no"], rms
+
+
+def test_free_slip_needs_boundary_layers():
+    text = CASE.replace("boundary_layers = 3", "boundary_layers = 0") + 'slip = "free"\n'
+    with pytest.raises(CaseError) as e:
+        load_case_text(text, file="layer.toml")
+    n = text.splitlines().index('slip = "free"') + 1
+    assert str(e.value).startswith(f"layer.toml:{n}: bodies.0.slip: free slip ")
+    with pytest.raises(CaseError, match=r"bodies\.0\.slip.*allowed: free, no"):
+        load_case_text(CASE + 'slip = "partial"\n')
