@@ -81,6 +81,7 @@ def load_case_text(text: str, file: str = "<string>", overrides: Sequence[str] =
     _check_geometry(case, ctx)
     case = _check_bodies(case, ctx, Path(file).parent if not file.startswith("<") else Path.cwd())
     _check_probes(case, ctx)
+    _check_density_diffusion(case, ctx)
     if not case.meta.name and not file.startswith("<"):
         case = dataclasses.replace(case, meta=dataclasses.replace(case.meta, name=Path(file).stem))
     return case
@@ -506,6 +507,22 @@ def _check_probes(case: Case, ctx: _Context) -> None:
             raise ctx.error(f"{key}.{e.key}", str(e), e.allowed) from None
 
 
+def _check_density_diffusion(case: Case, ctx: _Context) -> None:
+    """Density diffusion is a term of continuity's d rho/dt: a summed density has none."""
+    from sphcli.physics.density import DENSITY_FORMS
+
+    dd, density = case.density_diffusion, case.particles.density
+    if dd.enabled and not DENSITY_FORMS[density].continuity:
+        rate = sorted(n for n, f in DENSITY_FORMS.items() if f.continuity)
+        raise ctx.error("density_diffusion.enabled", f"density diffusion is a term of the "
+                        f"continuity equation d rho/dt, and particles.density = "
+                        f"{_show(density)} sums the density instead: set particles.density "
+                        f"to {' or '.join(_show(n) for n in rate)}, or enabled = false",
+                        allowed="true only with particles.density = "
+                        + " or ".join(_show(n) for n in rate),
+                        related=["particles.density"])
+
+
 def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
     """Each body's shape must be a proper convex polytope with the keys its shape needs,
     names unique, motion keys consistent; schedule files are resolved against the case
@@ -551,6 +568,12 @@ def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
                 raise ctx.error(item_key("blocks", j), f"the block fills no particle: it lies "
                                 f"wholly {where} {key} ({_show(b.name)}), where fluid is "
                                 f"left out", related=[key])
+        if b.slip == "free" and b.boundary_layers == 0:
+            raise ctx.error(f"{key}.slip", "free slip is a condition of the boundary "
+                            "particles' viscous sums, and the body has none: set "
+                            "boundary_layers > 0 (collisions alone never brake the "
+                            "tangential motion)", allowed="\"no\" with boundary_layers = 0",
+                            related=[f"{key}.boundary_layers"])
         m = b.motion
         mk = f"{key}.motion"
         if dim == 3 and m.axis is not None and (len(m.axis) != 3 or not any(m.axis)):
