@@ -89,9 +89,10 @@ def metrics(suite):
 
 def test_suite_runs_and_holds_its_bounds(suite):
     out, proc = suite
-    held = len(BENCHMARKS) - len(KNOWN_OPEN)
+    n = len(quick_benchmarks())
+    held = n - len(KNOWN_OPEN)
     assert proc.returncode == (1 if KNOWN_OPEN else 0), proc.stderr[-3000:]
-    assert f"{held} / {len(BENCHMARKS)} benchmarks within their bounds" in proc.stderr
+    assert f"{held} / {n} benchmarks within their bounds" in proc.stderr
 
 
 def test_metrics_json_structure(suite, metrics):
