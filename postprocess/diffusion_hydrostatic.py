@@ -22,6 +22,7 @@ import numpy as np
 
 from sphcli.validation.hydrostatic import BANDS, DEPTH, G, band_errors, fluid_frame
 
+REUSE = False
 REPO = Path(__file__).resolve().parents[1]
 CASE = REPO / "cases" / "hydrostatic_2d.toml"
 VARIANTS = {
@@ -34,12 +35,25 @@ VARIANTS = {
 }
 
 
+def resolution(dx: float) -> list[str]:
+    """--set overrides for another dx: the walls three layers (3 dx) thick, H = 3 dx, as in
+    the shipped case (its blocks are cut for dx = 0.02 m)."""
+    w = 3 * dx
+    return [f"particles.dx={dx!r}", f"domain.lower=[{-w!r}, {-w!r}]",
+            f"domain.upper=[{2 + w!r}, 1.2]",
+            f"blocks.1.lower=[{-w!r}, {-w!r}]", f"blocks.1.upper=[{2 + w!r}, 0.0]",
+            f"blocks.2.lower=[{-w!r}, 0.0]", "blocks.2.upper=[0.0, 1.2]",
+            "blocks.3.lower=[2.0, 0.0]", f"blocks.3.upper=[{2 + w!r}, 1.2]"]
+
+
 def run(name: str, out: Path, end: float, dx: float, threads: int) -> Path:
     run_dir = out / f"{name}_dx{dx:g}_t{end:g}"
+    if (run_dir / "particles.vtkhdf").exists() and REUSE:
+        return run_dir
     sets = [f"time.end={end!r}", f"output.every={end!r}", "output.formats=[\"vtkhdf\"]",
             *VARIANTS[name]]
     if dx != 0.02:
-        sets.append(f"particles.dx={dx!r}")
+        sets += resolution(dx)
     cmd = [sys.executable, "-m", "sphcli.cli", "run", str(CASE), "-o", str(run_dir),
            "--threads", str(threads), "-q", "--overwrite"]
     for s in sets:
@@ -55,14 +69,19 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--variant", action="append", choices=sorted(VARIANTS))
     ap.add_argument("-o", "--out", type=Path, default=Path("runs/diffusion_hydrostatic"))
+    ap.add_argument("--reuse", action="store_true", help="read the runs already in -o")
     a = ap.parse_args(argv)
+    global REUSE
+    REUSE = a.reuse
     names = a.variant or list(VARIANTS)
-    print("variant    " + "  ".join(f"y {lo:g}-{hi:g}" for lo, hi in BANDS)
+    # the bands below the top layer of particles (at a coarse dx the top band holds none)
+    bands_used = tuple(b for b in BANDS if b[1] <= DEPTH - a.dx + 1e-9) if a.dx > 0.02 else BANDS
+    print("variant    " + "  ".join(f"y {lo:g}-{hi:g}" for lo, hi in bands_used)
           + "  max|v|/sqrt(gH)")
     for name in names:
         d = run(name, a.out, a.end, a.dx, a.threads)
         x, p, v = fluid_frame(d, a.end)
-        bands = band_errors(x, p)
+        bands = band_errors(x, p, bands_used)
         speed = float(np.linalg.norm(v, axis=1).max() / math.sqrt(G * DEPTH))
         print(f"{name:10s} " + "  ".join(f"{100 * m:+7.2f}%" for *_, m, _mx, _n in bands)
               + f"  {speed:.4f}", flush=True)

@@ -56,16 +56,15 @@ def _wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, normals, vv, i):
     (the slip condition du_t/dn = 0); the pressure, untouched, holds the fluid as before."""
     wall = kind[i] != 0 and wsum[i] > 0.0
     if wall:
-        inv = 1.0 / wsum[i]
         vn = 0.0
         nn = 0.0
         for k in range(DIM):
-            vn += (vsum[k, i] * inv - vel[k, i]) * normals[k, i]
+            vn += (vsum[k, i] / wsum[i] - vel[k, i]) * normals[k, i]
             nn += normals[k, i] * normals[k, i]
         for k in range(DIM):
-            vf = vsum[k, i] * inv
+            vf = vsum[k, i] / wsum[i]
             vv[k, i] = vf - 2.0 * vn * normals[k, i] if nn > 0.0 else 2.0 * vel[k, i] - vf
-        p = psum[i] * inv
+        p = psum[i] / wsum[i]
         r = EOS_INV(p, eos_params)
         inv = 1.0 / r
         aux[AUX_P, i] = p
