@@ -132,3 +132,100 @@ def test_free_slip_needs_boundary_layers():
     assert str(e.value).startswith(f"layer.toml:{n}: bodies.0.slip: free slip ")
     with pytest.raises(CaseError, match=r"bodies\.0\.slip.*allowed: free, no"):
         load_case_text(CASE + 'slip = "partial"\n')
+
+
+# ---- the wall normals ------------------------------------------------------------------------
+def normals_of(text):
+    from sphcli.bodies import resolve_bodies, slip_normals
+    from sphcli.state import initial_state
+
+    case = load_case_text(text)
+    per = tuple(case.domain.periodic or (False,) * case.domain.dimension)
+    bodies = resolve_bodies(case, per)
+    s = initial_state(case, bodies)
+    n = slip_normals(bodies, s.pos, s.body_of, case.domain.lower, case.domain.upper, per)
+    return s, n
+
+
+def test_normals_of_a_periodic_floor_point_up():
+    """The obstacle's end faces lie on the periodic seam: no wall, never chosen, so every
+    floor particle, those next to the seam too, takes the normal of its top or bottom face
+    (the bottom layer lies nearer the bottom face; the ghost velocity is even in n, so the
+    sign is immaterial)."""
+    s, n = normals_of(CASE + 'slip = "free"\n')
+    wall = s.body_of >= 0
+    assert wall.sum() == 60
+    assert np.all(n[0, wall] == 0.0) and np.all(np.abs(n[1, wall]) == 1.0)
+    top = wall & (s.pos[1] > -0.01)
+    assert np.all(n[1, top] == 1.0)
+    assert np.all(n[:, ~wall] == 0.0)
+
+
+def test_normals_of_a_container_and_an_obstacle():
+    text = """
+[domain]
+dimension = 2
+lower = [-0.1, -0.1]
+upper = [1.1, 1.1]
+
+[particles]
+dx = 0.05
+
+[time]
+end = 0.1
+
+[container]
+enabled = false
+
+[[blocks]]
+lower = [0.0, 0.0]
+upper = [1.0, 0.5]
+
+[[bodies]]
+name = "tank"
+lower = [0.0, 0.0]
+upper = [1.0, 1.0]
+boundary_layers = 2
+slip = "free"
+
+[[bodies]]
+name = "rock"
+role = "obstacle"
+lower = [0.4, 0.6]
+upper = [0.6, 0.8]
+boundary_layers = 1
+slip = "free"
+"""
+    s, n = normals_of(text)
+    x, y = s.pos
+    tank = s.body_of == 0
+    # below the floor (not beyond a side wall): up; beside the left wall: right; in the
+    # corner the face the particle lies deeper behind
+    floor = tank & (y < 0) & (x > 0) & (x < 1)
+    left = tank & (x < 0) & (y > 0) & (y < 1)
+    assert floor.any() and left.any()
+    assert np.all(n[:, floor] == np.array([[0.0], [1.0]]))
+    assert np.all(n[:, left] == np.array([[1.0], [0.0]]))
+    corner = tank & (x < 0) & (y < 0)
+    deeper_below = corner & (-y > -x)
+    assert np.all(n[:, deeper_below] == np.array([[0.0], [1.0]]))
+    # the obstacle's particles point out of it, through the face nearest to them
+    rock = s.body_of == 1
+    top = rock & (y > 0.75) & (x > 0.45) & (x < 0.55)  # not the corners (ties)
+    assert top.any() and np.all(n[:, top] == np.array([[0.0], [1.0]]))
+    assert np.allclose(np.linalg.norm(n[:, tank | rock], axis=0), 1.0)
+
+
+def test_normals_turn_with_the_body():
+    from sphcli.bodies import place_normals
+    from sphcli.bodies.geometry import rotation_matrix
+
+    nref = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])  # by particle id; id 2 no slip
+    body_of = np.array([0, 0, -1])
+    ids = np.array([2, 0, 1])  # slot -> particle
+    R = rotation_matrix(2, 0.5)
+    out = np.full((2, 3), np.nan)
+    place_normals(out, ids, body_of, nref, R[None])
+    np.testing.assert_allclose(out[:, 1], R @ nref[:, 0])
+    np.testing.assert_allclose(out[:, 2], R @ nref[:, 1])
+    assert np.all(out[:, 0] == 0.0)
