@@ -361,10 +361,12 @@ upper = [0.5, 0.5]
 
 @pytest.mark.parametrize("density", ["mass", "number"])
 def test_refused_with_a_summed_density(density):
+    text = CASE.format(density=density)
     with pytest.raises(CaseError) as e:
-        load_case_text(CASE.format(density=density), file="tank.toml")
+        load_case_text(text, file="tank.toml")
     msg = str(e.value)
-    assert msg.startswith("tank.toml:10: density_diffusion.enabled: ")
+    line = text.splitlines().index("enabled = true") + 1
+    assert msg.startswith(f"tank.toml:{line}: density_diffusion.enabled: ")
     assert f'particles.density = "{density}"' in msg and '"continuity"' in msg
     assert "(allowed: true only with particles.density = \"continuity\")" in msg
     # through --set, the override is named
