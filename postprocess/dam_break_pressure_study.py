@@ -6,8 +6,10 @@ into a markdown table and a plot.
 
     python postprocess/dam_break_pressure_study.py -o runs/pressure_study   # the 4 variants
     python postprocess/dam_break_pressure_study.py --dx 0.005 --end 1.11 \\
-        --variant "delta=0.1:physics.density_diffusion.delta=0.1" \\
-        --variant "delta+particles:physics.density_diffusion.delta=0.1,@walls=particles"
+        --variant "continuity:particles.density=continuity" \\
+        --variant "continuity+particles:particles.density=continuity,@walls=particles"
+
+(a new option, e.g. density diffusion once it has its case key, is one more KEY=VALUE.)
 
 A --variant is LABEL:SET[,SET...], each SET a `--set KEY=VALUE` of the case (VALUE without
 commas), or @walls=particles (the tank as a body of boundary particles, ceil(h_over_dx)

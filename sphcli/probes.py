@@ -156,7 +156,7 @@ SENSOR_OFFSET = 0.5  # sample points this many dx into the fluid from the wall
 SENSOR_SPACING = 0.25  # at most this many dx between sample points over the face
 
 
-class SensorError(ValueError):
+class ProbeKeyError(ValueError):
     """A probe's kind-specific key is wrong (a sensor's geometry cannot be resolved, a key
     its kind does not take); `key` is the probe's key at fault, `allowed` what may be."""
 
@@ -201,14 +201,14 @@ def sensor_geometry(case, probe) -> tuple[np.ndarray, np.ndarray]:
     """The sensor's centre on the wall and unit normal into the fluid (dim,) each: the
     probe's `normal` (position as given), or the normal of the nearest wall face
     (wall_faces) whose plane lies within one kernel support H of position and that holds
-    its projection, position moved onto it. SensorError when none is, or it moves."""
+    its projection, position moved onto it. ProbeKeyError when none is, or it moves."""
     dim = case.domain.dimension
     x = np.asarray(probe.position, dtype=np.float64)
     if probe.normal is not None:
         n = np.asarray(probe.normal, dtype=np.float64)
         size = float(np.linalg.norm(n))
         if not size > 0.0 or not np.isfinite(size):
-            raise SensorError("normal", "must be a non-zero vector")
+            raise ProbeKeyError("normal", "must be a non-zero vector")
         return x, n / size
     H = case.particles.h_over_dx * case.particles.dx
     best = None
@@ -224,12 +224,12 @@ def sensor_geometry(case, probe) -> tuple[np.ndarray, np.ndarray]:
         if best is None or abs(s) < best[0]:
             best = (abs(s), owner, n, y, moves)
     if best is None:
-        raise SensorError("position", f"no container or body face within H = {H:g} m "
+        raise ProbeKeyError("position", f"no container or body face within H = {H:g} m "
                           f"(h_over_dx dx) of it: put the sensor on a wall, or give its "
                           f"normal (walls of boundary blocks need one)")
     _, owner, n, y, moves = best
     if moves:
-        raise SensorError("position", f"the nearest wall is body {owner!r}, which moves: a "
+        raise ProbeKeyError("position", f"the nearest wall is body {owner!r}, which moves: a "
                           f"sensor stays where it is (give its normal to place it anyway)")
     return y, n
 
@@ -315,7 +315,7 @@ class PointProbe:
     @staticmethod
     def check(case, probe) -> None:
         if not probe.fields:
-            raise SensorError("fields", "a point probe needs at least one field")
+            raise ProbeKeyError("fields", "a point probe needs at least one field")
 
     @staticmethod
     def prepare(sampler: ProbeSampler, case, probe) -> None:
@@ -403,9 +403,9 @@ class SensorProbe:
     @staticmethod
     def check(case, probe) -> None:
         if probe.diameter is None:
-            raise SensorError("diameter", "a sensor needs the diameter of its face (m)")
+            raise ProbeKeyError("diameter", "a sensor needs the diameter of its face (m)")
         if tuple(probe.fields) != ("pressure",):
-            raise SensorError("fields", "a sensor measures pressure only: leave fields out")
+            raise ProbeKeyError("fields", "a sensor measures pressure only: leave fields out")
         sensor_geometry(case, probe)
 
     @staticmethod
@@ -425,7 +425,7 @@ KIND_KEYS = ("fields", "diameter", "normal")  # keys that only some kinds take
 
 
 def check_probe(case, probe) -> None:
-    """A probe's kind-specific keys: SensorError(key, why) for the first problem (a key
+    """A probe's kind-specific keys: ProbeKeyError(key, why) for the first problem (a key
     its kind does not take, a missing diameter, a sensor off the walls)."""
     kind = PROBE_KINDS[probe.kind]
     for key in KIND_KEYS:
@@ -433,7 +433,7 @@ def check_probe(case, probe) -> None:
             continue
         takers = [k for k, v in PROBE_KINDS.items() if key in v.KEYS]
         own = ["name", "position", "kind", *kind.KEYS, "average"]
-        raise SensorError(key, f"not a key of a {probe.kind} probe (only of kind = "
+        raise ProbeKeyError(key, f"not a key of a {probe.kind} probe (only of kind = "
                           f"{' or '.join(repr(k) for k in takers)})", ", ".join(own))
     kind.check(case, probe)
 

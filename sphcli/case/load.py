@@ -484,7 +484,7 @@ def _outside_box(poly, lower, upper) -> bool:
 
 
 def _check_probes(case: Case, ctx: _Context) -> None:
-    from sphcli.probes import SensorError, check_probe
+    from sphcli.probes import ProbeKeyError, check_probe
 
     seen: dict[str, int] = {}
     lo, hi = case.domain.lower, case.domain.upper
@@ -502,7 +502,7 @@ def _check_probes(case: Case, ctx: _Context) -> None:
                             f"upper = {_show(hi)})", related=["domain.lower", "domain.upper"])
         try:
             check_probe(case, p)  # the kind's own keys (sphcli.probes.PROBE_KINDS)
-        except SensorError as e:
+        except ProbeKeyError as e:
             raise ctx.error(f"{key}.{e.key}", str(e), e.allowed) from None
 
 
