@@ -399,3 +399,27 @@ diameter = 0.05
     centre, n = sensor_geometry(c, c.probes[0])
     np.testing.assert_allclose(centre, [0.5, 0.5, 0.1])
     np.testing.assert_allclose(n, [0.0, -1.0, 0.0], atol=1e-12)
+
+
+@pytest.mark.slow
+def test_sensor_in_the_settled_hydrostatic_tank(tmp_path):
+    """cases/hydrostatic_2d.toml (walls of boundary blocks: the normal is given) run to
+    t = 4 s, when its band means are within 1 % of rho0 g (H - y): 9 mm sensors on the
+    right wall at depths 0.3 m and 0.6 m read rho0 g d within the validation's 2 %, and
+    their moving average over the last second within 1 %."""
+    from sphcli.data import cases_dir
+
+    sets = ["time.end=4.0", "output.every=1.0", "output.probe_every=0.05",
+            'output.formats=["vtkhdf"]']
+    for i, d in enumerate((0.3, 0.6)):
+        sets += [f"probes.{i}.name=s{i}", f"probes.{i}.kind=sensor",
+                 f"probes.{i}.position=[2.0, {0.9 - d!r}]", f"probes.{i}.normal=[-1.0, 0.0]",
+                 f"probes.{i}.diameter=0.009", f"probes.{i}.average=1.0"]
+    c = load_case(cases_dir() / "hydrostatic_2d.toml", sets)
+    run_case(c, tmp_path / "run", threads=1, overwrite=True)
+    last = probe_rows(tmp_path / "run")[-1]
+    g = abs(c.forces.gravity[1])
+    for i, d in enumerate((0.3, 0.6)):
+        exact = c.fluid.rho0 * g * d
+        assert float(last[f"s{i}.pressure"]) == pytest.approx(exact, rel=0.02)
+        assert float(last[f"s{i}.pressure_avg"]) == pytest.approx(exact, rel=0.01)
