@@ -135,9 +135,10 @@ def test_full_benchmark_runs_and_reports(full):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="at today's defaults (collision walls, summation "
-                   "density, no diffusion) P1 arrives 7 % late and its averaged first peak "
-                   "is 2.0 x the experiment's (docs/validation.md); strict: passing means the "
-                   "physics work landed, remove this mark")
+                   "density, no diffusion) and the benchmark's dx = 0.01 m, P1 arrives 7 % "
+                   "late and its averaged first peak is 2.0 x the experiment's (at 0.005 m "
+                   "both hold: docs/validation.md); strict: passing means the physics work "
+                   "landed, remove this mark")
 def test_full_benchmark_holds_its_bounds(full):
     _, r = full
     assert r.passed, {b.metric: (v, ok) for b, v, ok in r.checks()}
