@@ -149,3 +149,30 @@ def test_registered_in_the_full_suite_only():
 
     assert BENCHMARKS[dbp.NAME] is dbp and dbp.NAME not in quick_benchmarks()
     assert list(quick_benchmarks()) == [n for n in BENCHMARKS if n != dbp.NAME]
+
+
+def test_study_reports_a_variant_that_blows_up(tmp_path, monkeypatch):
+    # A variant whose run fails after writing samples (a blow-up): its row says so, measured
+    # on those samples, and the other variant still counts. The runs are stand-ins that
+    # write the experiment's own curves (as in the test above).
+    t = np.arange(0.0, 1.2, 0.001)
+    curves = {s: np.interp(t * T_SCALE, *dbp.experiment(s), left=0.0) * P_SCALE
+              for s in dbp.SENSORS}
+
+    def fake_run(self, name, case, *sets):
+        run_dir = self.work / name
+        run_dir.mkdir(parents=True)
+        write_probes(run_dir / "probes.csv", t, curves)
+        if "time.dt=1.0" in sets:
+            raise ValidationError(f"run {name} (cases/{case}): blow-up at step 7, t = 0.5 s")
+        from sphcli.validation.common import RunRecord
+        self.runs[name] = RunRecord(name, case, sets, run_dir, 1.0, 100, 10)
+        return run_dir
+
+    monkeypatch.setattr(Context, "run", fake_run)
+    ctx = Context(tmp_path, threads=1)
+    rows, out = dbp.study(ctx, 0.04, 0.3, {"defaults": (), "too long a step": ("time.dt=1.0",)})
+    assert rows[0][0] == "defaults" and rows[0][2] == 100
+    assert rows[1][0].startswith("too long a step (failed: blow-up at step 7") and rows[1][2] == "-"
+    assert out["too long a step"]["P1_arrival_ratio"] == pytest.approx(1.0, abs=0.002)
+    assert (tmp_path / "dam_break_pressure_study_dx0.04.png").is_file()

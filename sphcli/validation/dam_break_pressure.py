@@ -279,17 +279,27 @@ def variant_overrides(sets: tuple[str, ...], dx: float) -> tuple[str, ...]:
 
 def study(ctx: Context, dx: float, t_end: float,
           variants: dict[str, tuple[str, ...]]) -> tuple[list[list], dict]:
-    """Each variant's run and metrics: (table rows, {variant: metrics})."""
+    """Each variant's run and metrics: (table rows, {variant: metrics}). A variant whose run
+    fails (a blow-up) gets a row saying so, measured on the samples it wrote before."""
     rows, out, curves = [], {}, []
     for label, sets in variants.items():
         tag = "".join(c if c.isalnum() else "_" for c in label)
-        run_dir = ctx.run(f"pressure_study_{tag}_dx{dx:g}", CASE,
-                          *overrides(dx, t_end, variant_overrides(tuple(sets), dx)))
+        name = f"pressure_study_{tag}_dx{dx:g}"
+        note = ""
+        try:
+            run_dir = ctx.run(name, CASE, *overrides(dx, t_end, variant_overrides(tuple(sets),
+                                                                                 dx)))
+        except ValidationError as e:
+            run_dir = ctx.work / name
+            if not (run_dir / "probes.csv").is_file():
+                raise
+            note = f" (failed: {str(e).split('): ', 1)[-1][:48]}...)"
         m, series = measure(run_dir)
         out[label] = m
-        curves.append((label, series))
-        rec = ctx.runs[f"pressure_study_{tag}_dx{dx:g}"]
-        rows.append([label, " ".join(sets) or "-", rec.particles, f"{rec.wall_s:.0f}",
+        curves.append((label + note[:10], series))
+        rec = ctx.runs.get(name)
+        rows.append([label + note, " ".join(sets) or "-", rec.particles if rec else "-",
+                     f"{rec.wall_s:.0f}" if rec else "-",
                      f"{m['P1_arrival']:.3f}", f"{m['P1_arrival_ratio']:.3f}",
                      f"{m['P1_peak']:.3f}", f"{m['P1_peak_ratio']:.3f}",
                      f"{m['P1_max_raw']:.2f}", f"{m['P1_noise']:.3f}",
