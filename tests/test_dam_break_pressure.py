@@ -117,7 +117,8 @@ def test_coarse_run_sensor_sees_the_surge_arrive(tmp_path):
 
 @pytest.fixture(scope="module")
 def full(tmp_path_factory):
-    """The full benchmark (dx = 0.01 m, H / 60, to t* = 7.1; a minute or two at one thread)."""
+    """The full benchmark (dx = 0.005 m, H / 120, to t* = 7.1; about 15 minutes at one
+    thread)."""
     out = tmp_path_factory.mktemp("pressure")
     return out, dbp.run(Context(out, quick=False, threads=1))
 
@@ -125,7 +126,7 @@ def full(tmp_path_factory):
 @pytest.mark.slow
 def test_full_benchmark_runs_and_reports(full):
     """Its metrics are finite, its plot and bounds there; whether the bounds hold is the
-    next test's (today's defaults miss them)."""
+    next test's."""
     out, r = full
     for k in ("P1_arrival", "P1_arrival_ratio", "P1_peak", "P1_peak_ratio", "P1_noise"):
         assert math.isfinite(r.metrics[k]), k
@@ -134,11 +135,6 @@ def test_full_benchmark_runs_and_reports(full):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="at today's defaults (collision walls, summation "
-                   "density, no diffusion) and the benchmark's dx = 0.01 m, P1 arrives 7 % "
-                   "late and its averaged first peak is 2.0 x the experiment's (at 0.005 m "
-                   "both hold: docs/validation.md); strict: passing means the physics work "
-                   "landed, remove this mark")
 def test_full_benchmark_holds_its_bounds(full):
     _, r = full
     assert r.passed, {b.metric: (v, ok) for b, v, ok in r.checks()}

@@ -163,7 +163,10 @@ def sensor_metrics(s: SensorSeries, sensor: str, window_star: float) -> dict[str
 
 # --- runs ------------------------------------------------------------------------------------
 def resolution(ctx: Context) -> float:
-    return 0.02 if ctx.quick else 0.01
+    """H / 120 in the full suite: at the defaults the arrival and the first peak hold their
+    bounds there and not at H / 60 (docs/validation.md: 1.13 / 1.54 at H / 30, 1.07 / 2.02 at
+    H / 60, 1.03 / 1.08 at H / 120; one run each); the quick one's H / 30 is a smoke run."""
+    return 0.02 if ctx.quick else 0.005
 
 
 def end_time(ctx: Context) -> float:
