@@ -45,6 +45,7 @@ nav:
   - Validation:
       - Results: validation.md
       - Full report: validation/report.md
+      - "Convergence: standing wave": convergence.md
   - Performance: performance.md
   - Parameter sweeps: sweeps.md
   - Post-processing and gallery: postprocessing.md
