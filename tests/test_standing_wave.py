@@ -15,6 +15,7 @@ from sphcli.case import load_case
 from sphcli.report import check_report
 from sphcli.state import initial_particles
 from sphcli.validation.standing_wave import (
+    GAP_BOUND,
     PERIOD_BOUND,
     TANKS,
     crossing_period,
@@ -153,9 +154,8 @@ def test_benchmark_holds_its_bounds(tmp_path):
     m = json.loads((tmp_path / "metrics.json").read_text())["benchmarks"]["standing_wave"]
     for key in ("deep", "shallow"):
         assert abs(m["metrics"][f"{key}_period_error"]) <= PERIOD_BOUND
-        # The fit and the zero crossings agree to a quarter of the bound.
-        assert abs(m["metrics"][f"{key}_period_error"]
-                   - m["metrics"][f"{key}_period_error_crossings"]) <= PERIOD_BOUND / 4
+        # The fit and the zero crossings agree: one clean mode.
+        assert m["metrics"][f"{key}_estimator_gap"] <= GAP_BOUND
 
 
 def test_study_plan_covers_the_grid_shipped_spacing_first():

@@ -67,8 +67,9 @@ BOUNDS = {
 
 # Benchmarks whose bounds do not hold yet at the shipped defaults, each with its issue: the
 # suite reports them (exit 1, **NO** in the report); these tests check all the rest holds.
-# The standing wave's period is 2-5 % off linear theory at wendland_c2, h_over_dx = 2 and
-# summation density (issue 12: the lead picks the defaults from docs/convergence.md).
+# The standing wave's period is 4 % off linear theory at wendland_c2, h_over_dx = 2 and
+# summation density, and its two readings (fit, zero crossings) disagree by more than 1 %
+# at every spacing tried (the water's settling at the start; issue 12, docs/convergence.md).
 KNOWN_OPEN = {"standing_wave"}
 
 

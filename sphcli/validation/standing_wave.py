@@ -37,6 +37,7 @@ NAME = "standing_wave"
 TITLE = "Standing wave in a rectangular tank"
 G = 9.81
 PERIOD_BOUND = 0.02  # |T / T_linear - 1|
+GAP_BOUND = 0.01  # |fit - crossings| of the period error: the signal is one clean mode
 # The first half period is left out of the fits: with summation density the water settles
 # (its level drops by 1-2 dx in ~0.1 s, see settled_depth) and the settling's waves cross
 # zero several times there.
@@ -238,6 +239,7 @@ def run(ctx: Context) -> Result:
         metrics[f"{tank.key}_period_error"] = m.error
         metrics[f"{tank.key}_abs_period_error"] = abs(m.error)
         metrics[f"{tank.key}_period_error_crossings"] = m.error_crossings
+        metrics[f"{tank.key}_estimator_gap"] = abs(m.error - m.error_crossings)
         metrics[f"{tank.key}_damping_ratio"] = m.damping_ratio
         metrics[f"{tank.key}_period_s"] = m.period
         bounds.append(Bound(f"{tank.key}_abs_period_error", None, PERIOD_BOUND,
@@ -245,6 +247,11 @@ def run(ctx: Context) -> Result:
                             f"within 2 % of linear theory at a / h = 0.02 (nonlinear and "
                             f"compressibility corrections are ~(a k)^2 and ~(omega h / c0)^2, "
                             f"well below 1 %)"))
+        bounds.append(Bound(f"{tank.key}_estimator_gap", None, GAP_BOUND,
+                            "the fit and the zero crossings read the same period (to 0.2 % "
+                            "and 0.5 % on a clean damped sine with the gauges' noise, "
+                            "tests/test_standing_wave.py): a larger gap means the signal is "
+                            "not one clean mode, and the period is not known to 2 %"))
         rows.append([tank.key, f"{tank.length:g} x {tank.depth:g} m", f"{kh:.3f}",
                      f"{T0:.4f} s", f"{m.period:.4f} s", f"{100 * m.error:+.2f} %",
                      f"{100 * m.error_crossings:+.2f} %", f"{m.damping_ratio:.4f}",
