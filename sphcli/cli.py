@@ -528,7 +528,8 @@ def cases_copy(name, dest):
               help="Worker threads of each run (the runs go one after another).")
 @click.option("--only", multiple=True, metavar="NAME",
               help="Run only this benchmark (repeatable): dam_break_2d, dam_break_3d, "
-                   "dam_break_gate, hydrostatic, poiseuille, couette, taylor_green.")
+                   "dam_break_gate, hydrostatic, standing_wave, poiseuille, couette, "
+                   "taylor_green.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
 def validate(quick, out, threads, only, quiet):
     """Run the validation suite against experiments and analytic solutions.
