@@ -189,3 +189,14 @@ def test_study_table_keeps_a_runs_last_row():
     text = markdown(latest(rows))
     assert "| deep | 0.0125 (28) | 2 | wendland_c2 | mass | -3.64 % | -3.10 % | 0.0129 | | | 17 | |" \
         in text and "failed" not in text
+
+
+def test_study_refuses_other_overrides_in_the_same_folder(tmp_path, capsys):
+    from sphcli.validation.standing_wave_study import main
+
+    (tmp_path / "study.json").write_text('{"set": ["viscosity.monaghan.alpha=0.05"]}\n')
+    with pytest.raises(SystemExit) as e:
+        main(["--out", str(tmp_path), "--limit", "0"])
+    assert e.value.code == 2 and "give it another --out" in capsys.readouterr().err
+    assert main(["--out", str(tmp_path), "--limit", "0", "--set",
+                 "viscosity.monaghan.alpha=0.05"]) == 0

@@ -6,6 +6,7 @@ each run (`sphcli run --threads 1`, one run at a time).
 
     python -m sphcli.validation.standing_wave_study --out runs/standing_wave_study
     python -m sphcli.validation.standing_wave_study --out runs/standing_wave_study --table
+    python -m sphcli.validation.standing_wave_study --out runs/study_x --set KEY=VALUE ...
 
 Rows are appended to OUT/study.csv as runs finish; a rerun skips the rows already there (so
 an interrupted study goes on where it stopped; a failed run is tried again, and `--table`
@@ -62,13 +63,15 @@ def _key(row) -> tuple:
     return (row[0], float(row[1]), float(row[2]), row[3], row[4])
 
 
-def run_one(out: Path, tank_key: str, dx: float, hod: float, kernel: str, dens: str) -> dict:
+def run_one(out: Path, tank_key: str, dx: float, hod: float, kernel: str, dens: str,
+            extra: tuple[str, ...] = ()) -> dict:
     tank = next(t for t in TANKS if t.key == tank_key)
     run_dir = out / "runs" / f"{tank_key}_dx{dx:g}_h{hod:g}_{kernel}_{dens}"
     cmd = [sys.executable, "-m", "sphcli.cli", "run", str(cases_dir() / tank.case),
            "-o", str(run_dir), "--overwrite", "--threads", "1", "-q",
            "--set", f"particles.dx={dx!r}", "--set", f"particles.h_over_dx={hod!r}",
            "--set", f"particles.kernel={kernel}", "--set", f"particles.density={dens}"]
+    cmd += [a for item in extra for a in ("--set", item)]
     row = {"tank": tank_key, "dx": dx, "h_over_dx": hod, "kernel": kernel, "density": dens,
            "particles_per_depth": round(tank.depth / dx, 2),
            "T_linear": linear_period(tank.length, tank.depth)}
@@ -168,12 +171,20 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("runs/standing_wave_study"))
     ap.add_argument("--table", action="store_true", help="print study.csv as markdown")
     ap.add_argument("--limit", type=int, default=None, help="run at most this many")
+    ap.add_argument("--set", dest="extra", action="append", default=[], metavar="KEY=VALUE",
+                    help="a case override added to every run (repeatable), e.g. a density "
+                    "diffusion term; give such a study its own --out")
     a = ap.parse_args(argv)
     path = a.out / "study.csv"
     if a.table:
         print(markdown(latest(read_rows(path)), a.out))
         return 0
     a.out.mkdir(parents=True, exist_ok=True)
+    meta = a.out / "study.json"  # the overrides every run of this folder had
+    if meta.exists() and json.loads(meta.read_text()).get("set") != a.extra:
+        ap.error(f"{meta}: this study ran with --set {json.loads(meta.read_text())['set']}, "
+                 f"not {a.extra}: give it another --out")
+    meta.write_text(json.dumps({"set": a.extra}) + "\n")
     rows = read_rows(path)
     done = {_key([r[c] for c in COLUMNS[:5]]) for r in rows if r["status"] == "ok"}
     todo = [p for p in plan() if _key(p) not in done][:a.limit]
@@ -183,7 +194,7 @@ def main(argv=None) -> int:
         if new:
             w.writeheader()
         for p in todo:
-            row = run_one(a.out, *p)
+            row = run_one(a.out, *p, extra=tuple(a.extra))
             w.writerow(row)
             f.flush()
             os.fsync(f.fileno())
