@@ -146,6 +146,9 @@ def test_tank_case_amplitude_and_mach(key):
 
 
 @pytest.mark.slow  # two runs of ~20 s on one thread, plus compiling
+@pytest.mark.xfail(strict=True, reason="issue 12: at the shipped defaults the deep tank's "
+                   "period is 4.2 % short (docs/convergence.md); strict: passing fails it, "
+                   "so that tests/test_validate.py's KNOWN_OPEN is updated with it")
 def test_benchmark_holds_its_bounds(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "sphcli", "validate", "--only",
                            "standing_wave", "--out", str(tmp_path), "--threads", "1"],
