@@ -529,7 +529,7 @@ def cases_copy(name, dest):
 @click.option("--only", multiple=True, metavar="NAME",
               help="Run only this benchmark (repeatable): dam_break_2d, dam_break_3d, "
                    "dam_break_gate, dam_break_pressure (not in --quick unless named), "
-                   "hydrostatic, poiseuille, couette, taylor_green.")
+                   "hydrostatic, standing_wave, poiseuille, couette, taylor_green.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
 def validate(quick, out, threads, only, quiet):
     """Run the validation suite against experiments and analytic solutions.

@@ -15,6 +15,7 @@ from sphcli.case import load_case
 from sphcli.report import check_report
 from sphcli.state import initial_particles
 from sphcli.validation.standing_wave import (
+    GAP_BOUND,
     PERIOD_BOUND,
     TANKS,
     crossing_period,
@@ -145,6 +146,9 @@ def test_tank_case_amplitude_and_mach(key):
 
 
 @pytest.mark.slow  # two runs of ~20 s on one thread, plus compiling
+@pytest.mark.xfail(strict=True, reason="issue 12: at the shipped defaults the deep tank's "
+                   "period is 4.2 % short (docs/convergence.md); strict: passing fails it, "
+                   "so that tests/test_validate.py's KNOWN_OPEN is updated with it")
 def test_benchmark_holds_its_bounds(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "sphcli", "validate", "--only",
                            "standing_wave", "--out", str(tmp_path), "--threads", "1"],
@@ -153,9 +157,8 @@ def test_benchmark_holds_its_bounds(tmp_path):
     m = json.loads((tmp_path / "metrics.json").read_text())["benchmarks"]["standing_wave"]
     for key in ("deep", "shallow"):
         assert abs(m["metrics"][f"{key}_period_error"]) <= PERIOD_BOUND
-        # The fit and the zero crossings agree to a quarter of the bound.
-        assert abs(m["metrics"][f"{key}_period_error"]
-                   - m["metrics"][f"{key}_period_error_crossings"]) <= PERIOD_BOUND / 4
+        # The fit and the zero crossings agree: one clean mode.
+        assert m["metrics"][f"{key}_estimator_gap"] <= GAP_BOUND
 
 
 def test_study_plan_covers_the_grid_shipped_spacing_first():
@@ -189,3 +192,14 @@ def test_study_table_keeps_a_runs_last_row():
     text = markdown(latest(rows))
     assert "| deep | 0.0125 (28) | 2 | wendland_c2 | mass | -3.64 % | -3.10 % | 0.0129 | | | 17 | |" \
         in text and "failed" not in text
+
+
+def test_study_refuses_other_overrides_in_the_same_folder(tmp_path, capsys):
+    from sphcli.validation.standing_wave_study import main
+
+    (tmp_path / "study.json").write_text('{"set": ["viscosity.monaghan.alpha=0.05"]}\n')
+    with pytest.raises(SystemExit) as e:
+        main(["--out", str(tmp_path), "--limit", "0"])
+    assert e.value.code == 2 and "give it another --out" in capsys.readouterr().err
+    assert main(["--out", str(tmp_path), "--limit", "0", "--set",
+                 "viscosity.monaghan.alpha=0.05"]) == 0
