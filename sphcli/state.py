@@ -13,11 +13,16 @@ BOUNDARY = 1
 KINDS = {"fluid": FLUID, "boundary": BOUNDARY}
 
 
+def lattice_counts(lower, upper, dx: float) -> np.ndarray:
+    """The sites along each axis of a block's lattice: its extent in whole spacings dx."""
+    extent = np.subtract(upper, lower, dtype=np.float64)
+    return np.maximum(np.round(extent / dx).astype(np.int64), 0)
+
+
 def block_lattice(lower, upper, dx: float) -> np.ndarray:
     """Lattice sites at spacing dx filling [lower, upper), half a spacing from each face."""
     lower = np.asarray(lower, dtype=np.float64)
-    upper = np.asarray(upper, dtype=np.float64)
-    counts = np.maximum(np.round((upper - lower) / dx).astype(np.int64), 0)
+    counts = lattice_counts(lower, upper, dx)
     axes = [lower[k] + (np.arange(counts[k]) + 0.5) * dx for k in range(lower.size)]
     grids = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.ravel() for g in grids])
@@ -33,7 +38,7 @@ def block_rounding(case: Case) -> dict[str, dict]:
     out = {}
     for i, b in enumerate(case.blocks):
         req = np.subtract(b.upper, b.lower, dtype=np.float64)
-        filled = np.maximum(np.round(req / dx), 0.0) * dx
+        filled = lattice_counts(b.lower, b.upper, dx) * dx
         if np.any(np.abs(filled - req) > 1e-9 * dx):  # beyond the rounding of the floats
             out[f"blocks.{i}"] = {
                 "requested_extent": [float(x) for x in req],
