@@ -58,7 +58,7 @@ lint: $(VENV)/.installed-lint
 # Writes docs/validation/report.md, metrics.json and the plots (runs in docs/validation/_work/,
 # ignored by git and left out of the site): the documentation site shows the report.
 validate: $(VENV)/.installed-post
-	$(BIN)/sphcli validate --out docs/validation
+	$(BIN)/sphcli validate --out docs/validation --overwrite
 
 bench: $(VENV)/.installed
 	$(BIN)/sphcli bench cases/dam_break_3d.toml --threads 1,2

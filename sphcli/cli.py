@@ -530,14 +530,18 @@ def cases_copy(name, dest):
               help="Run only this benchmark (repeatable): dam_break_2d, dam_break_3d, "
                    "dam_break_gate, dam_break_pressure (not in --quick unless named), "
                    "hydrostatic, standing_wave, poiseuille, couette, taylor_green.")
+@click.option("--overwrite", is_flag=True,
+              help="Replace an earlier report in OUT (refused without it; the earlier report "
+                   "stays until the new one is complete).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
-def validate(quick, out, threads, only, quiet):
+def validate(quick, out, threads, only, overwrite, quiet):
     """Run the validation suite against experiments and analytic solutions.
 
     The cases and the reference data are the ones shipped in the package. Writes
     OUT/report.md (a section per benchmark: set-up, numbers, plot), OUT/metrics.json
     and the PNG plots. Exit codes: 0 every bound held, 1 some bound failed or a benchmark
-    could not run (the report says which), 2 bad options."""
+    could not run (the report says which), 2 bad options or an earlier report in OUT
+    without --overwrite."""
     from sphcli.validation.common import ValidationError
     from sphcli.validation.runner import run_suite
 
@@ -546,9 +550,13 @@ def validate(quick, out, threads, only, quiet):
               f"(allowed: 1 to {_default_threads()})")
     log = (lambda s: None) if quiet else (lambda s: click.echo(s, err=True))
     try:
-        suite = run_suite(Path(out), quick=quick, threads=threads, only=tuple(only), log=log)
+        suite = run_suite(Path(out), quick=quick, threads=threads, only=tuple(only), log=log,
+                          overwrite=overwrite)
     except ValidationError as e:
         _fail(str(e))
+    except OSError as e:  # the report could not be written (the earlier one is kept)
+        click.echo(f"sphcli: {e}", err=True)
+        sys.exit(EXIT_FAILED)
     except KeyboardInterrupt:
         click.echo("sphcli: validation interrupted", err=True)
         sys.exit(EXIT_INTERRUPTED)

@@ -164,3 +164,24 @@ def test_unknown_benchmark_is_bad_input(tmp_path):
                           timeout=scaled(120))
     assert proc.returncode == 2
     assert "unknown benchmark 'nope'" in proc.stderr and "dam_break_2d" in proc.stderr
+
+
+def test_an_earlier_report_is_refused_without_overwrite(tmp_path):
+    """A second validation into the same folder must not replace the first one's report
+    silently: exit 2 before anything runs, the report untouched; --overwrite replaces it."""
+    out = tmp_path / "v"
+    out.mkdir()
+    (out / "report.md").write_text("earlier report\n")
+    cmd = [sys.executable, "-m", "sphcli", "validate", "--quick", "--only", "couette", "-q",
+           "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(120))
+    assert proc.returncode == 2, proc.stderr
+    assert "report.md: an earlier validation's report is there" in proc.stderr
+    assert "--overwrite" in proc.stderr
+    assert (out / "report.md").read_text() == "earlier report\n"
+    assert not (out / "_work").exists() and not (out / "metrics.json").exists()
+    proc = subprocess.run(cmd + ["--overwrite"], capture_output=True, text=True,
+                          timeout=scaled(300))
+    assert proc.returncode == 0, proc.stderr
+    assert "Couette" in (out / "report.md").read_text()
+    assert json.loads((out / "metrics.json").read_text())

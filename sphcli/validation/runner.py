@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sphcli import __version__
+from sphcli.io.atomic import write_atomic
 from sphcli.validation import (
     dam_break,
     dam_break_3d,
@@ -178,14 +179,24 @@ def _anchor(title: str) -> str:
     return keep.replace(" ", "-")
 
 
+REPORT_FILES = ("report.md", "metrics.json")
+
+
 def run_suite(out: Path, *, quick: bool = False, threads: int = 1,
-              only: tuple[str, ...] = (), log: Callable[[str], None] = lambda s: None) -> Suite:
-    """Run the benchmarks (all, or those named in `only`) into `out`."""
+              only: tuple[str, ...] = (), log: Callable[[str], None] = lambda s: None,
+              overwrite: bool = False) -> Suite:
+    """Run the benchmarks (all, or those named in `only`) into `out`. An earlier report in
+    `out` is refused (ValidationError, before anything runs) unless `overwrite`; it is
+    replaced only when the new one is complete (atomic writes)."""
     unknown = [n for n in only if n not in BENCHMARKS]
     if unknown:
         raise ValidationError(f"unknown benchmark {unknown[0]!r} (allowed: "
                               f"{', '.join(BENCHMARKS)})")
     out = Path(out)
+    earlier = [out / f for f in REPORT_FILES if (out / f).exists()]
+    if earlier and not overwrite:
+        raise ValidationError(f"{earlier[0]}: an earlier validation's report is there (not "
+                              f"replaced); give --overwrite to replace it, or another --out")
     out.mkdir(parents=True, exist_ok=True)
     ctx = Context(out, quick=quick, threads=threads, log=log)
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
@@ -218,7 +229,7 @@ def run_suite(out: Path, *, quick: bool = False, threads: int = 1,
             log(f"  error: {error}")
     suite = Suite(out, quick, threads, outcomes, time.perf_counter() - t0, started, commit,
                   tuple(only))
-    (out / "metrics.json").write_text(json.dumps(metrics_json(suite), indent=2,
-                                                 allow_nan=False) + "\n")
-    (out / "report.md").write_text(report_md(suite, ctx.runs))
+    write_atomic(out / "metrics.json", json.dumps(metrics_json(suite), indent=2,
+                                                  allow_nan=False) + "\n")
+    write_atomic(out / "report.md", report_md(suite, ctx.runs))
     return suite
