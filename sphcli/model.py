@@ -102,6 +102,20 @@ def fluid_height(case: Case, gravity: np.ndarray) -> float:
     return hi - lo
 
 
+def grid_box(case: Case) -> tuple[np.ndarray, np.ndarray]:
+    """The box the neighbour grid tiles: the domain, grown by the [container]'s boundary
+    layers (they lie outside its walls; the loader refuses them with periodic axes)."""
+    lo = np.asarray(case.domain.lower, dtype=np.float64)
+    hi = np.asarray(case.domain.upper, dtype=np.float64)
+    c = case.container
+    if c.enabled and c.boundary_layers:
+        pad = c.boundary_layers * case.particles.dx
+        c_lo = np.asarray(c.lower if c.lower is not None else lo, dtype=np.float64)
+        c_hi = np.asarray(c.upper if c.upper is not None else hi, dtype=np.float64)
+        lo, hi = np.minimum(lo, c_lo - pad), np.maximum(hi, c_hi + pad)
+    return lo, hi
+
+
 def derive(case: Case) -> Model:
     dim = case.domain.dimension
     p = case.particles
@@ -161,7 +175,7 @@ def derive(case: Case) -> Model:
 
     periodic = tuple(case.domain.periodic or (False,) * dim)
     try:
-        grid = make_grid(case.domain.lower, case.domain.upper, H, periodic)
+        grid = make_grid(*grid_box(case), H, periodic)
     except ValueError as e:
         raise ModelError("domain.periodic", str(e)) from None
     try:

@@ -52,7 +52,9 @@ def selected_models(case: Case) -> dict[str, str]:
     return {
         "density kernel": p.density_kernel or p.kernel,
         "gradient kernel": p.gradient_kernel or p.kernel,
-        "density": p.density,
+        "density": p.density + (
+            f", diffusion {case.density_diffusion.form}(delta="
+            f"{case.density_diffusion.delta:g})" if case.density_diffusion.enabled else ""),
         "pressure gradient": p.gradient,
         "eos": f"{f.eos}" + (", negative pressure clamped" if f.clamp_negative_pressure else "")
                + (f", background {f.background_pressure:g} Pa" if f.background_pressure else ""),
@@ -66,15 +68,21 @@ def selected_models(case: Case) -> dict[str, str]:
                                else f"p_b={case.transport.background_pressure:g} Pa"),
         "integrator": case.time.integrator,
         "neighbour search": p.search,
-        "container": ("box" if case.container.enabled else "off"),
+        "container": (("box" + _layers(case.container)) if case.container.enabled else "off"),
         "bodies": ", ".join(
-            f"{b.name} ({b.role}, {b.motion.kind}"
-            + (f", {b.boundary_layers} boundary layers" if b.boundary_layers else "") + ")"
+            f"{b.name} ({b.role}, {b.motion.kind}" + _layers(b) + ")"
             for b in case.bodies) or "none",
         "probes": ", ".join(f"{p.name} ({p.kind})" for p in case.probes) or "none",
         "periodic axes": ", ".join("xyz"[k] for k, on in enumerate(case.domain.periodic or ())
                                    if on) or "none",
     }
+
+
+def _layers(wall) -> str:
+    """", 3 boundary layers (free slip)" for a container or body lined with particles."""
+    if not wall.boundary_layers:
+        return ""
+    return f", {wall.boundary_layers} boundary layers ({wall.slip} slip)"
 
 
 def mach_speed(case: Case, m) -> tuple[float, str]:

@@ -96,7 +96,7 @@ def resolve_bodies(case, periodic) -> tuple[BodySpec, ...]:
         planes = np.ascontiguousarray(planes[keep]) if keep else np.zeros((0, dim + 1))
         fixed = MotionSpec("fixed", dim, poly.centroid, np.array([0.0, 0.0, 1.0]))
         out.append(BodySpec("container", True, planes, poly if len(keep) == 2 * dim
-                            else None, c.elasticity, 0, fixed))
+                            else None, c.elasticity, c.boundary_layers, fixed, c.slip))
     for b in case.bodies:
         poly = body_polytope(b, dim)
         out.append(BodySpec(b.name, b.role == "container", poly.planes, poly, b.elasticity,
@@ -143,7 +143,8 @@ def slip_normals(specs, pos: np.ndarray, body_of: np.ndarray, lower, upper,
     A particle takes the normal of the face it belongs to: for a container (solid outside
     its faces) the face it lies farthest behind, for an obstacle (solid inside) the face it
     lies nearest to, inside. The particles of a corner (behind two faces) so take the face
-    they lie deeper behind, the one whose wall they continue. A face on a periodic axis's
+    they lie deeper behind, the one whose wall they continue; those on the corner's diagonal
+    (as deep behind both) the bisector of the two. A face on a periodic axis's
     seam (perpendicular to it, at the domain's bound) is no wall: the fluid flows through
     it into the periodic image, so it is never chosen."""
     dim = pos.shape[0]
@@ -167,9 +168,16 @@ def slip_normals(specs, pos: np.ndarray, body_of: np.ndarray, lower, upper,
         # particle is farthest behind the face of least (most negative) distance, an
         # obstacle's (inside every face) nearest to the face of least distance; the fluid
         # is on the inner side of a container's faces, on the outer side of an obstacle's
-        signed = pos[:, sel].T @ n.T - d
-        face = np.argmin(np.where(seam, np.inf, signed), axis=1)
-        out[:, sel] = (n[face] if spec.container else -n[face]).T
+        signed = np.where(seam, np.inf, pos[:, sel].T @ n.T - d)
+        # A particle as deep behind two faces (a corner's diagonal) takes their bisector:
+        # the corner's own normal, whatever order the faces are listed in.
+        # (Opposite faces, as deep for the middle layer of a thin plate, cancel: there the
+        # first face serves; the ghost velocity is even in n.)
+        tie = signed <= signed.min(axis=1, keepdims=True) + 1e-9 * np.abs(d).max(initial=1.0)
+        m = tie.astype(np.float64) @ n
+        size = np.linalg.norm(m, axis=1, keepdims=True)
+        m = np.where(size > 1e-6, m / np.maximum(size, 1e-300), n[np.argmin(signed, axis=1)])
+        out[:, sel] = (m if spec.container else -m).T
     return np.ascontiguousarray(out)
 
 

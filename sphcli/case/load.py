@@ -433,6 +433,24 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
         raise ctx.error(key, f"container.upper must exceed container.lower in every component "
                         f"(lower = {_show(c_lo)}, upper = {_show(c_hi)})",
                         related=["container.lower", "container.upper"])
+    cl = case.container
+    if cl.slip == "free" and (cl.boundary_layers == 0 or not cl.enabled):
+        raise ctx.error("container.slip", "free slip is a condition of the boundary "
+                        "particles' viscous sums, and the container has none: set "
+                        "container.boundary_layers > 0 (collisions alone never brake the "
+                        "tangential motion)", allowed="\"no\" with boundary_layers = 0",
+                        related=["container.boundary_layers", "container.enabled"])
+    if cl.boundary_layers and not cl.enabled:
+        raise ctx.error("container.boundary_layers", "the container is off "
+                        "(container.enabled = false): it has no walls to line",
+                        allowed="0 with container.enabled = false",
+                        related=["container.enabled"])
+    if cl.boundary_layers and any(case.domain.periodic or ()):
+        raise ctx.error("container.boundary_layers", "boundary layers line every wall of "
+                        "the box, and a periodic axis has none: use boundary blocks "
+                        "([[blocks]] kind = \"boundary\") or a [[bodies]] container for "
+                        "the walls of a periodic case", allowed="0 with domain.periodic",
+                        related=["domain.periodic"])
     if case.container.enabled:
         from sphcli.containers import box_planes
 

@@ -293,6 +293,16 @@ class Container:
         None, "Upper corner of the box container (default: domain.upper).", "m", length="dim")
     elasticity: float = _f(0.01, "Collision elasticity e: normal speed -v_n becomes e v_n.",
                            "-", min=0.0, max=1.0)
+    boundary_layers: int = _f(0, "Layers of boundary particles (spacing dx) just outside "
+                              "the box's walls, on the domain's particle lattice (the "
+                              "neighbour grid grows by as many spacings to hold them): the "
+                              "walls then take part in the density, pressure and viscous "
+                              "sums (Adami et al. 2012), which collisions alone do not. Give "
+                              "at least h_over_dx layers (the kernel's reach). 0: collisions "
+                              "only. Not along periodic axes.", "-", min=0, max=8)
+    slip: str = _f("no", "The boundary layers' wall condition on the fluid's tangential "
+                   "motion, as for [[bodies]]: no (the fluid sticks to the walls) or free (no "
+                   "shear). Needs boundary_layers > 0.", choices=lambda: ["free", "no"])
 
 
 @dataclass(frozen=True)
