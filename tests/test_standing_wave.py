@@ -145,14 +145,11 @@ def test_tank_case_amplitude_and_mach(key):
     assert tank.depth / case.particles.dx >= 10
 
 
-@pytest.mark.slow  # two runs of ~20 s on one thread, plus compiling
-@pytest.mark.xfail(strict=True, reason="issue 12: at the shipped defaults the deep tank's "
-                   "period is 4.2 % short (docs/convergence.md); strict: passing fails it, "
-                   "so that tests/test_validate.py's KNOWN_OPEN is updated with it")
+@pytest.mark.slow  # the shallow tank at 50 particles per depth: ~10 min on 2 threads
 def test_benchmark_holds_its_bounds(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "sphcli", "validate", "--only",
-                           "standing_wave", "--out", str(tmp_path), "--threads", "1"],
-                          capture_output=True, text=True, timeout=scaled(900))
+                           "standing_wave", "--out", str(tmp_path), "--threads", "2"],
+                          capture_output=True, text=True, timeout=scaled(3600))
     assert proc.returncode == 0, proc.stderr[-3000:]
     m = json.loads((tmp_path / "metrics.json").read_text())["benchmarks"]["standing_wave"]
     for key in ("deep", "shallow"):
@@ -161,37 +158,51 @@ def test_benchmark_holds_its_bounds(tmp_path):
         assert m["metrics"][f"{key}_estimator_gap"] <= GAP_BOUND
 
 
-def test_study_plan_covers_the_grid_shipped_spacing_first():
-    from sphcli.validation.standing_wave_study import SHIPPED_DX, SPACINGS, plan
+def test_study_plan_covers_the_grid_shipped_model_first():
+    from sphcli.validation.standing_wave_study import SHIPPED, SHIPPED_DX, SPACINGS, plan
 
     p = plan()
-    assert len(p) == len(set(p)) == 2 * 3 * 3 * 2 * 2
-    first = p[:24]
-    assert all(dx == SHIPPED_DX[tank] for tank, dx, *_ in first)
-    # Every spacing fills its tank exactly (no block rounding) and the shallow tank has at
-    # least 10 particles per depth.
+    n_models = 2 * 2 * 2
+    assert len(p) == len(set(p)) == n_models * sum(len(v) for v in SPACINGS.values())
+    # Each tank's coarsest spacing first, the shipped model first at each spacing.
+    assert p[0] == ("deep", max(SPACINGS["deep"]), *SHIPPED)
+    assert all(p[k][2:] == SHIPPED for k in range(0, len(p), n_models))
+    # Every spacing fills its tank exactly (no block rounding), the shallow tank has at
+    # least 10 particles per depth, and the shipped cases are the shipped model.
+    from sphcli.state import block_rounding
+
     for tank in TANKS:
         case = load_case(_case(tank.key))
         for dx in SPACINGS[tank.key]:
             c = load_case(_case(tank.key), (f"particles.dx={dx!r}",))
-            from sphcli.state import block_rounding
-
             assert block_rounding(c) == {}, (tank.key, dx)
             assert tank.depth / dx >= 10 - 1e-9
         assert case.particles.dx == SHIPPED_DX[tank.key]
+        assert (case.particles.h_over_dx, case.particles.density) == (SHIPPED[0], SHIPPED[2])
+        assert case.container.boundary_layers == 3 and case.container.slip == "free"
+        assert case.density_diffusion.enabled
+
+
+def test_study_overrides_load_for_every_model():
+    from sphcli.validation.standing_wave_study import overrides, plan
+
+    for tank, dx, hod, walls, dens in plan():
+        c = load_case(_case(tank), overrides(dx, hod, walls, dens))
+        assert (c.container.boundary_layers > 0) == (walls == "particles")
+        assert c.density_diffusion.enabled == (dens == "continuity")
 
 
 def test_study_table_keeps_a_runs_last_row():
     from sphcli.validation.standing_wave_study import latest, markdown
 
-    base = {"tank": "deep", "dx": "0.0125", "h_over_dx": "2.0", "kernel": "wendland_c2",
+    base = {"tank": "deep", "dx": "0.0125", "h_over_dx": "2.0", "walls": "collision",
             "density": "mass", "particles_per_depth": "28.0", "wall_s": "17.0"}
     rows = [{**base, "status": "failed (2): x"},
             {**base, "status": "ok", "error_fit": "-0.0364", "error_crossings": "-0.031",
-             "damping_ratio": "0.0129"}]
+             "error_gauges": "-0.042", "damping_ratio": "0.0129"}]
     text = markdown(latest(rows))
-    assert "| deep | 0.0125 (28) | 2 | wendland_c2 | mass | -3.64 % | -3.10 % | 0.0129 | | | 17 | |" \
-        in text and "failed" not in text
+    assert ("| deep | 0.0125 (28) | 2 | collision | mass | -3.64 % | -3.10 % | -4.20 % | "
+            "0.0129 | | | 17 | |") in text and "failed" not in text
 
 
 def test_study_refuses_other_overrides_in_the_same_folder(tmp_path, capsys):

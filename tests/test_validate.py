@@ -56,6 +56,11 @@ BOUNDS = {
     ("poiseuille", "l2_error_max"): (None, 0.02),
     ("couette", "centre_error_max"): (None, 0.01),
     ("couette", "l2_error_max"): (None, 0.01),
+    # Standing wave, deep tank at 21 per depth (quick): linear theory's period to 2 % (the
+    # nonlinear and compressibility corrections are well below 1 %), one clean mode (fit and
+    # zero crossings within 1 %).
+    ("standing_wave", "deep_abs_period_error"): (None, 0.02),
+    ("standing_wave", "deep_estimator_gap"): (None, 0.01),
     # Taylor-Green at Re = 100, 50^2: decay rate within 10 % of 16 pi^2 nu (plain WCSPH is
     # +13 % to +48 % off); peak-speed and field errors (noise of a disordered particle set,
     # 3-5 % measured) under 10 %.
@@ -67,10 +72,8 @@ BOUNDS = {
 
 # Benchmarks whose bounds do not hold yet at the shipped defaults, each with its issue: the
 # suite reports them (exit 1, **NO** in the report); these tests check all the rest holds.
-# The standing wave's period is 4 % off linear theory at wendland_c2, h_over_dx = 2 and
-# summation density, and its two readings (fit, zero crossings) disagree by more than 1 %
-# at every spacing tried (the water's settling at the start; issue 12, docs/convergence.md).
-KNOWN_OPEN = {"standing_wave"}
+# None at present (the standing wave holds since the shipped model changed, issue 12).
+KNOWN_OPEN: set[str] = set()
 
 
 @pytest.fixture(scope="module")

@@ -3,16 +3,21 @@ omega^2 = g k tanh(k h), k = pi / L, T = 2 pi / omega (sphcli/data/reference/ana
 
 Two tanks, a deep one (cases/standing_wave_deep_2d.toml, k h = 2.2) and a shallow one
 (cases/standing_wave_shallow_2d.toml, k h = 0.52), each started with a flat surface and
-linear theory's velocity field, amplitude a / h = 0.02. Two gauges, at x = 0.1 L and 0.9 L,
-give the elevation; half their difference is the first mode's signal (the even modes and
-the start-up's change of the mean level, the same at both walls, cancel).
+linear theory's velocity field, amplitude a / h = 0.02.
+
+The signal is the fluid's horizontal momentum (diagnostics.csv, a row per frame): the first
+mode's velocity u ~ sin(k x) has one sign across the tank, so its momentum oscillates as
+cos(omega t), while the even modes and the vertical start-up (the column's compression)
+carry none. It is a sum over every particle, so it has none of a gauge's granularity: at
+a / dx ~ 0.5 a gauge's reading moves by a fraction of a spacing. The gauges (x = 0.1 L and
+0.9 L, half their difference) are read too, as a check and for the settled depth.
 
 The period is read by a least-squares fit of a damped sine,
 s(t) = exp(-gamma t) (A cos(omega t) + B sin(omega t)) + C, over every sample after the
-first half period (the water's settling, START_SKIP): all samples take part, so the gauge noise
-averages out, and the fit gives the damping rate gamma too. The zero crossings of
-s - mean (linearly interpolated, their times fitted by a straight line in their index: the
-slope is T / 2) are the check: the two should agree to a fraction of the bound.
+first half period (START_SKIP): all samples take part, so noise averages out, and the fit
+gives the damping rate gamma too. The zero crossings of s - mean (linearly interpolated,
+their times fitted by a straight line in their index: the slope is T / 2) are the check:
+the two should agree to a fraction of the bound.
 """
 from __future__ import annotations
 
@@ -28,6 +33,7 @@ from sphcli.validation.common import (
     Context,
     Result,
     ValidationError,
+    cases_dir,
     pyplot,
     save_plot,
     table,
@@ -38,9 +44,9 @@ TITLE = "Standing wave in a rectangular tank"
 G = 9.81
 PERIOD_BOUND = 0.02  # |T / T_linear - 1|
 GAP_BOUND = 0.01  # |fit - crossings| of the period error: the signal is one clean mode
-# The first half period is left out of the fits: with summation density the water settles
-# (its level drops by 1-2 dx in ~0.1 s, see settled_depth) and the settling's waves cross
-# zero several times there.
+# The first half period is left out of the fits: the start-up's acoustic transient (the
+# column compresses under its weight) and, with summation density, the water's settling
+# (its level drops by 1-2 dx in ~0.1 s, see settled_depth) ride on it.
 START_SKIP = 0.5
 
 
@@ -168,6 +174,15 @@ def gauge_signals(probes_csv: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return d["time"][ok], 0.5 * (left[ok] - right[ok]), 0.5 * (left[ok] + right[ok])
 
 
+def momentum_signal(diagnostics_csv: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Times and the fluid's horizontal momentum (diagnostics.csv's momentum_x)."""
+    d = read_csv_columns(diagnostics_csv)
+    if "momentum_x" not in d or d["momentum_x"].size < 8:
+        raise ValidationError(f"{diagnostics_csv}: no momentum_x column, or fewer than 8 "
+                              f"rows (the cases write a frame every 0.02 s)")
+    return d["time"], d["momentum_x"]
+
+
 def mode_signal(probes_csv: Path) -> tuple[np.ndarray, np.ndarray]:
     """Times and half the difference of the left and right gauges' heights."""
     t, s, _ = gauge_signals(probes_csv)
@@ -205,18 +220,36 @@ def measure(t: np.ndarray, s: np.ndarray, length: float, depth: float,
                     fit.gamma / fit.omega, fit.amplitude, fit.rms_residual)
 
 
-QUICK_DX = {"deep": 0.05 / 3, "shallow": 0.018}  # the study's coarsest: 21 and 10 per depth
+# --quick: the deep tank at 21 particles per depth, 2.5 periods. The shallow tank runs in the
+# full suite only: its period error falls as dx only from ~20 particles per depth on (-4.3 %
+# at 15, -2.3 % at 30, within 2 % from ~45: docs/convergence.md), and 50 per depth take ~10
+# minutes, too long for the quick suite.
+QUICK_DX = {"deep": 0.05 / 3}
 QUICK_PERIODS = 2.5
 
 
 def quick_overrides(tank: Tank, quick: bool) -> tuple[str, ...]:
-    """--quick: the coarsest spacing of the study (standing_wave_study.SPACINGS) and 2.5
-    periods, about a third of the full runs' cost."""
+    """--quick: a coarse spacing (QUICK_DX) and 2.5 periods."""
     if not quick:
         return ()
     end = round(QUICK_PERIODS * linear_period(tank.length, tank.depth), 2)
-    return (f"particles.dx={QUICK_DX[tank.key]!r}", f"time.end={end!r}",
-            f"output.every={end!r}")
+    return (f"particles.dx={QUICK_DX[tank.key]!r}", f"time.end={end!r}")
+
+
+PERIOD_WHY = ("the first mode's period within 2 % of linear theory at a / h = 0.02 "
+              "(nonlinear and compressibility corrections are ~(a k)^2 and ~(omega h / c0)^2, "
+              "well below 1 %)")
+GAP_WHY = ("the fit and the zero crossings read the same period (to 0.2 % and 0.5 % on a "
+           "clean damped sine with a gauge's noise, tests/test_standing_wave.py): a larger gap "
+           "means the signal is not one clean mode, and the period is not known to 2 %")
+
+
+def _measure_run(run_dir: Path, tank: Tank):
+    t, s = momentum_signal(run_dir / "diagnostics.csv")
+    m = measure(t, s, tank.length, tank.depth)
+    tg, sg, level = gauge_signals(run_dir / "probes.csv")
+    mg = measure(tg, sg, tank.length, tank.depth)
+    return t, s, m, mg, settled_depth(tg, level)
 
 
 def run(ctx: Context) -> Result:
@@ -225,60 +258,68 @@ def run(ctx: Context) -> Result:
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
     for tank, ax in zip(TANKS, axes):
+        T0 = linear_period(tank.length, tank.depth)
+        kh = math.pi / tank.length * tank.depth
+        if ctx.quick and tank.key not in QUICK_DX:
+            rows.append([tank.key, f"{tank.length:g} x {tank.depth:g} m", f"{kh:.3f}",
+                         "full suite only"] + [""] * 8)
+            ax.set_axis_off()
+            continue
         name = f"standing_wave_{tank.key}" + ("_quick" if ctx.quick else "")
         run_dir = ctx.run(name, tank.case, *quick_overrides(tank, ctx.quick))
         names.append(name)
-        t, s, level = gauge_signals(run_dir / "probes.csv")
-        m = measure(t, s, tank.length, tank.depth)
-        T0 = linear_period(tank.length, tank.depth)
-        kh = math.pi / tank.length * tank.depth
-        h_set = settled_depth(t, level)
+        n = tank.depth / (QUICK_DX[tank.key] if ctx.quick else _case_dx(tank))
+        t, s, m, mg, h_set = _measure_run(run_dir, tank)
         err_set = m.period / linear_period(tank.length, h_set) - 1.0
-        metrics[f"{tank.key}_settled_depth"] = h_set
-        metrics[f"{tank.key}_period_error_settled_depth"] = err_set
-        metrics[f"{tank.key}_period_error"] = m.error
-        metrics[f"{tank.key}_abs_period_error"] = abs(m.error)
-        metrics[f"{tank.key}_period_error_crossings"] = m.error_crossings
-        metrics[f"{tank.key}_estimator_gap"] = abs(m.error - m.error_crossings)
-        metrics[f"{tank.key}_damping_ratio"] = m.damping_ratio
-        metrics[f"{tank.key}_period_s"] = m.period
-        bounds.append(Bound(f"{tank.key}_abs_period_error", None, PERIOD_BOUND,
-                            f"{tank.key} tank (k h = {kh:.2f}): the first mode's period "
-                            f"within 2 % of linear theory at a / h = 0.02 (nonlinear and "
-                            f"compressibility corrections are ~(a k)^2 and ~(omega h / c0)^2, "
-                            f"well below 1 %)"))
-        bounds.append(Bound(f"{tank.key}_estimator_gap", None, GAP_BOUND,
-                            "the fit and the zero crossings read the same period (to 0.2 % "
-                            "and 0.5 % on a clean damped sine with the gauges' noise, "
-                            "tests/test_standing_wave.py): a larger gap means the signal is "
-                            "not one clean mode, and the period is not known to 2 %"))
-        rows.append([tank.key, f"{tank.length:g} x {tank.depth:g} m", f"{kh:.3f}",
+        key = tank.key
+        metrics[f"{key}_period_error_gauges"] = mg.error
+        metrics[f"{key}_settled_depth"] = h_set
+        metrics[f"{key}_period_error_settled_depth"] = err_set
+        metrics[f"{key}_period_error"] = m.error
+        metrics[f"{key}_abs_period_error"] = abs(m.error)
+        metrics[f"{key}_period_error_crossings"] = m.error_crossings
+        metrics[f"{key}_estimator_gap"] = abs(m.error - m.error_crossings)
+        metrics[f"{key}_damping_ratio"] = m.damping_ratio
+        metrics[f"{key}_period_s"] = m.period
+        metrics[f"{key}_particles_per_depth"] = n
+        bounds.append(Bound(f"{key}_abs_period_error", None, PERIOD_BOUND,
+                            f"{key} tank (k h = {kh:.2f}): {PERIOD_WHY}"))
+        bounds.append(Bound(f"{key}_estimator_gap", None, GAP_BOUND, GAP_WHY))
+        rows.append([key, f"{tank.length:g} x {tank.depth:g} m", f"{kh:.3f}", f"{n:.0f}",
                      f"{T0:.4f} s", f"{m.period:.4f} s", f"{100 * m.error:+.2f} %",
-                     f"{100 * m.error_crossings:+.2f} %", f"{m.damping_ratio:.4f}",
-                     f"{h_set:.4f} m", f"{100 * err_set:+.2f} %"])
-        ax.plot(t, 1000 * s, ".", ms=2, label="SPH (gauges' half difference)")
-        tt = np.linspace(t[0], t[-1], 600)
-        a0 = tank.amplitude * math.cos(0.1 * math.pi)
-        ax.plot(tt, 1000 * a0 * np.sin(2 * math.pi * tt / T0), "k-", lw=1,
-                label="linear theory (a cos(0.1 pi))")
-        ax.set(xlabel="t (s)", ylabel="elevation (mm)", title=f"{tank.key} tank, k h = {kh:.2f}")
-    png = save_plot(fig, ctx, "standing_wave", axes)
+                     f"{100 * m.error_crossings:+.2f} %", f"{100 * mg.error:+.2f} %",
+                     f"{m.damping_ratio:.4f}", f"{h_set:.4f} m", f"{100 * err_set:+.2f} %"])
+        ax.plot(t, s / s[0], ".", ms=2, label="SPH: momentum / its start")
+        tt = np.linspace(0.0, t[-1], 600)
+        ax.plot(tt, np.cos(2 * math.pi * tt / T0), "k-", lw=1, label="linear theory")
+        ax.set(xlabel="t (s)", ylabel="horizontal momentum (-)",
+               title=f"{key} tank, k h = {kh:.2f}, {n:.0f} particles per depth")
+    png = save_plot(fig, ctx, "standing_wave", [a for a in axes if a.axison])
     body = "\n\n".join([
         "`cases/standing_wave_deep_2d.toml` and `cases/standing_wave_shallow_2d.toml`: the "
-        "first sloshing mode of a rectangular tank (collision walls), started flat with "
-        "linear theory's velocity field, a / h = 0.02, as shipped (wendland_c2, h_over_dx = "
-        "2, summation density, Monaghan alpha = 0.02, c0 = 10 sqrt(2 g h)). Signal: half the "
-        "difference of gauges at x = 0.1 L and 0.9 L. Period from a least-squares damped "
-        "sine fit (zero crossings as a check); damping ratio gamma / omega."
-        + (f" Quick mode: dx = {QUICK_DX['deep']:.4g} m (deep) and {QUICK_DX['shallow']:g} m "
-           f"(shallow), {QUICK_PERIODS:g} periods." if ctx.quick else ""),
-        table(["tank", "L x h", "k h", "T linear", "T SPH", "error (fit)",
-               "error (crossings)", "damping ratio", "settled depth",
+        "first sloshing mode of a rectangular tank, started flat with linear theory's "
+        "velocity field, a / h = 0.02, as shipped: wendland_c2 at H = 3 dx, continuity "
+        "density with density diffusion (delta = 0.1, Fourtakas), walls of three layers of "
+        "boundary particles with free slip, Monaghan alpha = 0.02, c0 = 10 sqrt(2 g h); 28 "
+        "(deep) and 50 (shallow) particles per depth. Signal: the fluid's horizontal "
+        "momentum (a frame every 0.02 s). Period from a least-squares damped sine fit after "
+        "half a period (zero crossings as a check; the gauges' half difference, x = 0.1 L "
+        "and 0.9 L, read the same way as a third); damping ratio gamma / omega."
+        + (f" Quick mode: the deep tank at dx = {QUICK_DX['deep']:.4g} m, "
+           f"{QUICK_PERIODS:g} periods; the shallow tank is in the full suite only (it "
+           f"needs ~45 particles per depth for 2 %, docs/convergence.md)." if ctx.quick
+           else ""),
+        table(["tank", "L x h", "k h", "per depth", "T linear", "T SPH", "error (fit)",
+               "error (crossings)", "error (gauges)", "damping ratio", "settled depth",
                "error against the settled depth"], rows),
-        "The settled depth is the gauges' mean level over the second half of the run: "
-        "with summation density the fluid by walls and surface starts below rho0 (its "
-        "kernels are cut) and the water settles lower than it was filled; the last column "
-        "reads linear theory at that depth (a diagnostic, not bounded).",
+        "The settled depth is the gauges' mean level over the second half of the run; the "
+        "last column reads linear theory at that depth (a diagnostic, not bounded).",
         f"![standing wave]({png})",
     ])
     return Result(NAME, TITLE, body, metrics, bounds, [png], names)
+
+
+def _case_dx(tank: Tank) -> float:
+    from sphcli.case import load_case
+
+    return load_case(cases_dir() / tank.case).particles.dx
