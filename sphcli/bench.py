@@ -40,7 +40,7 @@ def run_bench(case: Case, thread_counts: list[int], steps: int) -> dict:
     parallel.configure()  # the default layer, unless the caller chose one or the pool runs
     parallel.start_pool()
     model = derive(case)
-    init = initial_state(case, model.bodies)
+    init = initial_state(case, model.bodies, model.hydrostatics)
     pos0, vel0, kind0 = init.pos, init.vel, init.kind
     n = pos0.shape[1]
     maxt = numba.config.NUMBA_NUM_THREADS
@@ -51,7 +51,8 @@ def run_bench(case: Case, thread_counts: list[int], steps: int) -> dict:
             raise ValueError(f"--threads {threads}: more than the {maxt} this machine offers")
         s = Solver(model, pos0.copy(), vel0.copy(), kind0, threads=threads,
                    integrator=case.time.integrator, cfl=case.time.cfl, force=case.time.force,
-                   viscous=case.time.viscous, dt_fixed=case.time.dt, body_of=init.body_of)
+                   viscous=case.time.viscous, dt_fixed=case.time.dt, body_of=init.body_of,
+                   rho=init.rho)
         for _ in range(WARMUP_STEPS):  # compile / load from cache, settle the caches
             s.step()
         s.timers = dict.fromkeys(PHASES, 0.0)

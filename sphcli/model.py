@@ -10,9 +10,10 @@ from sphcli.bodies import resolve_bodies
 from sphcli.case.schema import Case
 from sphcli.compile import Combination
 from sphcli.grid import GridSpec, make_grid
+from sphcli.initial_pressure import Hydrostatics
 from sphcli.kernels import get_kernel
 from sphcli.physics.density import DENSITY_FORMS
-from sphcli.physics.eos import eos_function, eos_params
+from sphcli.physics.eos import eos_function, eos_inverse, eos_params
 from sphcli.physics.layout import EOSParams, PassParams
 from sphcli.physics.pressure import GRADIENT_FORMS
 
@@ -59,6 +60,20 @@ class Model:
             if b.name == "container":
                 return b.planes
         return np.zeros((0, self.dim + 1))
+
+    @property
+    def hydrostatics(self) -> Hydrostatics:
+        """Gravity, rho0 and the inverse equation of state (p -> rho, p a gauge pressure),
+        for a block's hydrostatic initial state (sphcli.initial_pressure)."""
+        inv = eos_inverse(self.combination.eos_func)
+        ep = self.eos_params
+
+        def density_of(p):
+            p = np.asarray(p, dtype=np.float64)
+            return np.array([inv(float(v) + ep.background, ep) for v in p.ravel()]
+                            ).reshape(p.shape)
+
+        return Hydrostatics(self.gravity, self.rho0, density_of)
 
     @property
     def mach(self) -> float:

@@ -33,12 +33,14 @@ class ParticleState:
 
     @classmethod
     def initial(cls, pos, vel, kind, rho0: float, *, transport: bool,
-                continuity: bool) -> ParticleState:
-        """Particles at rest density, ids 0..n-1 in the given order."""
+                continuity: bool, rho: np.ndarray | None = None) -> ParticleState:
+        """Particles at the densities rho (default: rest density rho0), ids 0..n-1 in the
+        given order."""
         n = pos.shape[1]
         pos = np.ascontiguousarray(pos, dtype=np.float64)
         s = cls(pos=pos, vel=np.ascontiguousarray(vel, dtype=np.float64),
-                rho=np.full(n, rho0),
+                rho=(np.full(n, rho0) if rho is None
+                     else np.array(rho, dtype=np.float64, copy=True)),
                 kind=(np.zeros(n, dtype=np.int8) if kind is None
                       else np.ascontiguousarray(kind, dtype=np.int8)),
                 ids=np.arange(n, dtype=np.int64),

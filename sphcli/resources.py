@@ -86,7 +86,7 @@ def count_particles(case, model) -> ParticleCount:
         return ParticleCount(high, False, low)
     from sphcli.state import initial_state
 
-    n = int(initial_state(case, model.bodies).kind.size)
+    n = int(initial_state(case, model.bodies, model.hydrostatics).kind.size)
     return ParticleCount(n, True, n)
 
 

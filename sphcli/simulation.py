@@ -299,7 +299,8 @@ class Simulation:
         c, init = self.case, self.init
         return Solver(self.model, init.pos, init.vel, init.kind, threads=self.threads,
                       integrator=c.time.integrator, cfl=c.time.cfl, force=c.time.force,
-                      viscous=c.time.viscous, dt_fixed=c.time.dt, body_of=init.body_of)
+                      viscous=c.time.viscous, dt_fixed=c.time.dt, body_of=init.body_of,
+                      rho=init.rho)
 
     def _frame(self, stop=None, checked: bool = False) -> None:
         """on_frame for every output (the state computed at a frame time). The state is
@@ -738,7 +739,7 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
 def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
          progress_every: float, source: str) -> RunResult:
     (run_dir / "case.toml").write_text(CASE_HEADER + case_to_toml(case))
-    init = initial_state(case, model.bodies)
+    init = initial_state(case, model.bodies, model.hydrostatics)
     n = init.pos.shape[1]
     info = {
         "case": case.meta.name, "case_file": source, "description": case.meta.description,
@@ -880,7 +881,7 @@ def _resume_locked(run_dir: Path, *, end_time, threads, progress, log, progress_
     if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
         raise ValueError(f"threads = {threads}: allowed 1 to {numba.config.NUMBA_NUM_THREADS} "
                          f"on this machine")
-    init = initial_state(case, model.bodies)
+    init = initial_state(case, model.bodies, model.hydrostatics)
     if init.pos.shape[1] != ck.meta["particles"]:
         raise ckpt.CheckpointError(f"{ck.path}: {ck.meta['particles']} particles, the case "
                                    f"{init.pos.shape[1]}")

@@ -53,13 +53,14 @@ class Solver:
                  kind: np.ndarray | None = None, *, threads: int,
                  integrator: str = "symplectic_euler", cfl: float = 0.25, force: float = 0.25,
                  viscous: float = 0.125, dt_fixed: float | None = None,
-                 body_of: np.ndarray | None = None):
+                 body_of: np.ndarray | None = None, rho: np.ndarray | None = None):
         self.model = model
         self.threads = threads
         numba.set_num_threads(threads)
         self.state = ParticleState.initial(pos, vel, kind, model.rho0,
                                            transport=model.transport,
-                                           continuity=model.combination.continuity)
+                                           continuity=model.combination.continuity,
+                                           rho=rho)
         n = self.state.n
         self.n = n
         self.neighbours = Neighbours(model.grid, model.search, n, threads, model.dim,

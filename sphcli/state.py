@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sphcli.case.schema import Case
+from sphcli.initial_pressure import PRESSURE_FIELDS, Hydrostatics
 from sphcli.velocity_fields import VELOCITY_FIELDS
 
 FLUID = 0
@@ -77,15 +78,26 @@ class InitialState:
     #                      belongs to one, else -1
     removed: dict  # body name -> fluid particles dropped because they lay in its solid
     merged: dict = field(default_factory=dict)  # "blocks.i" -> sites an earlier block fills
+    rho: np.ndarray | None = None  # (n,) initial density (None: rho0 everywhere)
 
 
-def initial_state(case: Case, bodies=()) -> InitialState:
+def initial_state(case: Case, bodies=(), hydrostatics: Hydrostatics | None = None
+                  ) -> InitialState:
     """The blocks' particles, minus fluid lying in a body's solid (or closer than dx/2 to
     it), plus each body's layers of boundary particles. Raises EmptyBlock when a block is
-    left with no particle (the case loader refuses the plain cases of that earlier)."""
+    left with no particle (the case loader refuses the plain cases of that earlier).
+
+    A block with an initial pressure field (`pressure`, sphcli.initial_pressure) has its
+    sites moved and its densities set from it; that needs the model's gravity and equation
+    of state (`hydrostatics`, sphcli.model.Model.hydrostatics; derived from the case when
+    not given)."""
     from sphcli.bodies import boundary_layer_sites, depth
 
-    pos, vel, kind, merged, counts = _block_particles(case)
+    if hydrostatics is None and any(b.pressure != "none" for b in case.blocks):
+        from sphcli.model import derive
+
+        hydrostatics = derive(case).hydrostatics
+    pos, vel, kind, merged, counts, rho = _block_particles(case, hydrostatics)
     dx = case.particles.dx
     keep = np.ones(pos.shape[1], dtype=bool)
     removed = {}
@@ -105,7 +117,7 @@ def initial_state(case: Case, bodies=()) -> InitialState:
                    else "earlier blocks cover all of it" if f"blocks.{i}" in merged
                    else "it is thinner than dx/2 along some axis")
             raise EmptyBlock(i, f"fills no particle: {why}")
-    pos, vel, kind = pos[:, keep], vel[:, keep], kind[keep]
+    pos, vel, kind, rho = pos[:, keep], vel[:, keep], kind[keep], rho[keep]
     body_of = [np.full(pos.shape[1], -1, dtype=np.int64)]
     extra_pos = [pos]
     for k, b in enumerate(bodies):
@@ -118,8 +130,9 @@ def initial_state(case: Case, bodies=()) -> InitialState:
     pos = np.concatenate(extra_pos, axis=1)
     vel = np.concatenate([vel, np.zeros((vel.shape[0], n_new))], axis=1)
     kind = np.concatenate([kind, np.full(n_new, BOUNDARY, dtype=np.int8)])
+    rho = np.concatenate([rho, np.full(n_new, case.fluid.rho0)])
     return InitialState(np.ascontiguousarray(pos), np.ascontiguousarray(vel), kind,
-                        np.concatenate(body_of), removed, merged)
+                        np.concatenate(body_of), removed, merged, rho)
 
 
 def initial_particles(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -138,15 +151,16 @@ def inside_box(x: np.ndarray, lower, upper) -> np.ndarray:
     return np.all((x >= lo) & (x < hi), axis=0)
 
 
-def _block_particles(case: Case):
+def _block_particles(case: Case, hydrostatics: Hydrostatics | None):
     """Positions, velocities and kinds (FLUID, BOUNDARY) of all blocks, in block order; how
     many of each block's sites were dropped because an earlier block covers them
-    ({"blocks.1": 200}); the number of particles of each block. Where blocks overlap, the
-    first in the file fills the overlap: every point of space is filled once, never by two
-    coincident particles."""
+    ({"blocks.1": 200}); the number of particles of each block; the initial densities.
+    Where blocks overlap, the first in the file fills the overlap: every point of space is
+    filled once, never by two coincident particles. A block's pressure field moves its
+    sites after the overlap is settled (on the lattice) and after its velocity field."""
     dx = case.particles.dx
     rng = np.random.default_rng(case.particles.seed)
-    pos, vel, kind = [], [], []
+    pos, vel, kind, rho = [], [], [], []
     merged = {}
     for i, b in enumerate(case.blocks):
         x = block_lattice(b.lower, b.upper, dx)
@@ -161,12 +175,18 @@ def _block_particles(case: Case):
         v = VELOCITY_FIELDS[b.velocity_field].func(x, b)
         if b.velocity is not None:
             v += np.asarray(b.velocity, dtype=np.float64)[:, None]
+        field_func = PRESSURE_FIELDS[b.pressure].func
+        if field_func is None:
+            r = np.full(x.shape[1], case.fluid.rho0)
+        else:
+            x, r = field_func(x, b, hydrostatics)
         pos.append(x)
         vel.append(v)
         kind.append(np.full(x.shape[1], KINDS[b.kind], dtype=np.int8))
+        rho.append(r)
     return (np.ascontiguousarray(np.concatenate(pos, axis=1)),
             np.ascontiguousarray(np.concatenate(vel, axis=1)),
-            np.concatenate(kind), merged, [x.shape[1] for x in pos])
+            np.concatenate(kind), merged, [x.shape[1] for x in pos], np.concatenate(rho))
 
 
 def count_particles(case: Case) -> int:

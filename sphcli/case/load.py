@@ -79,6 +79,7 @@ def load_case_text(text: str, file: str = "<string>", overrides: Sequence[str] =
     ctx = _Context(file, locate_keys(text), overridden)
     case = _convert_table(Case, data, "", ctx)
     _check_geometry(case, ctx)
+    _check_block_pressure(case, ctx)
     case = _check_bodies(case, ctx, Path(file).parent if not file.startswith("<") else Path.cwd())
     _check_probes(case, ctx)
     _check_density_diffusion(case, ctx)
@@ -446,6 +447,26 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
                                 f"the [container] box (lower = {_show(c_lo)}, upper = "
                                 f"{_show(c_hi)}), where fluid is left out",
                                 related=["container.lower", "container.upper"])
+
+
+def _check_block_pressure(case: Case, ctx: _Context) -> None:
+    """An initial pressure field is the fluid's (boundary particles take the pressure the
+    wall pass extrapolates), and a hydrostatic one needs gravity."""
+    g = case.forces.gravity
+    for i, block in enumerate(case.blocks):
+        if block.pressure == "none":
+            continue
+        key = f"{item_key('blocks', i)}.pressure"
+        if block.kind != "fluid":
+            raise ctx.error(key, f"an initial pressure field is for fluid blocks; this block "
+                            f"is kind = {_show(block.kind)}, whose particles take the "
+                            f"pressure of the fluid next to them", allowed='"none" for a '
+                            'boundary block', related=[f"{item_key('blocks', i)}.kind"])
+        if block.pressure == "hydrostatic" and g is not None and not any(g):
+            raise ctx.error(key, "a hydrostatic start needs gravity, and forces.gravity is "
+                            f"{_show(g)}: the fluid would be at rho0 throughout (set "
+                            'pressure = "none")', allowed='"none" without gravity',
+                            related=["forces.gravity"])
 
 
 def _site_corners(block, dx: float) -> np.ndarray:

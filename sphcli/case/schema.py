@@ -73,6 +73,12 @@ def _diffusion_names():
     return sorted(DIFFUSION_FORMS)
 
 
+def _pressure_field_names():
+    from sphcli.initial_pressure import PRESSURE_FIELDS
+
+    return sorted(PRESSURE_FIELDS)
+
+
 def _gradient_names():
     from sphcli.physics.pressure import GRADIENT_FORMS
 
@@ -167,6 +173,16 @@ class Block:
                    "the density, pressure and viscous sums but move only with `velocity` "
                    "(DualSPHysics-style dynamic boundary, e.g. walls with no slip).",
                    choices=lambda: ["boundary", "fluid"])
+    pressure: str = _f("none", "Initial pressure of a fluid block. none: density rho0 on the "
+                       "lattice, p = 0 (under gravity the column falls and oscillates about "
+                       "its compressed rest state until damped). hydrostatic: at rest from the "
+                       "start, p = rho0 |g| times the depth below the block's top face along "
+                       "gravity (the block is its own column), density from the inverse "
+                       "equation of state, and the lattice compressed along gravity so that "
+                       "each particle's mass fills its volume m / rho (Fourtakas et al. 2019; "
+                       "docs/physics.md). With continuity density the start matters most: the "
+                       "density keeps the transient's memory.",
+                       choices=_pressure_field_names)
 
 
 @dataclass(frozen=True)

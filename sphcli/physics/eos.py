@@ -95,6 +95,12 @@ def eos_function(name: str, gamma: float):
     return model.func
 
 
+def eos_inverse(func_name: str):
+    """The inverse (p -> rho) of the numba function named func_name (eos_function's
+    __name__): the `<name>_inv` beside it, as the compiled passes bind it."""
+    return globals()[f"{func_name}_inv"]
+
+
 def eos_params(name: str, rho0: float, c0: float, gamma: float, clamp: bool,
                background: float = 0.0) -> EOSParams:
     k = EOS_MODELS[name].stiffness(rho0, c0, gamma)

@@ -6,7 +6,7 @@ marker goes into the generated module; the imports above it name what it uses.
 import numpy as np
 
 from sphcli.physics.layout import AUX_INV_RHO, AUX_P, AUX_PR2
-from sphcli.physics.terms.base import DIM, EOS_INV, W_F, _inline, _sep, _xyz
+from sphcli.physics.terms.base import DIM, W_F, _inline, _sep, _xyz
 
 
 # --- term ---
@@ -41,9 +41,19 @@ def _wall_sums_i(pos, vel, kind, aux, rho, gravity, i, cnt, nl, box, params, vsu
 @_inline
 def _wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, normals, vv, i):
     """What a particle shows the fluid: its own velocity if fluid; for a wall particle next
-    to fluid, a ghost velocity, and the pressure of the fluid extrapolated to it (with the
-    density of that pressure), which holds the fluid up without the summation deficit of
-    the outer wall layers.
+    to fluid, a ghost velocity, and the pressure of the fluid extrapolated to it, which
+    holds the fluid up without the summation deficit of the outer wall layers.
+
+    The density a wall particle shows with that pressure is rho0, the rest density of its
+    lattice (the mass is calibrated so that m / rho0 is a lattice site's volume): in the
+    pair terms m p_j / rho_j^2 and m / rho_j, m / rho_j is the wall particle's volume, and
+    the wall's lattice never compresses. Where the fluid next to it is compressed by a
+    factor 1 + e (number density and density alike), the wall's fewer particles per volume
+    then push by (1 / rho_i^2 + 1 / rho0^2) ~ (1 + e) 2 / rho_i^2 each, as the fluid they
+    stand in for would; with the density of the extrapolated pressure (rho_j ~ rho_i) they
+    would push e too little, a force e p / (rho dx) towards the wall that grows with the
+    absolute pressure (at rest at the floor of a tank with c0 = 10 sqrt(g H), e = 1 %:
+    0.35 g on the first layer of fluid, measured; docs/physics.md).
 
     No slip (normals[:, i] = 0): the ghost velocity 2 v_wall - <v_fluid>, which puts the
     no-slip condition on the wall surface rather than half a spacing inside it.
@@ -65,8 +75,7 @@ def _wall_state(vel, kind, aux, eos_params, vsum, psum, wsum, normals, vv, i):
             vf = vsum[k, i] / wsum[i]
             vv[k, i] = vf - 2.0 * vn * normals[k, i] if nn > 0.0 else 2.0 * vel[k, i] - vf
         p = psum[i] / wsum[i]
-        r = EOS_INV(p, eos_params)
-        inv = 1.0 / r
+        inv = 1.0 / eos_params.rho0
         aux[AUX_P, i] = p
         aux[AUX_INV_RHO, i] = inv
         aux[AUX_PR2, i] = p * inv * inv
