@@ -368,3 +368,35 @@ def test_block_outside_the_container_box_is_refused():
     text = MINIMAL + "[container]\nlower = [2.0, 0.0]\nupper = [4.0, 3.0]\n"
     err = error_of(text)
     assert err.key == "blocks.0" and "wholly outside the [container] box" in str(err)
+
+
+def test_block_pressure_hydrostatic_accepted_and_default_none():
+    assert load_case_text(MINIMAL).blocks[0].pressure == "none"
+    case = load_case_text(MINIMAL + 'pressure = "hydrostatic"\n')
+    assert case.blocks[0].pressure == "hydrostatic"
+    assert "pressure = \"hydrostatic\"" in case_to_toml(case)
+
+
+def test_block_pressure_bad_name_lists_the_fields():
+    e = error_of(MINIMAL + 'pressure = "hydrostatc"\n')
+    assert str(e).startswith("case.toml:12: blocks.0.pressure: invalid value \"hydrostatc\"")
+    assert e.allowed == "hydrostatic, none"
+
+
+def test_block_pressure_refused_on_a_boundary_block():
+    text = MINIMAL + '[[blocks]]\nkind = "boundary"\nlower = [0.0, -0.06]\n' \
+        'upper = [1.0, 0.0]\npressure = "hydrostatic"\n'
+    e = error_of(text.replace("lower = [0.0, 0.0]\nupper = [4.0, 3.0]",
+                              "lower = [0.0, -0.06]\nupper = [4.0, 3.0]"))
+    assert e.key == "blocks.1.pressure" and e.line == 16
+    assert "for fluid blocks" in e.message and e.allowed == '"none" for a boundary block'
+
+
+def test_block_pressure_hydrostatic_refused_without_gravity():
+    e = error_of(MINIMAL + 'pressure = "hydrostatic"\n[forces]\ngravity = [0.0, 0.0]\n')
+    assert e.key == "blocks.0.pressure" and e.line == 12
+    assert "needs gravity" in e.message and e.allowed == '"none" without gravity'
+    # from --set, the error names the override
+    e = error_of(MINIMAL + "[forces]\ngravity = [0.0, 0.0]\n",
+                 overrides=["blocks.0.pressure=hydrostatic"])
+    assert e.file == "--set" and e.key == "blocks.0.pressure"
