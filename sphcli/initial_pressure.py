@@ -25,8 +25,9 @@ compression does not change): the column keeps its mass and its floor pressure
 rho0 |g| D, and its top sinks by about |g| D^2 / (2 c0^2) (half a percent of D at
 c0 = 10 sqrt(g D)).
 
-The block is its own column: its top face is the free surface, a block resting on
-another fluid block does not load it.
+The block is its own column: the top face of the box its lattice fills (a whole number of
+spacings dx from its lower corner, which may differ from `upper`: `sphcli check` reports
+it) is the free surface; a block resting on another fluid block does not load it.
 """
 from __future__ import annotations
 
@@ -54,21 +55,22 @@ class Hydrostatics:
 class PressureField:
     name: str
     doc: str
-    # (sites (dim, n), block, Hydrostatics) -> (sites (dim, n), density (n,)); None: the
-    # lattice as placed at rho0
+    # (sites (dim, n), lower, upper, Hydrostatics) -> (sites (dim, n), density (n,)), with
+    # [lower, upper] the box the block's lattice fills; None: the lattice as placed at rho0
     func: Callable | None
 
 
-def hydrostatic(x: np.ndarray, block, hs: Hydrostatics) -> tuple[np.ndarray, np.ndarray]:
-    """Sites x (dim, n) of one block moved to the compressed column at rest, and their
-    densities rho(rho0 |g| d0), d0 each site's depth below the block's top face on the
-    undisturbed lattice (see the module's doc)."""
+def hydrostatic(x: np.ndarray, lower, upper, hs: Hydrostatics) -> tuple[np.ndarray, np.ndarray]:
+    """Sites x (dim, n) of one block, whose lattice fills the box [lower, upper] (a whole
+    number of spacings: sphcli.state.block_lattice), moved to the compressed column at
+    rest, and their densities rho(rho0 |g| d0), d0 each site's depth below the box's top
+    face on the undisturbed lattice (see the module's doc)."""
     g = np.asarray(hs.gravity, dtype=np.float64)
     gnorm = float(np.linalg.norm(g))
     if gnorm == 0.0 or x.shape[1] == 0:
         return x, np.full(x.shape[1], hs.rho0)
     e = g / gnorm  # downwards
-    lo, hi = np.asarray(block.lower, dtype=np.float64), np.asarray(block.upper, dtype=np.float64)
+    lo, hi = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
     # the block's top and bottom along gravity: the corners' extremes of e . x
     top = float(np.minimum(lo * e, hi * e).sum())
     bottom = float(np.maximum(lo * e, hi * e).sum())

@@ -179,7 +179,8 @@ def _block_particles(case: Case, hydrostatics: Hydrostatics | None):
         if field_func is None:
             r = np.full(x.shape[1], case.fluid.rho0)
         else:
-            x, r = field_func(x, b, hydrostatics)
+            filled = np.asarray(b.lower) + lattice_counts(b.lower, b.upper, dx) * dx
+            x, r = field_func(x, b.lower, filled, hydrostatics)
         pos.append(x)
         vel.append(v)
         kind.append(np.full(x.shape[1], KINDS[b.kind], dtype=np.int8))
