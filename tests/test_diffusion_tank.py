@@ -88,7 +88,7 @@ def test_corrected_diffusion_holds_one_percent_at_the_shipped_dx(tmp_path):
 
 def test_uncorrected_diffusion_drifts_at_the_floor_coarse(tmp_path):
     """dx = 0.04 m (walls and H scaled with it) to t = 4 s: the uncorrected floor band lies
-    6.5 % of rho0 g H below the corrected one (measured: -6.98 against -0.44 %); bound 3 %.
+    6.5 % of rho0 g H below the corrected one (measured: -7.71 against -1.24 %); bound 3 %.
     (The 1 % bound is not asked of this resolution: its lattice fills 0.88 m of the 0.9.)"""
     runs = {v: tank(tmp_path / v, v, 0.04) for v in ("fourtakas", "molteni")}
     check_drift(runs, 0.03)

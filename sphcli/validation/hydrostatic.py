@@ -1,5 +1,6 @@
-"""Hydrostatic tank (Adami, Hu & Adams 2012; sphcli/data/reference/analytic.md): after the
-damped start, p = rho0 g (H - y) below the top layer of particles, the water at rest and
+"""Hydrostatic tank (Adami, Hu & Adams 2012; sphcli/data/reference/analytic.md): started at
+rest (blocks.0.pressure = "hydrostatic"), with continuity density and the corrected density
+diffusion, p = rho0 g (H - y) below the top layer of particles, the water at rest and
 nothing through the walls.
 
 Two readings of the pressure profile: the mean error of the particles' own pressure in depth
@@ -28,7 +29,7 @@ GAUGE_X = (0.5, 1.0, 1.5)
 KERNEL = "wendland_c2"
 
 
-END_TIME = 4.0  # s: at t = 2 s the start-up waves still carry 5 % errors (measured)
+END_TIME = 4.0  # s (issue 12: after 4 s); started at rest, the profile is steady from 0.5 s
 
 
 def fluid_frame(run_dir: Path, t: float):
@@ -146,7 +147,9 @@ def run(ctx: Context) -> Result:
     body = "\n\n".join([
         "`cases/hydrostatic_2d.toml`: 2 m tank, water 0.9 m deep, g = 1, walls of three "
         "layers of boundary particles (Adami's wall pressure), wendland_c2 at H = 3 dx, "
-        f"dx = {DX:g} m, start damped by dissipation (rate 2 1/s), run to t = {t_end:g} s. "
+        f"dx = {DX:g} m, continuity density with the corrected density diffusion (fourtakas), "
+        "the water started at rest (pressure = \"hydrostatic\"), dissipation 2 1/s, run to "
+        f"t = {t_end:g} s. "
         "Error of p against rho0 g (H - y), relative to rho0 g H; particles below the top "
         "layer, band mean / largest single particle; gauges (kernel-weighted mean of p) on "
         f"x = {', '.join(f'{v:g}' for v in GAUGE_X)} m every 0.05 m from 0.1 m above the floor "
