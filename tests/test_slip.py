@@ -87,9 +87,14 @@ def test_free_slip_keeps_the_tangential_speed(layers):
     # No shear: the layer's mean speed along the wall is kept to the start-up waves'
     # order (U / c0 = 2.5 %, of which a fraction goes into the mean), here 0.5 %.
     assert vel[:, 0].mean() == pytest.approx(U, rel=0.005)
-    # and the fluid next to the wall moves like the rest of it: no boundary layer
+    # and the fluid next to the wall moves like the rest of it: no boundary layer (no slip
+    # brakes these rows by tens of percent). Its two rows, sliding over the wall's lattice,
+    # rearrange near t = 0.12 s, and the outcome moves their mean speed by up to the
+    # start-up waves' order, U / c0 = 2.5 %: measured +0.3 % (c0 = 20 m/s), +1.5 % and
+    # +0.6 % (c0 = 19.9 and 20.1 m/s) with walls showing the density of their pressure;
+    # +2.2 %, +1.5 %, -1.1 % with walls showing rho0 (sphcli/physics/terms/walls.py).
     near = pts[:, 1] < 0.02
-    assert vel[near, 0].mean() == pytest.approx(U, rel=0.01)
+    assert vel[near, 0].mean() == pytest.approx(U, rel=0.025)
 
 
 def test_no_slip_brakes_the_layer(layers):
