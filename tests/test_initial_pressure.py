@@ -138,7 +138,7 @@ def test_hydrostatic_start_is_balanced_at_the_floor():
     a residual of 0.8 % of g) everywhere below the surface rows, the floor's first rows
     included. With the density of the extrapolated pressure on the walls instead of rho0,
     the compressed fluid next to the floor was drawn into it at 0.35 g and 0.10 g (first and
-    second row, measured)."""
+    second row; measured in cases/hydrostatic_2d.toml, where g D / c0^2 is 1 %, as here)."""
     case = load_case_text(tank())
     model = derive(case)
     s = initial_state(case, model.bodies, model.hydrostatics)
