@@ -391,3 +391,20 @@ def test_accepted_with_continuity_density():
     with pytest.raises(CaseError, match="density_diffusion.form"):
         load_case_text(CASE.format(density="continuity"), overrides=[
             "density_diffusion.form=antuono"])
+
+
+@pytest.mark.parametrize("gamma", [7.0, 1.5])
+def test_odd_part_series_matches_the_inverse(gamma):
+    """EOS_ODD, the series of the inverse's odd part the compiled passes use for every
+    pair, against the two inverses it replaces: to x^4 / 7 relative (x = dp / B), 2e-9 at
+    the x = 0.01 of a column at c0 = 10 sqrt(g H), 1e-6 at 0.05; the linear EOS exactly."""
+    from sphcli.physics.eos import linear_inv, linear_inv_odd, tait_inv, tait_inv_odd
+
+    for eos, inv, odd in (("tait", tait_inv, tait_inv_odd), ("linear", linear_inv,
+                                                             linear_inv_odd)):
+        prm = eos_params(eos, RHO0, C0, gamma, False, 300.0)  # with a background pressure
+        for x, tol in ((0.01, 2e-9), (-0.01, 2e-9), (0.05, 1e-6), (1e-6, 1e-12)):
+            dp = x * prm.stiffness
+            exact = 0.5 * (inv(prm.background + dp, prm) - inv(prm.background - dp, prm))
+            got = odd(dp, prm)
+            assert got == pytest.approx(exact, rel=tol if eos == "tait" else 1e-13)

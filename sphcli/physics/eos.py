@@ -67,6 +67,29 @@ def linear_inv(p, params):
     return params.rho0 + (p - params.background) / params.stiffness
 
 
+# The odd part (rho(p_b + dp) - rho(p_b - dp)) / 2 of each inverse, p_b the background: the
+# pair's hydrostatic density difference of density diffusion (sphcli.physics.diffusion),
+# evaluated for every pair, so without pow. Tait: rho0 ((1 + x)^a - (1 - x)^a) / 2 with
+# x = dp / B, a = 1 / gamma, is rho0 (a x + a (a - 1) (a - 2) x^3 / 6 + c5 x^5 + ...); the
+# series stops at x^3, which leaves a relative error of about x^4 / 7: below 2e-9 for the
+# x <= gamma |g| H / c0^2 ~ 0.01 of a column at c0 = 10 sqrt(g H) (1e-6 at x = 0.05).
+@_inline
+def tait_inv_odd(dp, params):
+    x = dp / params.stiffness
+    a = 1.0 / params.gamma
+    return params.rho0 * x * (a + a * (a - 1.0) * (a - 2.0) / 6.0 * x * x)
+
+
+@_inline
+def tait7_inv_odd(dp, params):
+    return tait_inv_odd(dp, params)
+
+
+@_inline
+def linear_inv_odd(dp, params):
+    return dp / params.stiffness  # exact: the inverse is linear
+
+
 @dataclass(frozen=True)
 class EOSModel:
     name: str

@@ -20,7 +20,7 @@ from sphcli.physics.diffusion import FOURTAKAS, MOLTENI, NO_DIFFUSION  # noqa: F
 # --- bindings ---
 # (The default combination's; the terms import these, hence F401 here.)
 from sphcli.kernels import wendland_c2_f as W_F, wendland_c2_dfq as G_F  # noqa: E402, F401
-from sphcli.physics.eos import tait7 as EOS, tait7_inv as EOS_INV  # noqa: E402, F401
+from sphcli.physics.eos import tait7 as EOS, tait7_inv as EOS_INV, tait7_inv_odd as EOS_ODD  # noqa: E402, F401, E501
 DIM = 2
 GRADIENT = SYMMETRIC
 MONAGHAN = True

@@ -6,7 +6,7 @@ marker goes into the generated module; the imports above it name what it uses.
 import numpy as np
 
 from sphcli.physics.diffusion import FOURTAKAS, NO_DIFFUSION
-from sphcli.physics.terms.base import DIFFUSION, DIM, EOS_INV, G_F, _inline, _sep, _xyz
+from sphcli.physics.terms.base import DIFFUSION, DIM, EOS_ODD, G_F, _inline, _sep, _xyz
 
 
 # --- term ---
@@ -15,13 +15,12 @@ from sphcli.physics.terms.base import DIFFUSION, DIM, EOS_INV, G_F, _inline, _se
 def _hydrostatic_drho(dx, dy, dz, gravity, eos_params):
     """rho^H_ji, the density difference rho_j - rho_i of a fluid at rest (Fourtakas et al.
     2019), in its odd part: (rho(p_b + dp) - rho(p_b - dp)) / 2 with dp = rho0 g . (x_j - x_i)
-    = -rho0 g . x_ij, rho(p) the inverse equation of state (see sphcli.physics.diffusion)."""
+    = -rho0 g . x_ij, rho(p) the inverse equation of state (see sphcli.physics.diffusion):
+    EOS_ODD, its odd part as a series (sphcli.physics.eos), two pows a pair fewer."""
     gx = gravity[0] * dx + gravity[1] * dy
     if DIM == 3:
         gx += gravity[2] * dz
-    dp = -eos_params.rho0 * gx
-    pb = eos_params.background
-    return 0.5 * (EOS_INV(pb + dp, eos_params) - EOS_INV(pb - dp, eos_params))
+    return EOS_ODD(-eos_params.rho0 * gx, eos_params)
 
 
 @_inline
