@@ -8,6 +8,14 @@ from __future__ import annotations
 import numpy as np
 
 
+def container_box(case) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The [container] box's lower and upper corners: its own, or the domain's where it
+    gives none."""
+    c, d = case.container, case.domain
+    return (c.lower if c.lower is not None else d.lower,
+            c.upper if c.upper is not None else d.upper)
+
+
 def box_planes(lower, upper) -> np.ndarray:
     """Inward-facing planes of an axis-aligned box."""
     lower = np.asarray(lower, dtype=np.float64)

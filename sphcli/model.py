@@ -9,6 +9,7 @@ import numpy as np
 from sphcli.bodies import resolve_bodies
 from sphcli.case.schema import Case
 from sphcli.compile import Combination
+from sphcli.containers import container_box
 from sphcli.grid import GridSpec, make_grid
 from sphcli.initial_pressure import Hydrostatics
 from sphcli.kernels import get_kernel
@@ -125,8 +126,7 @@ def grid_box(case: Case) -> tuple[np.ndarray, np.ndarray]:
     c = case.container
     if c.enabled and c.boundary_layers:
         pad = c.boundary_layers * case.particles.dx
-        c_lo = np.asarray(c.lower if c.lower is not None else lo, dtype=np.float64)
-        c_hi = np.asarray(c.upper if c.upper is not None else hi, dtype=np.float64)
+        c_lo, c_hi = (np.asarray(x, dtype=np.float64) for x in container_box(case))
         lo, hi = np.minimum(lo, c_lo - pad), np.maximum(hi, c_hi + pad)
     return lo, hi
 

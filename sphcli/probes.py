@@ -28,6 +28,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
+from sphcli.containers import container_box
 from sphcli.io.diagnostics import cut_lines
 from sphcli.io.rundir import Frame
 from sphcli.kernels import get_kernel
@@ -180,9 +181,7 @@ def wall_faces(case) -> list[tuple[str, np.ndarray, float, bool, np.ndarray, boo
     out = []
     c = case.container
     if c.enabled:
-        lo = c.lower if c.lower is not None else case.domain.lower
-        hi = c.upper if c.upper is not None else case.domain.upper
-        planes = box(lo, hi).planes
+        planes = box(*container_box(case)).planes
         for row in planes:
             axis = int(np.argmax(np.abs(row[:dim])))
             if not periodic[axis]:
@@ -366,7 +365,7 @@ class GaugeProbe:
         periodic = case.domain.periodic or (False,) * case.domain.dimension
         floor = np.nan
         if c.enabled and not periodic[up]:
-            floor = float((c.lower if c.lower is not None else case.domain.lower)[up])
+            floor = float(container_box(case)[0][up])
         return {"dry": floor, "warned": False}
 
     @staticmethod

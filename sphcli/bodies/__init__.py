@@ -17,7 +17,7 @@ from sphcli.bodies.collide import place_attached as place_attached  # re-exporte
 from sphcli.bodies.collide import place_normals as place_normals  # likewise
 from sphcli.bodies.geometry import Polytope, rotation_matrix
 from sphcli.bodies.motion import MOTIONS, MotionSpec, Pose, cross, moment
-from sphcli.containers import box_planes
+from sphcli.containers import box_planes, container_box
 
 
 @dataclass(frozen=True)
@@ -88,8 +88,7 @@ def resolve_bodies(case, periodic) -> tuple[BodySpec, ...]:
     out = []
     c = case.container
     if c.enabled:
-        lower = c.lower if c.lower is not None else case.domain.lower
-        upper = c.upper if c.upper is not None else case.domain.upper
+        lower, upper = container_box(case)
         poly = geometry.box(lower, upper)
         planes = box_planes(lower, upper)  # rows: lower x, upper x, lower y, ...
         keep = [i for i in range(planes.shape[0]) if not periodic[i // 2]]

@@ -427,8 +427,9 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
                                 f"{item_key('blocks', j)}, and where blocks overlap the "
                                 f"earlier block fills the overlap",
                                 related=[item_key("blocks", j)])
-    c_lo = case.container.lower if case.container.lower is not None else lo
-    c_hi = case.container.upper if case.container.upper is not None else hi
+    from sphcli.containers import box_planes, container_box
+
+    c_lo, c_hi = container_box(case)
     if not all(a < b for a, b in zip(c_lo, c_hi)):
         key = "container.upper" if case.container.upper is not None else "container.lower"
         raise ctx.error(key, f"container.upper must exceed container.lower in every component "
@@ -453,8 +454,6 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
                         "the walls of a periodic case", allowed="0 with domain.periodic",
                         related=["domain.periodic"])
     if case.container.enabled:
-        from sphcli.containers import box_planes
-
         planes = box_planes(c_lo, c_hi)
         periodic = case.domain.periodic or (False,) * len(lo)
         planes = planes[[p for p in range(planes.shape[0]) if not periodic[p // 2]]]

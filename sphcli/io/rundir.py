@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sphcli.containers import container_box
 from sphcli.io.read import read_csv, read_pvd, read_vtkhdf
 
 VTKHDF = "particles.vtkhdf"
@@ -167,10 +168,8 @@ class Run:
         domain where the case gives none); the frames' bounding box without a case.toml."""
         lo = hi = None
         if self.case is not None:
-            lo, hi = self.case.domain.lower, self.case.domain.upper
-            if container:
-                lo = self.case.container.lower or lo
-                hi = self.case.container.upper or hi
+            lo, hi = (container_box(self.case) if container
+                      else (self.case.domain.lower, self.case.domain.upper))
         if lo is None:
             p0 = self.frame(0).points
             lo, hi = p0.min(axis=0)[: self.dim], p0.max(axis=0)[: self.dim]

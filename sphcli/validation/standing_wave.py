@@ -183,12 +183,6 @@ def momentum_signal(diagnostics_csv: Path) -> tuple[np.ndarray, np.ndarray]:
     return d["time"], d["momentum_x"]
 
 
-def mode_signal(probes_csv: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Times and half the difference of the left and right gauges' heights."""
-    t, s, _ = gauge_signals(probes_csv)
-    return t, s
-
-
 def settled_depth(t: np.ndarray, level: np.ndarray) -> float:
     """The still-water depth after the start: the gauges' mean level over the second half
     of the run (the floor at y = 0). Summation density starts the fluid near walls and
