@@ -1,21 +1,19 @@
 #!/usr/bin/env python3
 """The dam-break wall-pressure study: cases/dam_break_buchner_2d.toml with other options,
 each run measured as the validation benchmark measures it (sphcli/validation/
-dam_break_pressure.py: P1's arrival and moving-averaged first peak against Buchner 2002),
-into a markdown table and a plot.
+dam_break_pressure.py: each sensor's arrival and moving-averaged first peak against its
+reference, De Courcy et al. 2024's converged 2D solution at S6-S160, Buchner 2002's
+experiment at P1), into a markdown table and a plot.
 
-    python postprocess/dam_break_pressure_study.py -o runs/pressure_study   # the 4 variants
+    python postprocess/dam_break_pressure_study.py -o runs/pressure_study   # the 5 variants
     python postprocess/dam_break_pressure_study.py --dx 0.005 --end 1.11 \\
-        --variant "continuity:particles.density=continuity" \\
-        --variant "continuity+particles:particles.density=continuity,@walls=particles"
-
-(a new option, e.g. density diffusion once it has its case key, is one more KEY=VALUE.)
+        --variant "shipped:" --variant "delta 0.05:density_diffusion.delta=0.05"
 
 A --variant is LABEL:SET[,SET...], each SET a `--set KEY=VALUE` of the case (VALUE without
-commas), or @walls=particles (the tank as a body of boundary particles, ceil(h_over_dx)
-layers, the domain widened to hold them). Without --variant: defaults, continuity density,
-h_over_dx = 3, walls of boundary particles. The runs go one after another (--threads each),
-into OUT/_work/; OUT/study.md holds the table, OUT/*.png the curves.
+commas). Without --variant: the shipped model, the earlier defaults (collision walls, mass
+summation, H = 2 dx), summation density, h_over_dx = 2, no-slip walls. The runs go one after
+another (--threads each), into OUT/_work/; OUT/study.md holds the table, OUT/*.png the
+curves.
 """
 from __future__ import annotations
 
@@ -52,11 +50,12 @@ def main(argv=None) -> int:
     ctx = Context(out, threads=args.threads, log=lambda s: print(s, file=sys.stderr))
     rows, _ = dbp.study(ctx, args.dx, args.end, variants)
     text = "\n\n".join([
-        f"Dam-break wall pressure, P1 against Buchner (2002): dx = {args.dx:g} m "
+        f"Dam-break wall pressure against De Courcy et al. (2024) and Buchner (2002): "
+        f"dx = {args.dx:g} m "
         f"(H / {dbp.H / args.dx:.0f}), to t* = {float(dbp.t_star(args.end)):.2f}, "
-        f"{args.threads} thread(s). Experiment: arrival t* = "
-        f"{dbp.arrival(*dbp.experiment('P1')):.3f}; bounds: arrival / exp within 0.95-1.05, "
-        f"peak / exp within 0.8-1.2.",
+        f"{args.threads} thread(s). Ratios run / reference (S6-S160: De Courcy et al. 2024, "
+        f"P1: Buchner 2002, experiment's arrival t* = {dbp.arrival(*dbp.reference('P1')):.3f}); "
+        f"the benchmark's bounds: arrival within 0.95-1.05, peak within 0.8-1.2 (not P1's).",
         table(dbp.STUDY_HEADER, rows)])
     (out / "study.md").write_text(text + "\n")
     print(text)

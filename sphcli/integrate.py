@@ -25,10 +25,15 @@ def kick(vel, acc, kind, dt):
 
 
 @_par
-def kick_density(rho, drho, dt):
-    """rho <- rho + dt d rho/dt (continuity density, every particle)."""
+def kick_density(rho, drho, dt, floor):
+    """rho <- max(rho + dt d rho/dt, floor) (continuity density, every particle). With
+    negative pressure clamped the floor is rho0: below it the pressure is 0 whatever the
+    density, so the liquid cannot be in tension, and a fragment that stretches (a film
+    falling along a wall, spray) would otherwise integrate its density down to 0 and below
+    with nothing to stop it; -inf otherwise (tension is allowed)."""
     for i in nb.prange(rho.size):
-        rho[i] += dt * drho[i]
+        r = rho[i] + dt * drho[i]
+        rho[i] = r if r > floor else floor
 
 
 @_par

@@ -63,6 +63,10 @@ class Solver:
                                            rho=rho)
         n = self.state.n
         self.n = n
+        # continuity density stops at rho0 where negative pressure is clamped (integrate.
+        # kick_density says why)
+        self.density_floor = (model.rho0 if model.eos_params.clamp != 0.0
+                              else -math.inf)
         self.neighbours = Neighbours(model.grid, model.search, n, threads, model.dim,
                                      model.lattice_neighbours)
         self.passes = Passes(model, n, walls=bool((self.state.kind != 0).any()))
@@ -164,7 +168,8 @@ class Solver:
         old velocities, as a plain Euler step, makes sound waves grow)."""
         if not self.state.continuity:
             return
-        kick_density(self.rho, self.passes.divergence(self.state, self.neighbours), dt)
+        kick_density(self.rho, self.passes.divergence(self.state, self.neighbours), dt,
+                     self.density_floor)
 
     def velocity_corrections(self, dt: float) -> None:
         """Radial-velocity averaging and dissipation (spec 5.2), after a kick."""

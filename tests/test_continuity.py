@@ -130,3 +130,63 @@ def test_momentum_across_the_channel_stays_zero(compressed):
         pts, _, _ = _fluid(run, k)
         drop = pts0[:, 1].mean() - pts[:, 1].mean()
         assert drop == pytest.approx(0.5 * V * run.times[k], abs=V * 0.2 / C0), run.times[k]
+
+
+# --- the density floor under clamped pressure ------------------------------------------------
+PULL = """
+[domain]
+dimension = 2
+lower = [-0.5, -0.5]
+upper = [0.5, 0.5]
+
+[particles]
+dx = 0.02
+h_over_dx = 3.0
+density = "continuity"
+
+[fluid]
+c0 = 20.0
+clamp_negative_pressure = {clamp}
+
+[forces]
+gravity = [0.0, 0.0]
+
+[container]
+enabled = false
+
+[time]
+end = 0.02
+
+[output]
+every = 0.01
+formats = ["vtkhdf"]
+
+[[blocks]]
+lower = [-0.2, -0.1]
+upper = [0.0, 0.1]
+velocity = [-1.0, 0.0]
+
+[[blocks]]
+lower = [0.0, -0.1]
+upper = [0.2, 0.1]
+velocity = [1.0, 0.0]
+"""
+
+
+@pytest.mark.parametrize("clamp", [True, False])
+def test_density_stops_at_rho0_where_negative_pressure_is_clamped(tmp_path, clamp):
+    """Two blocks pulled apart at 2 m/s (a fragment stretching): along the seam the pairs
+    separate and continuity integrates the density down. With negative pressure clamped
+    nothing can hold the liquid in tension, and the density stops at rho0 (integrate.
+    kick_density); without the clamp the seam goes into tension, below rho0."""
+    from sphcli.case.load import load_case_text
+    from sphcli.io.rundir import Run
+    from sphcli.simulation import run_case
+
+    case = load_case_text(PULL.format(clamp="true" if clamp else "false"), file="pull.toml")
+    run_case(case, tmp_path / "run", threads=1, overwrite=True)
+    rho = np.asarray(Run(tmp_path / "run").frame(-1).fields["density"])
+    if clamp:
+        assert rho.min() >= 1000.0
+    else:
+        assert rho.min() < 1000.0 * (1 - 1e-3)
