@@ -391,6 +391,26 @@ def field_at(value, x: np.ndarray) -> np.ndarray:
     return e(**{v: x[k] for k, v in enumerate(coordinates(x.shape[0]))})
 
 
+def vector_at(values, x: np.ndarray, key: str) -> np.ndarray:
+    """A vector of numbers and expressions in x, y(, z) at the points x (dim, n): (dim, n).
+    Raises ExpressionError naming ``key`` where a value is not finite (the loader checks
+    the lattice; the jitter moves the particles off it)."""
+    out = np.stack([field_at(v, x) for v in values])
+    return finite_at(out, x, key)
+
+
+def finite_at(values: np.ndarray, x: np.ndarray, key: str) -> np.ndarray:
+    """values (the field at the points x), or ExpressionError naming ``key`` and the first
+    point where it is not finite."""
+    ok = np.isfinite(values.reshape(-1, x.shape[1])).all(axis=0)
+    if not ok.all():
+        j = int(np.argmin(ok))
+        at = ", ".join(f"{c} = {x[k, j]:.6g}" for k, c in enumerate(coordinates(x.shape[0])))
+        raise ExpressionError(f"{key}: not finite at the particle at {at}",
+                              "an expression finite over the block")
+    return values
+
+
 def lattice_chunks(lower, upper, dx: float, chunk: int = 1 << 18):
     """The sites of a block's lattice (sphcli.state.block_lattice), in chunks (dim, <=
     chunk): a check over them needs no memory for the whole block."""

@@ -86,6 +86,29 @@ def hydrostatic(x: np.ndarray, lower, upper, hs: Hydrostatics) -> tuple[np.ndarr
     return np.ascontiguousarray(x + shift[None, :] * e[:, None]), rho
 
 
+def _expression_field(text: str, key: str) -> PressureField:
+    """p given by an expression in x, y(, z) (sphcli.expressions), the density from the
+    inverse equation of state, the lattice as placed. Unlike hydrostatic, the sites do not
+    move: a general field has no column to compress along, and its particles' volumes
+    m / rho then differ from the space they fill by p / (rho0 c0^2) (under 1 % at the Mach
+    numbers sphcli runs), the error the hydrostatic start's compression removes."""
+    from sphcli.expressions import field_at, finite_at
+
+    def func(x, lower, upper, hs):
+        p = field_at(text, x)
+        rho = np.asarray(hs.density_of(p), dtype=np.float64)
+        finite_at(p, x, key)
+        return x, finite_at(np.where(rho > 0.0, rho, np.nan), x, f"{key} (its density)")
+
+    return PressureField(text, "an expression in x, y(, z)", func)
+
+
+def pressure_field(value: str, key: str) -> PressureField:
+    """The named field (PRESSURE_FIELDS), or an expression's (the loader checked it; key
+    names it in errors)."""
+    return PRESSURE_FIELDS[value] if value in PRESSURE_FIELDS else _expression_field(value, key)
+
+
 PRESSURE_FIELDS = {
     p.name: p
     for p in (

@@ -98,12 +98,55 @@ def mach_speed(case: Case, m) -> tuple[float, str]:
     h_fluid = fluid_height(case, m.gravity)
     cands.append((math.sqrt(2.0 * g * h_fluid), f"sqrt(2 |g| h_fluid), h_fluid {h_fluid:.4g} m"))
     for i, b in enumerate(case.blocks):
-        v = float(np.linalg.norm(b.velocity)) if b.velocity is not None else 0.0
+        v = _block_speed(b, case.particles.dx)
         field = VELOCITY_FIELDS[b.velocity_field].peak(b)
         what = " + ".join(x for x, on in (("|velocity|", v > 0.0),
                                           (f"{b.velocity_field} amplitude", field > 0.0)) if on)
         cands.append((v + field, f"blocks.{i} initial speed ({what or 'at rest'})"))
     return max(cands, key=lambda c: c[0])
+
+
+def _block_speed(b, dx: float) -> float:
+    """|velocity| of a block: of its numbers, or the largest over its lattice sites where
+    components are expressions (sphcli.expressions)."""
+    from sphcli.expressions import field_at, is_expression, lattice_chunks
+
+    if b.velocity is None:
+        return 0.0
+    if not any(map(is_expression, b.velocity)):
+        return float(np.linalg.norm(b.velocity))
+    peak = 0.0
+    for x in lattice_chunks(b.lower, b.upper, dx):
+        v = np.stack([field_at(c, x) for c in b.velocity])
+        if v.size:
+            peak = max(peak, float(np.sqrt((v * v).sum(axis=0)).max()))
+    return peak
+
+
+def case_expressions(case: Case) -> dict[str, str]:
+    """The expressions of a case (sphcli.expressions), by key, as written: a block's
+    velocity and pressure, an expression motion's angle and displacement."""
+    from sphcli.expressions import is_expression
+    from sphcli.initial_pressure import PRESSURE_FIELDS
+
+    def vector(values):
+        return "[" + ", ".join(v if is_expression(v) else f"{v:g}" for v in values) + "]"
+
+    out = {}
+    for i, b in enumerate(case.blocks):
+        if b.velocity is not None and any(map(is_expression, b.velocity)):
+            out[f"blocks.{i}.velocity"] = vector(b.velocity)
+        if b.pressure not in PRESSURE_FIELDS:
+            out[f"blocks.{i}.pressure"] = b.pressure
+    for i, body in enumerate(case.bodies):
+        m = body.motion
+        if m.kind != "expression":
+            continue
+        if is_expression(m.angle):
+            out[f"bodies.{i}.motion.angle"] = m.angle
+        if m.displacement is not None and any(map(is_expression, m.displacement)):
+            out[f"bodies.{i}.motion.displacement"] = vector(m.displacement)
+    return out
 
 
 def check_warnings(case: Case, m, lim: dict) -> list[str]:
@@ -179,6 +222,7 @@ def check_report(case: Case, run_dir: Path | None = None) -> dict:
         "output_bytes_uncompressed": output_bytes,
         "blocks_rounded": block_rounding(case),
         "models": selected_models(case),
+        "expressions": case_expressions(case),
         "warnings": warnings,
     }
 
@@ -222,6 +266,10 @@ def format_check(r: dict) -> str:
         "models",
     ]
     lines += [f"  {k:<20} {v}" for k, v in r["models"].items()]
+    if r["expressions"]:
+        lines.append("expressions")
+        width = max(20, *map(len, r["expressions"]))
+        lines += [f"  {k:<{width}} {v}" for k, v in r["expressions"].items()]
     if r["blocks_rounded"]:
         lines.append("blocks filled with a whole number of spacings dx (not as asked)")
         lines += [f"  {format_block_rounding(k, b)}" for k, b in r["blocks_rounded"].items()]

@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sphcli.case.schema import Case
-from sphcli.initial_pressure import PRESSURE_FIELDS, Hydrostatics
+from sphcli.expressions import vector_at
+from sphcli.initial_pressure import Hydrostatics, pressure_field
 from sphcli.velocity_fields import VELOCITY_FIELDS
 
 FLUID = 0
@@ -173,9 +174,9 @@ def _block_particles(case: Case, hydrostatics: Hydrostatics | None):
         if case.particles.jitter > 0.0 and b.kind == "fluid":
             x += case.particles.jitter * dx * rng.uniform(-1.0, 1.0, size=x.shape)
         v = VELOCITY_FIELDS[b.velocity_field].func(x, b)
-        if b.velocity is not None:
-            v += np.asarray(b.velocity, dtype=np.float64)[:, None]
-        field_func = PRESSURE_FIELDS[b.pressure].func
+        if b.velocity is not None:  # numbers and expressions in x, y(, z)
+            v += vector_at(b.velocity, x, f"blocks.{i}.velocity")
+        field_func = pressure_field(b.pressure, f"blocks.{i}.pressure").func
         if field_func is None:
             r = np.full(x.shape[1], case.fluid.rho0)
         else:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from sphcli.bodies.geometry import rotation_matrix
+from sphcli.expressions import TimeMotion, is_expression
 from sphcli.textfile import SCHEDULE_LIMIT, TextFileError, read_text
 
 
@@ -110,6 +111,7 @@ class MotionSpec:
     inertia: np.ndarray | None = None  # (1, 1) in 2D, (3, 3) in 3D, about the centroid
     velocity: np.ndarray | None = None
     angular_velocity: np.ndarray | None = None  # (3,)
+    expressions: TimeMotion | None = None  # kind "expression"
 
 
 def _pose(spec: MotionSpec, angle, shift, rate, vel) -> Pose:
@@ -139,6 +141,11 @@ def _oscillation(spec: MotionSpec, t: float) -> Pose:
 def _translation(spec: MotionSpec, t: float) -> Pose:
     v = spec.velocity
     return _pose(spec, 0.0, v * t, 0.0, v)
+
+
+def _expression(spec: MotionSpec, t: float) -> Pose:
+    angle, shift, rate, vel = spec.expressions.at(t)
+    return _pose(spec, angle, shift, rate, vel)
 
 
 def _schedule(spec: MotionSpec, t: float) -> Pose:
@@ -182,6 +189,15 @@ def _check_oscillation(m, dim: int, base: Path):
 def _check_translation(m, dim: int, base: Path):
     if m.velocity is None or not any(m.velocity):
         raise MotionError("velocity", "translation needs a non-zero velocity")
+    return m
+
+
+def _check_expression(m, dim: int, base: Path):
+    """Syntax, names and components are the loader's (sphcli.case.load: the schema marks
+    angle and displacement as expressions in t), and so are the values over the run."""
+    if not is_expression(m.angle) and not any(map(is_expression, m.displacement or ())):
+        raise MotionError("angle", "expression needs angle and/or displacement, "
+                          "expressions in t (e.g. angle = \"0.05*sin(2*pi*t/1.2)\")")
     return m
 
 
@@ -247,6 +263,10 @@ def _translation_params(m, dim: int, poly) -> dict:
     return dict(velocity=np.asarray(m.velocity, dtype=np.float64))
 
 
+def _expression_params(m, dim: int, poly) -> dict:
+    return dict(expressions=TimeMotion.build(m.angle, m.displacement, dim))
+
+
 def _schedule_params(m, dim: int, poly) -> dict:
     return dict(schedule=Schedule.read(m.file, dim))
 
@@ -294,6 +314,9 @@ MOTIONS = {
                _translation, _check_translation, _translation_params),
         Motion("schedule", "piecewise-linear angle and displacement from a CSV file",
                _schedule, _check_schedule, _schedule_params),
+        Motion("expression", "angle and displacement as expressions in t, relative to the "
+               "start (docs/expressions.md); velocities their exact derivatives",
+               _expression, _check_expression, _expression_params),
         Motion("free", "rigid-body dynamics: gravity and the fluid's impulses", None,
                _check_free, _free_params),
     )

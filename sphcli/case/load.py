@@ -16,6 +16,7 @@ import dataclasses
 import itertools
 import math
 import tomllib
+import types
 import typing
 from collections.abc import Sequence
 from pathlib import Path
@@ -83,6 +84,7 @@ def load_case_text(text: str, file: str = "<string>", overrides: Sequence[str] =
     case = _check_bodies(case, ctx, Path(file).parent if not file.startswith("<") else Path.cwd())
     _check_probes(case, ctx)
     _check_density_diffusion(case, ctx)
+    _check_expression_values(case, ctx)
     if not case.meta.name and not file.startswith("<"):
         case = dataclasses.replace(case, meta=dataclasses.replace(case.meta, name=Path(file).stem))
     return case
@@ -274,15 +276,25 @@ def _convert_table(cls, data, path: str, ctx: _Context):
     return cls(**values)
 
 
+def _number_or_expression(tp) -> bool:
+    """``float | str``: a number, or an expression (sphcli.expressions) in a string."""
+    return (typing.get_origin(tp) in (typing.Union, types.UnionType)
+            and set(typing.get_args(tp)) == {float, str})
+
+
 def _convert(tp, meta, value, key: str, ctx: _Context):
     if dataclasses.is_dataclass(tp):
         return _convert_table(tp, value, key, ctx)
+    if _number_or_expression(tp):
+        if isinstance(value, str):
+            return _convert_expression(meta, value, key, ctx)
+        return _convert_scalar(float, meta, value, key, ctx)
     if typing.get_origin(tp) is tuple:
         item = typing.get_args(tp)[0]
         if dataclasses.is_dataclass(item):
             return _convert_table_array(item, meta, value, key, ctx)
-        if item is float:
-            return _convert_vector(meta, value, key, ctx)
+        if item is float or _number_or_expression(item):
+            return _convert_vector(meta, value, key, ctx, _number_or_expression(item))
         if typing.get_origin(item) is tuple:  # an array of vectors
             if not isinstance(value, list) or not value:
                 raise ctx.error(key, f"expected an array of arrays of numbers, got "
@@ -305,16 +317,21 @@ def _convert_table_array(item, meta, value, key, ctx):
     return tuple(_convert_table(item, v, item_key(key, i), ctx) for i, v in enumerate(value))
 
 
-def _convert_vector(meta, value, key, ctx):
+def _convert_vector(meta, value, key, ctx, expressions: bool = False):
+    what = "numbers or expressions (strings)" if expressions else "numbers"
     if not isinstance(value, list):
-        raise ctx.error(key, f"expected an array of numbers, got {_toml_type(value)}")
+        raise ctx.error(key, f"expected an array of {what}, got {_toml_type(value)}")
     if meta.get("length") == "dim" and ctx.dim is not None and len(value) != ctx.dim:
         raise ctx.error(key, f"expected {ctx.dim} components (domain.dimension = {ctx.dim}), "
                         f"got {len(value)}", related=["domain.dimension"])
     out = []
     for i, v in enumerate(value):
+        if expressions and isinstance(v, str):
+            out.append(_convert_expression(meta, v, key, ctx, f"component {i}: "))
+            continue
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ctx.error(key, f"component {i} must be a number, got {_toml_type(v)}")
+            raise ctx.error(key, f"component {i} must be a {what[:-1].replace('s or', ' or')}"
+                            f", got {_toml_type(v)}")
         if not math.isfinite(v):
             raise ctx.error(key, f"component {i} must be finite, got {v}")
         out.append(float(v))
@@ -346,6 +363,34 @@ def _convert_strings(meta, value, key, ctx):
         if allowed is not None and v not in allowed:
             raise ctx.error(key, f"invalid value {_show(v)}", ", ".join(map(str, allowed)))
     return tuple(value)
+
+
+def expression_variables(meta, dim: int | None) -> tuple[str, ...]:
+    """The variables of a field's expressions: its metadata's ``expression``, "xyz" (the
+    coordinates, as many as the dimension) or "t"."""
+    from sphcli.expressions import TIME, coordinates
+
+    return TIME if meta["expression"] == "t" else coordinates(dim or 3)
+
+
+def _convert_expression(meta, value: str, key: str, ctx, prefix: str = "",
+                        named: list | None = None) -> str:
+    """Check an expression (sphcli.expressions: syntax, names, allowed constructs); the
+    case keeps its text. ``named``: the field's named values, which it is not one of."""
+    from sphcli.expressions import ExpressionError, compile_expression
+
+    _check_text(value, key, ctx)
+    variables = expression_variables(meta, ctx.dim)
+    try:
+        compile_expression(value, variables)
+    except ExpressionError as e:
+        if named is not None:
+            raise ctx.error(key, f"invalid value {_show(value)}: neither one of the named "
+                            f"values nor an expression in {', '.join(variables)}: {e}",
+                            f"{', '.join(map(str, named))}, or an expression in "
+                            f"{', '.join(variables)}") from None
+        raise ctx.error(key, f"{prefix}{e}", e.allowed) from None
+    return value
 
 
 def _check_text(value: str, key: str, ctx) -> None:
@@ -389,6 +434,8 @@ def _convert_scalar(tp, meta, value, key, ctx):
             raise ctx.error(key, message, allowed)
     allowed = choices_of(meta)
     if allowed is not None and value not in allowed:
+        if meta.get("expression") and isinstance(value, str):  # a name, or an expression
+            return _convert_expression(meta, value, key, ctx, named=allowed)
         raise ctx.error(key, f"invalid value {_show(value)}", ", ".join(map(str, allowed)))
     return value
 
@@ -626,3 +673,98 @@ def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
         del poly
         bodies.append(b)
     return dataclasses.replace(case, bodies=tuple(bodies))
+
+
+# Times at which a motion's expressions are checked over [0, time.end] (sampled evenly).
+MOTION_SAMPLES = 10001
+
+
+def _check_expression_values(case: Case, ctx: _Context) -> None:
+    """The expressions are finite where they are used: a block's at its lattice sites (the
+    whole box its lattice fills, before earlier blocks and bodies take their share and
+    before the jitter), its pressure's density too (the inverse equation of state: it needs
+    the model, and is checked when the model can be derived: else the run fails on that);
+    a motion's angle, displacement and their derivatives at MOTION_SAMPLES times over
+    [0, time.end]."""
+    from sphcli.expressions import coordinates, field_at, first_bad, is_expression
+
+    dx = case.particles.dx
+    names = coordinates(case.domain.dimension)
+    for i, b in enumerate(case.blocks):
+        key = item_key("blocks", i)
+        comps = [(f"{key}.velocity", f"component {k} ", v) for k, v in
+                 enumerate(b.velocity or ()) if is_expression(v)]
+        if b.pressure not in _pressure_names():
+            comps.append((f"{key}.pressure", "", b.pressure))
+        if not comps:
+            continue
+        p_range = [math.inf, -math.inf]
+        for x in _lattice_chunks(b, dx):
+            for k, what, text in comps:
+                values = field_at(text, x)
+                j = first_bad(values)
+                if j is not None:
+                    at = ", ".join(f"{c} = {x[n, j]:.6g}" for n, c in enumerate(names))
+                    raise ctx.error(k, f"{what}{_show(text)} is {values[j]:g} at the lattice "
+                                    f"site {at}", "an expression finite over the block")
+                if k.endswith("pressure") and values.size:
+                    p_range = [min(p_range[0], float(values.min())),
+                               max(p_range[1], float(values.max()))]
+        if b.pressure not in _pressure_names() and p_range[0] <= p_range[1]:
+            _check_pressure_density(case, ctx, f"{key}.pressure", b.pressure, p_range)
+    for i, body in enumerate(case.bodies):
+        m = body.motion
+        if m.kind != "expression":
+            continue
+        _check_motion_samples(m, case, ctx, f"{item_key('bodies', i)}.motion")
+
+
+def _pressure_names():
+    from sphcli.initial_pressure import PRESSURE_FIELDS
+
+    return PRESSURE_FIELDS
+
+
+def _lattice_chunks(block, dx):
+    from sphcli.expressions import lattice_chunks
+
+    return lattice_chunks(block.lower, block.upper, dx)
+
+
+def _check_pressure_density(case: Case, ctx: _Context, key: str, text: str, p_range) -> None:
+    """The density rho(p) of the inverse equation of state is finite and > 0 over the
+    expression's range (it increases with p: the ends suffice)."""
+    from sphcli.model import derive
+
+    try:
+        hs = derive(case).hydrostatics
+    except ValueError:  # no model (e.g. c0 not derivable): `run` and `check` say why
+        return
+    rho = hs.density_of(np.asarray(p_range, dtype=np.float64))
+    for p, r in zip(p_range, rho):
+        if not (math.isfinite(r) and r > 0.0):
+            raise ctx.error(key, f"{_show(text)} reaches p = {p:g} Pa, where the inverse "
+                            f"equation of state ({case.fluid.eos}) gives the density {r:g}",
+                            "pressures whose density is finite and > 0 (with tait, p > "
+                            "-rho0 c0^2 / gamma)")
+
+
+def _check_motion_samples(m, case: Case, ctx: _Context, key: str) -> None:
+    from sphcli.expressions import TimeMotion, first_bad
+
+    end = case.time.end
+    t = np.linspace(0.0, end, MOTION_SAMPLES)
+    tm = TimeMotion.build(m.angle, m.displacement, case.domain.dimension)
+    angle, shift, rate, vel = tm.sample(t)
+    checks = [("angle", "", m.angle, angle, ""), ("angle", "", m.angle, rate, "its rate d/dt ")]
+    for k in range(shift.shape[0]):
+        text = m.displacement[k] if m.displacement is not None else 0.0
+        checks += [("displacement", f"component {k} ", text, shift[k], ""),
+                   ("displacement", f"component {k} ", text, vel[k], "its rate d/dt ")]
+    for name, comp, text, values, what in checks:
+        j = first_bad(values)
+        if j is not None:
+            raise ctx.error(f"{key}.{name}", f"{comp}{_show(text)}: {what}is {values[j]:g} at "
+                            f"t = {t[j]:.6g} s (checked at {MOTION_SAMPLES} times over "
+                            f"[0, time.end = {end:g} s])", "an expression finite, with a "
+                            "finite derivative, over the run")

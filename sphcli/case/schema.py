@@ -158,9 +158,10 @@ class Fluid:
 class Block:
     lower: tuple[float, ...] = _req("Lower corner of the block of fluid.", "m", length="dim")
     upper: tuple[float, ...] = _req("Upper corner of the block of fluid.", "m", length="dim")
-    velocity: tuple[float, ...] | None = _f(
-        None, "Initial velocity (default: at rest); added to velocity_field.", "m/s",
-        length="dim")
+    velocity: tuple[float | str, ...] | None = _f(
+        None, "Initial velocity (default: at rest); added to velocity_field. Each component "
+        "a number or an expression in x, y(, z) (docs/expressions.md), e.g. "
+        "[\"-100*x\", \"100*y\"].", "m/s", length="dim", expression="xyz")
     velocity_field: str = _f("none", "A named initial velocity field (taylor_green: "
                              "u = -U cos(2 pi x/L) sin(2 pi y/L), v = U sin cos; "
                              "standing_wave: linear theory's first sloshing mode of the "
@@ -181,8 +182,11 @@ class Block:
                        "equation of state, and the lattice compressed along gravity so that "
                        "each particle's mass fills its volume m / rho (Fourtakas et al. 2019; "
                        "docs/physics.md). With continuity density the start matters most: the "
-                       "density keeps the transient's memory.",
-                       choices=_pressure_field_names)
+                       "density keeps the transient's memory. Or an expression in x, y(, z) "
+                       "(docs/expressions.md), e.g. \"1000*9.81*(0.5 - y)\": that pressure "
+                       "(before fluid.background_pressure) and the density from the inverse "
+                       "equation of state on the lattice as placed.",
+                       choices=_pressure_field_names, expression="xyz")
 
 
 @dataclass(frozen=True)
@@ -349,6 +353,13 @@ class Motion:
     angular_velocity: tuple[float, ...] | None = _f(
         None, "free: initial angular velocity (2D: one number, about z; 3D: a vector).",
         "rad/s")
+    angle: float | str | None = _f(
+        None, "expression: rotation angle about axis through pivot, an expression in t "
+        "(docs/expressions.md), e.g. \"0.05*sin(2*pi*t/1.2)*(t < 3.6)\"; relative to its "
+        "value at t = 0 (the body starts where the case puts it).", "rad", expression="t")
+    displacement: tuple[float | str, ...] | None = _f(
+        None, "expression: displacement of the pivot, numbers or expressions in t, relative "
+        "to the value at t = 0.", "m", length="dim", expression="t")
 
 
 @dataclass(frozen=True)
