@@ -341,6 +341,13 @@ class Expression:
             out = self._func(*args)
         return np.asarray(out, dtype=np.float64).reshape(shape)
 
+    def scalar(self, value: float) -> float:
+        """The value at one point of its (at most one) variable: the per-step path of a
+        body's motion, a few microseconds (no broadcasting)."""
+        if self._func is None:
+            return self._const
+        return float(self._func(np.array([value], dtype=np.float64))[0])
+
     def derivative(self, var: str) -> Expression:
         """d/d var, exact (symbolic)."""
         d = _d(self.tree, var)
@@ -459,10 +466,16 @@ class TimeMotion:
         """(angle, displacement (dim, n), rate, velocity (dim, n)) at the times t (n,)."""
         def ev(e):
             return e(t=t) if e is not None else np.zeros_like(t)
-        return (ev(self.angle) - self.angle0, np.stack([ev(e) for e in self.shift])
-                - self.shift0[:, None], ev(self.d_angle), np.stack([ev(e) for e in self.d_shift]))
+        with np.errstate(invalid="ignore"):  # inf - inf: the loader reports the inf
+            return (ev(self.angle) - self.angle0, np.stack([ev(e) for e in self.shift])
+                    - self.shift0[:, None], ev(self.d_angle),
+                    np.stack([ev(e) for e in self.d_shift]))
 
     def at(self, t: float):
-        """(angle, displacement, angular rate, velocity) at time t."""
-        a, s, r, v = self.sample(np.array([float(t)]))
-        return float(a[0]), s[:, 0], float(r[0]), v[:, 0]
+        """(angle, displacement, angular rate, velocity) at time t (per step: one numexpr
+        call per expression, its compiled program)."""
+        def ev(e):
+            return e.scalar(t) if e is not None else 0.0
+        return (ev(self.angle) - self.angle0,
+                np.array([ev(e) for e in self.shift]) - self.shift0, ev(self.d_angle),
+                np.array([ev(e) for e in self.d_shift]))

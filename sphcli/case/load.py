@@ -279,7 +279,7 @@ def _convert_table(cls, data, path: str, ctx: _Context):
 def _number_or_expression(tp) -> bool:
     """``float | str``: a number, or an expression (sphcli.expressions) in a string."""
     return (typing.get_origin(tp) in (typing.Union, types.UnionType)
-            and set(typing.get_args(tp)) == {float, str})
+            and set(typing.get_args(tp)) - {type(None)} == {float, str})
 
 
 def _convert(tp, meta, value, key: str, ctx: _Context):
@@ -330,8 +330,8 @@ def _convert_vector(meta, value, key, ctx, expressions: bool = False):
             out.append(_convert_expression(meta, v, key, ctx, f"component {i}: "))
             continue
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ctx.error(key, f"component {i} must be a {what[:-1].replace('s or', ' or')}"
-                            f", got {_toml_type(v)}")
+            one = "a number or an expression (a string)" if expressions else "a number"
+            raise ctx.error(key, f"component {i} must be {one}, got {_toml_type(v)}")
         if not math.isfinite(v):
             raise ctx.error(key, f"component {i} must be finite, got {v}")
         out.append(float(v))
