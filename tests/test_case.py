@@ -380,7 +380,7 @@ def test_block_pressure_hydrostatic_accepted_and_default_none():
 def test_block_pressure_bad_name_lists_the_fields():
     e = error_of(MINIMAL + 'pressure = "hydrostatc"\n')
     assert str(e).startswith("case.toml:12: blocks.0.pressure: invalid value \"hydrostatc\"")
-    assert e.allowed == "hydrostatic, none"
+    assert e.allowed == "hydrostatic, none, or an expression in x, y"  # docs/expressions.md
 
 
 def test_block_pressure_refused_on_a_boundary_block():

@@ -51,6 +51,11 @@ def _section(cls, header: str, owner: dataclasses.Field, out: list[str]) -> None
 
 def _type_name(tp, f) -> str:
     names = {float: "float", int: "integer", bool: "boolean", str: "string"}
+    expr = f.metadata.get("expression")
+    if expr is not None:  # numbers or expressions (sphcli.expressions) in strings
+        names[str] = f"expression in {'x, y(, z)' if expr == 'xyz' else expr}"
+        names[float | str] = f"float or {names[str]}"
+        names[float | str | None] = names[float | str]
     if typing.get_origin(tp) is tuple:
         inner = typing.get_args(tp)[0]
         if typing.get_origin(inner) is tuple:  # array of vectors
@@ -59,6 +64,8 @@ def _type_name(tp, f) -> str:
         item = names[inner]
         size = " (`dimension` items)" if f.metadata.get("length") == "dim" else ""
         return f"array of {item}{size}"
+    if expr is not None and tp is str:  # a named value, or an expression
+        return f"string or {names[str]}"
     return names[tp]
 
 
@@ -79,6 +86,8 @@ def _allowed(f) -> str:
             parts.append(", ".join(f"`{c}`" for c in choices()))
         except ImportError:
             parts.append("see registry")
+        if f.metadata.get("expression"):
+            parts[-1] += ", or an expression"
     return _cell("; ".join(parts))
 
 
