@@ -260,7 +260,7 @@ upper = [1.0, 0.5]
     ('name = "b"\nlower = [0, 0]\nupper = [1, 1]\n[bodies.motion]\nkind = "schedule"\n'
      'file = "nope.csv"', "bodies.0.motion.file", "cannot read"),
     ('name = "b"\nlower = [0, 0]\nupper = [1, 1]\n[bodies.motion]\nkind = "spin"',
-     "bodies.0.motion.kind", "allowed: fixed, free, oscillation, rotation, schedule, translation"),
+     "bodies.0.motion.kind", "allowed: expression, fixed, free, oscillation, rotation, schedule, translation"),
     # issue 11, defect 8: a free body's inertia must be one the dynamics can divide by
     ('name = "b"\nrole = "obstacle"\nlower = [0.4, 0.6]\nupper = [0.6, 0.8]\n'
      '[bodies.motion]\nkind = "free"\ndensity = 500.0\ninertia = [0.0]',
