@@ -366,3 +366,35 @@ def test_sphcli_check_json_lists_the_expressions(tmp_path):
                           capture_output=True, text=True, timeout=scaled(120))
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["expressions"] == {"blocks.0.velocity": "[-10*y, 10*x]"}
+
+
+def test_a_pressure_expression_is_for_fluid_blocks():
+    e = error_of(BOX + 'kind = "boundary"\npressure = "1000*(0.3 - y)"\n')
+    assert e.key == "blocks.0.pressure" and e.line == KEY_LINE + 1
+    assert "for fluid blocks" in e.message
+
+
+def test_a_pressure_expression_needs_no_gravity():
+    """Unlike "hydrostatic", an expression is any field: accepted without gravity."""
+    case = load_case_text(BOX + 'pressure = "100"\n')
+    _, _, rho = fluid(case)
+    assert np.all(rho > 1000.0) and np.ptp(rho) == 0.0
+
+
+JITTERED = BOX.replace("dx = 0.05\n", "dx = 0.05\njitter = 0.4\n") + \
+    'velocity = ["1/floor(abs(x)/0.05 + 0.6)", 0]\n'  # finite on the lattice, not off it
+
+
+def test_a_jittered_particle_that_meets_a_singularity_stops_the_setup(tmp_path):
+    case = load_case_text(JITTERED)  # the loader checks the lattice: finite there
+    with pytest.raises(ExpressionError, match=r"^blocks\.0\.velocity: not finite at the "
+                       r"particle at x = -?0\.0"):
+        initial_state(case)
+    path = tmp_path / "case.toml"
+    path.write_text(JITTERED)
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "run", str(path), "-o", str(out),
+                           "-q"], capture_output=True, text=True, timeout=scaled(120))
+    assert proc.returncode == 2, proc.stderr
+    assert f"sphcli: error: {path}: blocks.0.velocity: not finite at the particle" in proc.stderr
+    assert not out.exists()
