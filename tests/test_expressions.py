@@ -398,3 +398,50 @@ def test_a_jittered_particle_that_meets_a_singularity_stops_the_setup(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert f"sphcli: error: {path}: blocks.0.velocity: not finite at the particle" in proc.stderr
     assert not out.exists()
+
+
+def test_angle_and_displacement_are_refused_for_other_kinds():
+    e = error_of(SLOSH.replace("period = 1.40", 'period = 1.40\nangle = "0.1*t"'))
+    assert e.key == "bodies.0.motion.angle"
+    assert 'used by kind = "expression" only, not by "oscillation"' in e.message
+
+
+def test_an_expression_motion_reproduces_the_oscillation_in_3d():
+    """In 3D the angle turns about motion.axis, as the other kinds do."""
+    slosh = (REPO / "cases" / "sloshing_rotating_3d.toml").read_text()
+    expr = slosh.replace('kind = "oscillation"', 'kind = "expression"').replace(
+        "angle_amplitude = 0.1745  # 10 degrees", 'angle = "0.1745*sin(2*pi*t/0.97)"')
+    case_a, case_b = load_case_text(slosh), load_case_text(expr)
+    per = (False, False, False)
+    a = resolve_bodies(case_a, per)[-1].motion
+    b = resolve_bodies(case_b, per)[-1].motion
+    assert b.kind == "expression" and np.allclose(b.axis, [0.0, 1.0, 0.0])
+    for t in np.linspace(0.0, 3.0, 13):
+        p, q = MOTIONS["oscillation"].pose(a, t), MOTIONS["expression"].pose(b, t)
+        for u, v in ((p.X, q.X), (p.R, q.R), (p.V, q.V), (p.omega, q.omega)):
+            np.testing.assert_allclose(v, u, rtol=0, atol=1e-13)
+
+
+def test_a_run_with_an_expression_motion_is_the_oscillation_run(tmp_path):
+    """End to end: the sloshing tank rocked by kind = "expression" with the oscillation's
+    sine runs as the shipped oscillation does (the poses agree to 1e-13: the runs agree to
+    far below the diagnostics' printed digits)."""
+    case = REPO / "cases" / "sloshing_rotating_2d.toml"
+    common = ["--set", "time.max_steps=40", "--set", "particles.dx=0.025", "--threads", "1",
+              "-q"]
+    expr = ["--set", "bodies.0.motion.kind=expression", "--set",
+            "bodies.0.motion.angle=0.1396*sin(2*pi*t/1.40)"]
+    rows = []
+    for name, extra in (("osc", []), ("expr", expr)):
+        out = tmp_path / name
+        proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "run", str(case), "-o",
+                               str(out), *common, *extra], capture_output=True, text=True,
+                              timeout=scaled(600))
+        assert proc.returncode == 0, proc.stderr
+        lines = (out / "diagnostics.csv").read_text().splitlines()
+        cols = lines[0].split(",")
+        rows.append(np.array([[float(v) for v in r.split(",")] for r in lines[1:]]))
+    keep = [cols.index(c) for c in ("time", "kinetic_energy", "momentum_x", "momentum_y",
+                                    "max_speed")]
+    np.testing.assert_allclose(rows[1][:, keep], rows[0][:, keep], rtol=1e-9, atol=1e-12)
+    assert rows[1][-1, cols.index("kinetic_energy")] > 0.0  # the tank set the liquid moving

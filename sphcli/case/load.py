@@ -713,10 +713,15 @@ def _check_expression_values(case: Case, ctx: _Context) -> None:
         if b.pressure not in _pressure_names() and p_range[0] <= p_range[1]:
             _check_pressure_density(case, ctx, f"{key}.pressure", b.pressure, p_range)
     for i, body in enumerate(case.bodies):
-        m = body.motion
+        m, key = body.motion, f"{item_key('bodies', i)}.motion"
         if m.kind != "expression":
+            for name in ("angle", "displacement"):
+                if getattr(m, name) is not None:
+                    raise ctx.error(f"{key}.{name}", f"used by kind = \"expression\" only, "
+                                    f"not by {_show(m.kind)} (it would be ignored)",
+                                    related=[f"{key}.kind"])
             continue
-        _check_motion_samples(m, case, ctx, f"{item_key('bodies', i)}.motion")
+        _check_motion_samples(m, case, ctx, key)
 
 
 def _pressure_names():
