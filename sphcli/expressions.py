@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import ast
 import math
+import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -84,7 +85,10 @@ def _tree(node, variables):
             raise ExpressionError(f"{what} are not allowed in an expression" if
                                   isinstance(v, str) else f"{what} is not allowed (numbers only)",
                                   allowed_names(variables))
-        return ("num", float(v))
+        try:
+            return ("num", float(v))
+        except OverflowError:
+            raise ExpressionError(f"the number {str(v)[:20]}... is too large") from None
     if isinstance(node, ast.Name):
         if node.id in variables:
             return ("var", node.id)
@@ -303,6 +307,18 @@ def _d(t, v):
 
 # --- compiled expressions ---------------------------------------------------------------
 
+def _numexpr_says(e: Exception) -> str:
+    """numexpr's reason in words: its opcodes name the types (and_ddd: & of two numbers,
+    the first letter the result's)."""
+    m = re.search(r"opcode for '([a-z0-9]+)_([a-z]+)'", str(e))
+    if m is None:
+        return str(e)
+    kinds = {"d": "number", "b": "comparison", "i": "integer", "l": "integer"}
+    args = ", ".join(kinds.get(c, c) for c in m.group(2)[1:])
+    return (f"{m.group(1)} of ({args}) is not defined; logical & | ~ and where() take "
+            f"comparisons, e.g. (x > 0) & (y < 1)")
+
+
 @dataclass(frozen=True, eq=False)
 class Expression:
     """A checked expression, compiled by numexpr. Call it with arrays of the variables it
@@ -313,6 +329,8 @@ class Expression:
     tree: tuple = field(repr=False)
     canonical: str = field(init=False, repr=False)
     used: tuple[str, ...] = field(init=False)
+    _func: object = field(init=False, repr=False)  # numexpr's compiled program, or None
+    _const: float | None = field(init=False, repr=False)  # the value of a constant
 
     def __post_init__(self):
         object.__setattr__(self, "canonical", _render(self.tree))
@@ -325,8 +343,9 @@ class Expression:
                 const = None
             else:
                 func, const = None, float(numexpr.evaluate(self.canonical, local_dict={}))
-        except (TypeError, ValueError, KeyError, ZeroDivisionError, OverflowError) as e:
-            raise ExpressionError(f"cannot be evaluated: {e}") from None
+        except (TypeError, ValueError, KeyError, NotImplementedError, ZeroDivisionError,
+                OverflowError, SyntaxError) as e:  # numexpr's compiler refused it
+            raise ExpressionError(f"cannot be evaluated: {_numexpr_says(e)}") from None
         object.__setattr__(self, "_func", func)
         object.__setattr__(self, "_const", const)
 
@@ -368,7 +387,8 @@ def compile_expression(text: str, variables: tuple[str, ...]) -> Expression:
         node = ast.parse(text.strip(), mode="eval")
     except SyntaxError as e:
         where = f" at character {e.offset}" if e.offset else ""
-        raise ExpressionError(f"syntax error{where} in {text!r}: {e.msg}") from None
+        shown = text if len(text) <= 60 else text[:57] + "..."
+        raise ExpressionError(f"syntax error{where} in {shown!r}: {e.msg}") from None
     except (ValueError, RecursionError, MemoryError):
         raise ExpressionError(f"cannot be parsed: {text!r}") from None
     try:

@@ -78,6 +78,12 @@ def fluid(case):
     ("sin(x, y)", "sin() takes 1 argument(s), got 2"),
     ("x +", "syntax error"),
     ("", "empty expression"),
+    ("x & y", "and of (number, number) is not defined; logical & | ~ and where() take "
+     "comparisons"),
+    ("where(x, 1, 2)", "where of (number, number, number) is not defined"),
+    ("1" + "0" * 400, "is too large"),
+    ("-" * 900 + "1", "cannot be evaluated: too many nested parentheses"),
+    ("x" * 1001, "more than 1000"),
 ])
 def test_the_evaluator_refuses_what_is_not_arithmetic(text, says):
     with pytest.raises(ExpressionError) as e:
