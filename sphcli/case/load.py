@@ -365,7 +365,7 @@ def _convert_strings(meta, value, key, ctx):
     return tuple(value)
 
 
-def expression_variables(meta, dim: int | None) -> tuple[str, ...]:
+def _expression_variables(meta, dim: int | None) -> tuple[str, ...]:
     """The variables of a field's expressions: its metadata's ``expression``, "xyz" (the
     coordinates, as many as the dimension) or "t"."""
     from sphcli.expressions import TIME, coordinates
@@ -380,7 +380,7 @@ def _convert_expression(meta, value: str, key: str, ctx, prefix: str = "",
     from sphcli.expressions import ExpressionError, compile_expression
 
     _check_text(value, key, ctx)
-    variables = expression_variables(meta, ctx.dim)
+    variables = _expression_variables(meta, ctx.dim)
     try:
         compile_expression(value, variables)
     except ExpressionError as e:
