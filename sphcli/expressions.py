@@ -45,6 +45,8 @@ FUNCTIONS = {
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**",
            ast.Mod: "%", ast.BitAnd: "&", ast.BitOr: "|"}
+_OTHER_OPS = {ast.FloorDiv: "//", ast.MatMult: "@", ast.LShift: "<<", ast.RShift: ">>",
+              ast.BitXor: "^"}
 _CMPOPS = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==",
            ast.NotEq: "!="}
 _WHAT = {ast.Attribute: "attribute access (.)", ast.Subscript: "subscripts ([])",
@@ -80,15 +82,19 @@ def _tree(node, variables):
         return _tree(node.body, variables)
     if isinstance(node, ast.Constant):
         v = node.value
+        if isinstance(v, str):
+            raise ExpressionError("strings are not allowed in an expression",
+                                  allowed_names(variables))
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            what = "strings" if isinstance(v, str) else f"the constant {v!r}"
-            raise ExpressionError(f"{what} are not allowed in an expression" if
-                                  isinstance(v, str) else f"{what} is not allowed (numbers only)",
+            raise ExpressionError(f"the constant {v!r} is not allowed (numbers only)",
                                   allowed_names(variables))
         try:
-            return ("num", float(v))
+            value = float(v)
         except OverflowError:
-            raise ExpressionError(f"the number {str(v)[:20]}... is too large") from None
+            value = math.inf
+        if not math.isfinite(value):
+            raise ExpressionError(f"the number {str(v)[:20]} is not finite as a float")
+        return ("num", value)
     if isinstance(node, ast.Name):
         if node.id in variables:
             return ("var", node.id)
@@ -96,7 +102,10 @@ def _tree(node, variables):
             return ("num", CONSTANTS[node.id])
         hint = " (a function: call it, e.g. sin(t))" if node.id in FUNCTIONS else ""
         raise ExpressionError(f"unknown name {node.id!r}{hint}", allowed_names(variables))
-    if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
+    if isinstance(node, ast.BinOp):
+        if type(node.op) not in _BINOPS:
+            raise ExpressionError(f"the operator {_OTHER_OPS.get(type(node.op), '?')} is not "
+                                  f"allowed", "+ - * / ** % and & | of comparisons")
         return ("bin", _BINOPS[type(node.op)], _tree(node.left, variables),
                 _tree(node.right, variables))
     if isinstance(node, ast.UnaryOp):

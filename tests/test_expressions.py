@@ -81,7 +81,11 @@ def fluid(case):
     ("x & y", "and of (number, number) is not defined; logical & | ~ and where() take "
      "comparisons"),
     ("where(x, 1, 2)", "where of (number, number, number) is not defined"),
-    ("1" + "0" * 400, "is too large"),
+    ("1" + "0" * 400, "is not finite as a float"),
+    ("1e999 * x", "the number inf is not finite"),
+    ("x // 2", "the operator // is not allowed"),
+    ("x ^ y", "the operator ^ is not allowed"),
+    ("x is y", "the comparison Is is not allowed"),
     ("-" * 900 + "1", "cannot be evaluated: too many nested parentheses"),
     ("x" * 1001, "more than 1000"),
 ])
