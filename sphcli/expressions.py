@@ -27,7 +27,6 @@ import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-import numexpr
 import numpy as np
 
 CONSTANTS = {"pi": math.pi, "e": math.e}
@@ -342,6 +341,8 @@ class Expression:
     _const: float | None = field(init=False, repr=False)  # the value of a constant
 
     def __post_init__(self):
+        import numexpr  # here: importing sphcli.state (the CLI's commands) need not load it
+
         object.__setattr__(self, "canonical", _render(self.tree))
         used = tuple(v for v in self.variables if v in _uses(self.tree, set()))
         object.__setattr__(self, "used", used)
