@@ -7,7 +7,10 @@
                DualSPHysics' initial state): p = rho0 |g| d at the depth d below the block's
                top face along gravity, the density from the inverse equation of state,
                rho = rho(p), and the lattice compressed along gravity so that every particle's
-               volume m / rho is the space it fills.
+               volume m / rho is the space it fills;
+  an expression in x, y(, z) (sphcli.expressions, docs/expressions.md): p as given at
+               each particle, the density from the inverse equation of state, the lattice
+               as placed (pressure_field; not in the registry: any text that is not a name).
 
 Why the positions move too: sphcli's particles all have one mass m (rho0 dx^d, calibrated
 to the lattice). A denser density on the undisturbed lattice would give each particle a
