@@ -7,7 +7,10 @@
                DualSPHysics' initial state): p = rho0 |g| d at the depth d below the block's
                top face along gravity, the density from the inverse equation of state,
                rho = rho(p), and the lattice compressed along gravity so that every particle's
-               volume m / rho is the space it fills.
+               volume m / rho is the space it fills;
+  an expression in x, y(, z) (sphcli.expressions, docs/expressions.md): p as given at
+               each particle, the density from the inverse equation of state, the lattice
+               as placed (pressure_field; not in the registry: any text that is not a name).
 
 Why the positions move too: sphcli's particles all have one mass m (rho0 dx^d, calibrated
 to the lattice). A denser density on the undisturbed lattice would give each particle a
@@ -84,6 +87,29 @@ def hydrostatic(x: np.ndarray, lower, upper, hs: Hydrostatics) -> tuple[np.ndarr
     below = F[-1] - np.interp(depth, s, F)  # compressed distance to the bottom
     shift = (bottom - top - depth) - below  # >= 0: towards the bottom, along e
     return np.ascontiguousarray(x + shift[None, :] * e[:, None]), rho
+
+
+def _expression_field(text: str, key: str) -> PressureField:
+    """p given by an expression in x, y(, z) (sphcli.expressions), the density from the
+    inverse equation of state, the lattice as placed. Unlike hydrostatic, the sites do not
+    move: a general field has no column to compress along, and its particles' volumes
+    m / rho then differ from the space they fill by p / (rho0 c0^2) (under 1 % at the Mach
+    numbers sphcli runs), the error the hydrostatic start's compression removes."""
+    from sphcli.expressions import field_at, finite_at
+
+    def func(x, lower, upper, hs):
+        p = field_at(text, x)
+        rho = np.asarray(hs.density_of(p), dtype=np.float64)
+        finite_at(p, x, key)
+        return x, finite_at(np.where(rho > 0.0, rho, np.nan), x, f"{key} (its density)")
+
+    return PressureField(text, "an expression in x, y(, z)", func)
+
+
+def pressure_field(value: str, key: str) -> PressureField:
+    """The named field (PRESSURE_FIELDS), or an expression's (the loader checked it; key
+    names it in errors)."""
+    return PRESSURE_FIELDS[value] if value in PRESSURE_FIELDS else _expression_field(value, key)
 
 
 PRESSURE_FIELDS = {
