@@ -22,7 +22,8 @@ _log = logging.getLogger(__name__)
 
 # The modules of sphcli that hold cache=True functions, one per folder numba would cache
 # in-tree (the generated pass modules live in sphcli's own cache folder, checked there).
-_JITTED_MODULE_FILES = ("grid.py", "physics/eos.py", "bodies/collide.py")
+_JITTED_MODULE_FILES = ("grid.py", "physics/eos.py", "bodies/collide.py",
+                        "geometry/polygon.py", "geometry/mesh.py")
 
 _failures: list[tuple[str, str]] = []  # (path, why), in the order found
 _resolved: dict[str, Path] = {}  # preferred sphcli cache path -> the one used

@@ -10,6 +10,7 @@ from sphcli.bodies import resolve_bodies
 from sphcli.case.schema import Case
 from sphcli.compile import Combination
 from sphcli.containers import container_box
+from sphcli.geometry import region_box
 from sphcli.grid import GridSpec, make_grid
 from sphcli.initial_pressure import Hydrostatics
 from sphcli.kernels import get_kernel
@@ -110,11 +111,11 @@ def fluid_height(case: Case, gravity: np.ndarray) -> float:
     if gnorm == 0.0 or not blocks:
         return 0.0
     e = gravity / gnorm
-    # Projection of a box onto e: sum over axes of the lower/upper end along e.
-    lo = min(float(np.minimum(np.multiply(b.lower, e), np.multiply(b.upper, e)).sum())
-             for b in blocks)
-    hi = max(float(np.maximum(np.multiply(b.lower, e), np.multiply(b.upper, e)).sum())
-             for b in blocks)
+    # Projection of a box onto e: sum over axes of the lower/upper end along e (a shaped
+    # block's: its bounding box's).
+    boxes = [region_box(b, case.domain.dimension) for b in blocks]
+    lo = min(float(np.minimum(b_lo * e, b_hi * e).sum()) for b_lo, b_hi in boxes)
+    hi = max(float(np.maximum(b_lo * e, b_hi * e).sum()) for b_lo, b_hi in boxes)
     return hi - lo
 
 

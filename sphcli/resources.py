@@ -20,6 +20,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+from sphcli.geometry import is_plain_box, site_count
 from sphcli.neighbours import list_capacity
 from sphcli.physics import layout
 
@@ -72,7 +73,8 @@ def count_particles(case, model) -> ParticleCount:
     memory within the available memory); else bounds from the numbers: the blocks' sites
     (exact) plus or minus what the bodies may add or remove."""
     dx = case.particles.dx
-    blocks = sum(_block_count(b.lower, b.upper, dx) for b in case.blocks)
+    blocks = sum(_block_count(b.lower, b.upper, dx) if is_plain_box(b)
+                 else site_count(b, case.domain.dimension, dx) for b in case.blocks)
     lower = case.domain.lower
     layers = sum(_layer_box_count(b, lower, dx) for b in model.bodies
                  if b.layers > 0 and b.polytope is not None)

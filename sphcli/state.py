@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sphcli.case.schema import Case
+from sphcli.geometry import block_contains, block_sites, fill_box, is_plain_box
 from sphcli.initial_pressure import PRESSURE_FIELDS, Hydrostatics
 from sphcli.velocity_fields import VELOCITY_FIELDS
 
@@ -38,6 +39,8 @@ def block_rounding(case: Case) -> dict[str, dict]:
     dx = case.particles.dx
     out = {}
     for i, b in enumerate(case.blocks):
+        if b.shape != "box":  # sphcli.geometry.region_volumes reports those
+            continue
         req = np.subtract(b.upper, b.lower, dtype=np.float64)
         filled = lattice_counts(b.lower, b.upper, dx) * dx
         if np.any(np.abs(filled - req) > 1e-9 * dx):  # beyond the rounding of the floats
@@ -158,15 +161,17 @@ def _block_particles(case: Case, hydrostatics: Hydrostatics | None):
     Where blocks overlap, the first in the file fills the overlap: every point of space is
     filled once, never by two coincident particles. A block's pressure field moves its
     sites after the overlap is settled (on the lattice) and after its velocity field."""
-    dx = case.particles.dx
+    dx, dim = case.particles.dx, case.domain.dimension
     rng = np.random.default_rng(case.particles.seed)
     pos, vel, kind, rho = [], [], [], []
     merged = {}
     for i, b in enumerate(case.blocks):
-        x = block_lattice(b.lower, b.upper, dx)
+        x = block_sites(b, dim, dx)  # a box's block_lattice; a shape's sites (sphcli.geometry)
         covered = np.zeros(x.shape[1], dtype=bool)
         for a in case.blocks[:i]:
-            covered |= inside_box(x, a.lower, a.upper)
+            covered |= (inside_box(x, a.lower, a.upper) if is_plain_box(a)
+                        else block_contains(a, dim, x))
+        box = fill_box(b, x, dx)  # the box its lattice fills, before jitter
         if covered.any():
             merged[f"blocks.{i}"] = int(covered.sum())
             x = np.ascontiguousarray(x[:, ~covered])
@@ -179,8 +184,7 @@ def _block_particles(case: Case, hydrostatics: Hydrostatics | None):
         if field_func is None:
             r = np.full(x.shape[1], case.fluid.rho0)
         else:
-            filled = np.asarray(b.lower) + lattice_counts(b.lower, b.upper, dx) * dx
-            x, r = field_func(x, b.lower, filled, hydrostatics)
+            x, r = field_func(x, *box, hydrostatics)
         pos.append(x)
         vel.append(v)
         kind.append(np.full(x.shape[1], KINDS[b.kind], dtype=np.int8))

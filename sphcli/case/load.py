@@ -78,9 +78,11 @@ def load_case_text(text: str, file: str = "<string>", overrides: Sequence[str] =
         overridden.extend(_apply_override(data, item))
     ctx = _Context(file, locate_keys(text), overridden)
     case = _convert_table(Case, data, "", ctx)
+    base = Path(file).parent if not file.startswith("<") else Path.cwd()
+    case = _check_regions(case, ctx, base)
     _check_geometry(case, ctx)
     _check_block_pressure(case, ctx)
-    case = _check_bodies(case, ctx, Path(file).parent if not file.startswith("<") else Path.cwd())
+    case = _check_bodies(case, ctx, base)
     _check_probes(case, ctx)
     _check_density_diffusion(case, ctx)
     if not case.meta.name and not file.startswith("<"):
@@ -398,7 +400,8 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
     if not all(a < b for a, b in zip(lo, hi)):
         raise ctx.error("domain.upper", f"must exceed domain.lower in every component "
                         f"(lower = {_show(lo)}, upper = {_show(hi)})", related=["domain.lower"])
-    for i, block in enumerate(case.blocks):
+    boxes = [(i, b) for i, b in enumerate(case.blocks) if b.shape == "box"]
+    for i, block in boxes:
         key = item_key("blocks", i)
         if not all(a < b for a, b in zip(block.lower, block.upper)):
             raise ctx.error(f"{key}.upper", f"must exceed {key}.lower in every component "
@@ -412,7 +415,7 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
             raise ctx.error(f"{key}.upper", f"block lies outside the domain "
                             f"(domain.upper = {_show(hi)})", related=domain_keys)
     dx = case.particles.dx
-    for i, block in enumerate(case.blocks):
+    for i, block in boxes:
         key = item_key("blocks", i)
         for k, (a, b) in enumerate(zip(block.lower, block.upper)):
             if round((b - a) / dx) < 1:
@@ -421,7 +424,9 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
                                 f"{dx:g} m; a block holds round(thickness / dx) sites along "
                                 f"each axis)", related=[f"{key}.lower", "particles.dx"])
         for j, earlier in enumerate(case.blocks[:i]):
-            if (all(a >= b for a, b in zip(block.lower, earlier.lower))
+            if earlier.shape == "box" and earlier.subtract:
+                continue  # it may leave holes this block fills
+            if earlier.shape == "box" and (all(a >= b for a, b in zip(block.lower, earlier.lower))
                     and all(a <= b for a, b in zip(block.upper, earlier.upper))):
                 raise ctx.error(key, f"the block fills no particle: it lies wholly inside "
                                 f"{item_key('blocks', j)}, and where blocks overlap the "
@@ -466,6 +471,66 @@ def _check_geometry(case: Case, ctx: _Context) -> None:
                                 related=["container.lower", "container.upper"])
 
 
+def _check_regions(case: Case, ctx: _Context, base: Path) -> Case:
+    """Each block's shape and the regions it subtracts must be well formed for the
+    domain's dimension (sphcli.geometry.REGION_SHAPES: keys, lengths, a simple polygon, a
+    closed mesh; mesh files resolved against the case file's folder and read here, so that
+    a bad one fails before any run); a shaped region must lie in the domain and fill at
+    least one particle. A box without `subtract` is checked by _check_geometry."""
+    from sphcli.geometry import RegionError, region_box, site_count, solid_of
+
+    dim, dx = case.domain.dimension, case.particles.dx
+    d_lo, d_hi = (np.asarray(v, dtype=np.float64) for v in (case.domain.lower,
+                                                            case.domain.upper))
+    blocks = []
+    for i, block in enumerate(case.blocks):
+        key = item_key("blocks", i)
+        if block.shape == "box":
+            for k in ("lower", "upper"):
+                if getattr(block, k) is None:
+                    raise ctx.error(f"{key}.{k}", "missing required key")
+        regions = [(key, block)] + [(item_key(f"{key}.subtract", j), r)
+                                    for j, r in enumerate(block.subtract)]
+        resolved = []
+        for rkey, r in regions:
+            if r.file is not None and not Path(r.file).is_absolute():
+                r = dataclasses.replace(r, file=str((base / r.file).resolve()))
+            try:
+                solid_of(r, dim)
+            except RegionError as e:
+                raise ctx.error(f"{rkey}.{e.key}", str(e), e.allowed,
+                                related=[f"{rkey}.shape"]) from None
+            resolved.append(r)
+        block = dataclasses.replace(resolved[0], subtract=tuple(resolved[1:]))
+        blocks.append(block)
+        if block.shape == "box" and not block.subtract:
+            continue
+        fields = [f for f in ("lower", "centre", "axis", "vertices", "file")
+                  if getattr(block, f) is not None]
+        where = f"{key}.{fields[0]}"
+        if block.shape != "box" and block.velocity_field == "standing_wave":
+            raise ctx.error(f"{key}.velocity_field", "standing_wave is the sloshing mode of "
+                            "a rectangular tank, the block's box: it needs shape = \"box\"",
+                            allowed="\"none\" or \"taylor_green\" for a shaped block",
+                            related=[f"{key}.shape"])
+        lo, hi = region_box(block, dim)
+        if block.shape != "box" and np.all(d_lo < d_hi) and (
+                np.any(lo < d_lo - 1e-9 * dx) or np.any(hi > d_hi + 1e-9 * dx)):
+            raise ctx.error(where, f"the {block.shape} lies outside the domain: its bounding "
+                            f"box is lower = {_show(lo.tolist())}, upper = "
+                            f"{_show(hi.tolist())} and the domain's lower = "
+                            f"{_show(case.domain.lower)}, upper = {_show(case.domain.upper)}",
+                            related=["domain.lower", "domain.upper", f"{key}.shape"])
+        if site_count(block, dim, dx) == 0:
+            why = ("its regions in subtract cover all of its sites" if block.subtract
+                   and site_count(dataclasses.replace(block, subtract=()), dim, dx)
+                   else f"no lattice site (spacing dx = {dx:g} m, from its bounding box's "
+                   f"lower corner) lies inside it: make it larger or dx smaller")
+            raise ctx.error(where, f"the {block.shape} fills no particle: {why}",
+                            related=[f"{key}.shape", "particles.dx"])
+    return dataclasses.replace(case, blocks=tuple(blocks))
+
+
 def _check_block_pressure(case: Case, ctx: _Context) -> None:
     """An initial pressure field is the fluid's (boundary particles take the pressure the
     wall pass extrapolates), and a hydrostatic one needs gravity."""
@@ -486,8 +551,14 @@ def _check_block_pressure(case: Case, ctx: _Context) -> None:
                             related=["forces.gravity"])
 
 
-def _site_corners(block, dx: float) -> np.ndarray:
-    """The corners (2^dim, dim) of the box spanned by a block's lattice sites."""
+def _site_corners(block, dx: float, dim: int) -> np.ndarray:
+    """The corners (2^dim, dim) of the box spanned by a block's lattice sites (of another
+    shape than a box: its bounding box, which holds its sites)."""
+    if block.shape != "box":
+        from sphcli.geometry import region_box
+
+        lo, hi = region_box(block, dim)
+        return np.array(list(itertools.product(*zip(lo, hi))), dtype=np.float64)
     lo = np.asarray(block.lower, dtype=np.float64)
     counts = np.maximum(np.round((np.asarray(block.upper) - lo) / dx), 1)
     first, last = lo + 0.5 * dx, lo + (counts - 0.5) * dx
@@ -503,7 +574,7 @@ def _block_in_solid(block, dx: float, planes: np.ndarray, container: bool) -> bo
     if planes.shape[0] == 0:
         return False
     dim = planes.shape[1] - 1
-    signed = _site_corners(block, dx) @ planes[:, :dim].T - planes[:, dim]  # (corners, P)
+    signed = _site_corners(block, dx, dim) @ planes[:, :dim].T - planes[:, dim]  # (corners, P)
     margin = 0.499 * dx  # the same margin as sphcli.state.initial_state
     if container:
         return bool(np.any(np.all(signed < margin, axis=0)))

@@ -38,15 +38,18 @@ def _section(cls, header: str, owner: dataclasses.Field, out: list[str]) -> None
     for f in dataclasses.fields(cls):
         tp = unwrap_optional(hints[f.name])
         if dataclasses.is_dataclass(tp):
-            subtables.append((tp, f))
+            subtables.append((tp, f"[{name}.{f.name}]", f))
+            continue
+        if is_table_array(tp):  # e.g. [[blocks.subtract]]
+            subtables.append((typing.get_args(tp)[0], f"[[{name}.{f.name}]]", f))
             continue
         rows.append(f"| `{f.name}` | {_type_name(tp, f)} | {_default(f)} | {f.metadata['unit']} "
                     f"| {_allowed(f)} | {_cell(f.metadata['doc'])} |")
     if rows:
         out += ["| key | type | default | unit | allowed | meaning |",
                 "|---|---|---|---|---|---|", *rows, ""]
-    for tp, f in subtables:
-        _section(tp, f"[{name}.{f.name}]", f, out)
+    for tp, head, f in subtables:
+        _section(tp, head, f, out)
 
 
 def _type_name(tp, f) -> str:

@@ -115,6 +115,12 @@ def _shape_names():
     return sorted(SHAPES)
 
 
+def _region_shape_names():
+    from sphcli.geometry.shapes import REGION_SHAPES
+
+    return list(REGION_SHAPES)
+
+
 def _format_names():
     from sphcli.io import WRITERS
 
@@ -155,9 +161,42 @@ class Fluid:
 
 
 @dataclass(frozen=True)
-class Block:
-    lower: tuple[float, ...] = _req("Lower corner of the block of fluid.", "m", length="dim")
-    upper: tuple[float, ...] = _req("Upper corner of the block of fluid.", "m", length="dim")
+class Region:
+    """A region of space: a block's shape (its keys are the block's) or one it subtracts
+    (sphcli.geometry; docs/geometry.md)."""
+    shape: str = _f("box", "box (lower, upper); circle (2D: centre, radius); sphere (3D: "
+                    "centre, radius); cylinder (3D: axis, radius); polygon (2D: vertices); "
+                    "mesh (3D: file, and scale, translate, rotate). Keys of other shapes are "
+                    "refused. docs/geometry.md.", choices=_region_shape_names)
+    lower: tuple[float, ...] | None = _f(None, "box (required): lower corner.", "m",
+                                         length="dim")
+    upper: tuple[float, ...] | None = _f(None, "box (required): upper corner.", "m",
+                                         length="dim")
+    centre: tuple[float, ...] | None = _f(None, "circle / sphere: centre.", "m", length="dim")
+    radius: float | None = _f(None, "circle / sphere / cylinder: radius.", "m", gt=0.0)
+    axis: tuple[tuple[float, ...], ...] | None = _f(
+        None, "cylinder: the two end points of its axis, [[x, y, z], [x, y, z]] (the centres "
+        "of its flat ends).", "m", length="dim")
+    vertices: tuple[tuple[float, ...], ...] | None = _f(
+        None, "polygon: the corners [x, y] in order around it (either way round; a simple "
+        "polygon, convex or not).", "m", length="dim")
+    file: str | None = _f(None, "mesh: a closed triangle mesh (STL, OBJ, PLY), path relative "
+                          "to the case file.")
+    scale: float | None = _f(None, "mesh: factor applied to its points first (default 1).",
+                             "-", gt=0.0)
+    rotate: tuple[float, ...] | None = _f(
+        None, "mesh: rotation after scaling, [ax, ay, az] degrees about the x, then the y, "
+        "then the z axis (fixed axes, through the origin) (default: none).", "deg")
+    translate: tuple[float, ...] | None = _f(
+        None, "mesh: displacement applied last (default: none).", "m")
+
+
+@dataclass(frozen=True)
+class Block(Region):
+    subtract: tuple[Region, ...] = _f(
+        (), "Regions removed from the block: inline tables with the shape keys, e.g. "
+        "subtract = [{ shape = \"circle\", centre = [0.5, 0.5], radius = 0.1 }] (or "
+        "[[blocks.subtract]] tables).")
     velocity: tuple[float, ...] | None = _f(
         None, "Initial velocity (default: at rest); added to velocity_field.", "m/s",
         length="dim")

@@ -1,0 +1,185 @@
+"""Fluid regions on the dx lattice: the sites a block fills, which points it covers, its
+volumes for `sphcli check`, and its surface for the run directory.
+
+A box block without `subtract` is filled exactly as before shapes existed
+(sphcli.state.block_lattice: round(extent / dx) sites along each axis from its lower corner,
+half a spacing in from the faces). Any other region is filled on the lattice of its
+bounding box: sites lower + (k + 1/2) dx, those inside the region kept; so a flat face on
+the bounding box's lower side keeps the dx/2 offset of a box's faces. The regions in
+`subtract` are then removed (a site inside any of them is dropped).
+"""
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from .shapes import build_solid
+
+_CHUNK = 1 << 20  # sites tested at once (memory of a large bounding box's lattice)
+
+
+@functools.lru_cache(maxsize=64)
+def solid_of(region, dim: int):
+    """The region's solid (cached: regions are frozen and hashable)."""
+    return build_solid(region, dim)
+
+
+def is_plain_box(block) -> bool:
+    """A box block with nothing subtracted: filled by sphcli.state.block_lattice."""
+    return block.shape == "box" and not block.subtract
+
+
+def region_box(region, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """The bounding box (lower, upper) of a region (a box block: its corners)."""
+    s = solid_of(region, dim)
+    return np.asarray(s.lower, dtype=np.float64), np.asarray(s.upper, dtype=np.float64)
+
+
+def _shape_lattice(solid, dx: float) -> np.ndarray:
+    lo = np.asarray(solid.lower, dtype=np.float64)
+    hi = np.asarray(solid.upper, dtype=np.float64)
+    counts = np.maximum(np.ceil((hi - lo) / dx - 0.5), 0).astype(np.int64)
+    axes = [lo[k] + (np.arange(counts[k]) + 0.5) * dx for k in range(lo.size)]
+    # slabs along the first axis, a chunk of sites at a time
+    per_slab = max(int(np.prod(counts[1:])), 1)
+    step = max(_CHUNK // per_slab, 1)
+    kept = []
+    for s0 in range(0, int(counts[0]), step):
+        grids = np.meshgrid(axes[0][s0:s0 + step], *axes[1:], indexing="ij")
+        x = np.stack([g.ravel() for g in grids])
+        kept.append(x[:, solid.inside(x)])
+    if not kept:
+        return np.zeros((lo.size, 0))
+    return np.concatenate(kept, axis=1)
+
+
+@functools.lru_cache(maxsize=4)
+def _sites(block, dim: int, dx: float) -> np.ndarray:
+    """Cached: the loader, `check`'s count and the run's setup each need a shaped block's
+    sites, and a mesh's inside test costs points x triangles."""
+    from sphcli.state import block_lattice
+
+    if block.shape == "box":
+        x = block_lattice(block.lower, block.upper, dx)
+    else:
+        x = _shape_lattice(solid_of(block, dim), dx)
+    if block.subtract and x.shape[1]:
+        cut = np.zeros(x.shape[1], dtype=bool)
+        for r in block.subtract:
+            cut |= solid_of(r, dim).inside(x)
+        x = x[:, ~cut]
+    x = np.ascontiguousarray(x)
+    x.flags.writeable = False
+    return x
+
+
+def block_sites(block, dim: int, dx: float) -> np.ndarray:
+    """The lattice sites (dim, n) a block fills (before overlaps with earlier blocks and
+    bodies are settled); a fresh array."""
+    if is_plain_box(block):
+        from sphcli.state import block_lattice
+
+        return block_lattice(block.lower, block.upper, dx)
+    return np.array(_sites(block, dim, dx))
+
+
+def site_count(block, dim: int, dx: float) -> int:
+    if is_plain_box(block):
+        from sphcli.state import lattice_counts
+
+        return int(np.prod(lattice_counts(block.lower, block.upper, dx)))
+    return int(_sites(block, dim, dx).shape[1])
+
+
+def block_contains(block, dim: int, x: np.ndarray) -> np.ndarray:
+    """Which points x (dim, n) the block's region covers (its shape less what it
+    subtracts); a box covers [lower, upper) as asked, not as its lattice rounds it."""
+    inside = solid_of(block, dim).inside(x)
+    for r in block.subtract:
+        if inside.any():
+            inside &= ~solid_of(r, dim).inside(x)
+    return inside
+
+
+def fill_box(block, x: np.ndarray, dx: float) -> tuple[np.ndarray, np.ndarray]:
+    """The box a block's lattice fills, for its initial pressure field (its top face is
+    the free surface of a hydrostatic start): a box block's [lower, lower + round(extent /
+    dx) dx] as before; any other region's sites x (dim, n) (on the lattice, before any
+    jitter), widened by dx/2."""
+    if block.shape == "box":
+        from sphcli.state import lattice_counts
+
+        lo = np.asarray(block.lower, dtype=np.float64)
+        return lo, lo + lattice_counts(block.lower, block.upper, dx) * dx
+    if x.shape[1] == 0:
+        return np.zeros(x.shape[0]), np.zeros(x.shape[0])
+    return x.min(axis=1) - 0.5 * dx, x.max(axis=1) + 0.5 * dx
+
+
+def block_volume(block, dim: int) -> float:
+    """The exact volume of a block's region less the exact volumes of the regions it
+    subtracts (exact when those lie inside it and apart from each other)."""
+    v = solid_of(block, dim).volume
+    return float(v - sum(solid_of(r, dim).volume for r in block.subtract))
+
+
+def region_volumes(case) -> dict[str, dict]:
+    """Each block that is not a plain box (sphcli.state.block_rounding reports those):
+    {"blocks.N": {"shape", "volume" (exact, m^dim), "filled_volume" (particles x dx^dim),
+    "particles"}}, the particles being the block's lattice sites before earlier blocks and
+    bodies take theirs."""
+    dim, dx = case.domain.dimension, case.particles.dx
+    out = {}
+    for i, b in enumerate(case.blocks):
+        if is_plain_box(b):
+            continue
+        n = site_count(b, dim, dx)
+        out[f"blocks.{i}"] = {"shape": b.shape, "subtracted": [r.shape for r in b.subtract],
+                              "volume": block_volume(b, dim), "filled_volume": n * dx ** dim,
+                              "particles": n}
+    return out
+
+
+def format_region_volume(key: str, r: dict, dim: int) -> str:
+    """`blocks.0 (circle): volume 0.0314159 m^2, filled 0.03136 m^2 by 784 particles
+    (-0.18 %)`."""
+    shape = r["shape"] + "".join(f" - {s}" for s in r["subtracted"])
+    rel = (r["filled_volume"] / r["volume"] - 1.0) * 100.0 if r["volume"] > 0 else math.inf
+    return (f"{key} ({shape}): volume {r['volume']:.6g} m^{dim}, filled "
+            f"{r['filled_volume']:.6g} m^{dim} by {r['particles']} particles ({rel:+.3g} %)")
+
+
+GEOMETRY_DIR = "geometry"
+
+
+def write_block_surfaces(run_dir, case) -> list[str]:
+    """Each block's outline as geometry/block_N.vtu (ParaView): a closed polyline in 2D,
+    triangles in 3D; the regions it subtracts as further cells. Returns the files written
+    (relative to run_dir)."""
+    from pathlib import Path
+
+    from sphcli.io.vtu import write_vtu
+
+    dim = case.domain.dimension
+    folder = Path(run_dir) / GEOMETRY_DIR
+    folder.mkdir(exist_ok=True)
+    written = []
+    for i, b in enumerate(case.blocks):
+        parts = [solid_of(b, dim).surface()] + [solid_of(r, dim).surface() for r in b.subtract]
+        pts, conn, offs, types = [], [], [], []
+        n_pts = n_conn = 0
+        for p, c, o, t in parts:
+            pts.append(p)
+            conn.append(c + n_pts)
+            offs.append(o + n_conn)
+            types.append(t)
+            n_pts += p.shape[0]
+            n_conn += c.size
+        rel = f"{GEOMETRY_DIR}/block_{i}.vtu"
+        write_vtu(Path(run_dir) / rel, np.ascontiguousarray(np.concatenate(pts), dtype="<f8"),
+                  {}, {}, (np.concatenate(conn).astype("<i8"),
+                           np.concatenate(offs).astype("<i8"), np.concatenate(types)))
+        written.append(rel)
+    return written
