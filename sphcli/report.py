@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from sphcli.case import Case
+from sphcli.geometry import format_region_volume, region_volumes
 from sphcli.integrate import dt_limits
 from sphcli.model import derive, fluid_height
 from sphcli.resources import (
@@ -178,6 +179,7 @@ def check_report(case: Case, run_dir: Path | None = None) -> dict:
         "particles_exact": count.exact,
         "output_bytes_uncompressed": output_bytes,
         "blocks_rounded": block_rounding(case),
+        "regions": region_volumes(case),
         "models": selected_models(case),
         "warnings": warnings,
     }
@@ -225,6 +227,11 @@ def format_check(r: dict) -> str:
     if r["blocks_rounded"]:
         lines.append("blocks filled with a whole number of spacings dx (not as asked)")
         lines += [f"  {format_block_rounding(k, b)}" for k, b in r["blocks_rounded"].items()]
+    if r.get("regions"):
+        lines.append("fluid regions (exact volume; filled: particles x dx^dim, before "
+                     "overlaps and bodies)")
+        lines += [f"  {format_region_volume(k, b, r['dimension'])}"
+                  for k, b in r["regions"].items()]
     lines += [f"warning: {w}" for w in r["warnings"]]
     return "\n".join(lines)
 

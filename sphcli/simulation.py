@@ -32,6 +32,7 @@ from sphcli import __version__, parallel
 from sphcli import checkpoint as ckpt
 from sphcli.case import Case, case_to_toml, load_case
 from sphcli.diagnostics import diagnostics_columns, frame_diagnostics
+from sphcli.geometry import write_block_surfaces
 from sphcli.io import WRITERS, DiagnosticsCSV, output_note
 from sphcli.io.atomic import output_error, remove_quietly, write_atomic
 from sphcli.io.bodies import BodiesWriter
@@ -740,6 +741,7 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
          progress_every: float, source: str) -> RunResult:
     (run_dir / "case.toml").write_text(CASE_HEADER + case_to_toml(case))
     init = initial_state(case, model.bodies, model.hydrostatics)
+    write_block_surfaces(run_dir, case)  # geometry/block_N.vtu, for ParaView
     n = init.pos.shape[1]
     info = {
         "case": case.meta.name, "case_file": source, "description": case.meta.description,

@@ -3,8 +3,9 @@
 Files are recognised by name: the top-level names a run writes (TOP_FILES, and their
 ".tmp" staging names), and inside the folders a run or `sphcli export` writes into, the
 names their writers produce (FOLDERS: vtu/particles_NNNNNN.vtu, bodies/NAME_NNNNNN.vtu, a
-body's .pvd carrying sphcli's comment, export/'s formats). Anything else, a user's notes in
-vtu/ or a folder of their own, is never removed; a folder goes only once it is empty.
+body's .pvd carrying sphcli's comment, geometry/block_N.vtu, export/'s formats). Anything
+else, a user's notes in vtu/ or a folder of their own, is never removed; a folder goes only
+once it is empty.
 """
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import shutil
 from pathlib import Path
 
 from sphcli.case.load import CASE_HEADER  # noqa: F401 - re-exported
+from sphcli.geometry.fill import GEOMETRY_DIR
 
 from .bodies import BODY_DIR
 from .export import EXPORT_DIR, STAGING_PREFIX
@@ -33,6 +35,7 @@ def _glob_regex(pattern: str) -> str:
 # PVD_SIGNATURE to count as sphcli's.
 FOLDERS: dict[str, tuple[str, ...]] = {
     VTU_DIR: (_FRAME_VTU,),
+    GEOMETRY_DIR: (r"block_\d+\.vtu(\.tmp)?",),
     BODY_DIR: (r".+_\d{6}\.vtu(\.tmp)?", "pvd"),
     f"{EXPORT_DIR}/{VTU_DIR}": (_FRAME_VTU,),
     EXPORT_DIR: tuple(_glob_regex(p) + r"(\.tmp)?" for f in FORMATS.values() if f.derived
