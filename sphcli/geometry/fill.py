@@ -155,7 +155,7 @@ GEOMETRY_DIR = "geometry"
 
 
 def write_block_surfaces(run_dir, case) -> list[str]:
-    """Each block's outline as geometry/block_N.vtu (ParaView): a closed polyline in 2D,
+    """Each block's outline as geometry/block_N.vtu (ParaView): line segments in 2D,
     triangles in 3D; the regions it subtracts as further cells. Returns the files written
     (relative to run_dir)."""
     from pathlib import Path

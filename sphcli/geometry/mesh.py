@@ -6,6 +6,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import warnings
 from dataclasses import dataclass
 
 import numba
@@ -41,7 +42,9 @@ def _read_triangles(path: str) -> tuple[np.ndarray, np.ndarray]:
     if not os.path.isfile(path):
         raise MeshError(f"cannot read mesh file {path}: no such file")
     try:
-        m = meshio.read(path)
+        with warnings.catch_warnings():  # meshio's STL size test overflows on ASCII files
+            warnings.simplefilter("ignore", RuntimeWarning)
+            m = meshio.read(path)
     except Exception as e:  # meshio raises ReadError, ValueError, KeyError... by format
         raise MeshError(f"cannot read mesh file {path}: {type(e).__name__}: {e}") from None
     tris = []

@@ -4,8 +4,8 @@ and surface (for ParaView).
 
 A solid's `inside(x)` takes points (dim, n) and returns a boolean mask; `volume` is exact
 (analytic, or the mesh's enclosed volume); `lower` / `upper` bound it; `surface()` gives
-(points (m, 3), connectivity, offsets, VTK cell types) of its outline: a closed polyline in
-2D, triangles in 3D.
+(points (m, 3), connectivity, offsets, VTK cell types) of its outline: line segments in 2D,
+triangles in 3D.
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ import numpy as np
 from . import mesh as _mesh
 from . import polygon as _polygon
 
-VTK_POLY_LINE = 4
+VTK_LINE = 3
 VTK_TRIANGLE = 5
 _SEGMENTS = 128  # of a circle's outline (the output's only; the inside test is exact)
 
@@ -47,11 +47,14 @@ def _vec(region, key: str, dim: int) -> np.ndarray:
 
 
 def _polyline(points2d: np.ndarray):
+    """A closed outline as line segments (VTK_LINE: ParaView and meshio read them; meshio
+    does not read VTK_POLY_LINE)."""
     m = points2d.shape[0]
     pts = np.zeros((m, 3), dtype="<f8")
     pts[:, :2] = points2d
-    conn = np.concatenate([np.arange(m), [0]]).astype("<i8")
-    return pts, conn, np.array([m + 1], dtype="<i8"), np.array([VTK_POLY_LINE], dtype=np.uint8)
+    conn = np.stack([np.arange(m), (np.arange(m) + 1) % m], axis=1).reshape(-1).astype("<i8")
+    return (pts, conn, (2 * np.arange(1, m + 1)).astype("<i8"),
+            np.full(m, VTK_LINE, dtype=np.uint8))
 
 
 def _triangles(points: np.ndarray, tri: np.ndarray):
