@@ -79,7 +79,7 @@ def icosphere(radius: float, centre, levels: int = 3):
     for _ in range(levels):
         mid = {}
 
-        def middle(a, b):
+        def middle(a, b, mid=mid):
             key = (min(a, b), max(a, b))
             if key not in mid:
                 m = pts[a] + pts[b]
