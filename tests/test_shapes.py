@@ -531,3 +531,22 @@ def test_short_run_of_a_shaped_block(tmp_path, body, n_cells):
     assert grid.n_cells == n_cells
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(60))
     assert again.returncode == 2 and "--overwrite" in again.stderr  # nothing overwritten
+
+
+def test_mesh_lattice_fill_matches_the_winding_number_at_every_site(tmp_path):
+    """The fill sums the winding number only near the surface and once per run of sites
+    away from it: the same sites as the plain test of every site."""
+    from sphcli.geometry.mesh import inside_mesh
+
+    pts, tri = prism(L_POLYGON, 1.0, fan_from=3)
+    path = write_mesh(tmp_path / "l.stl", pts, tri)
+    solid = solid_of(Region(shape="mesh", file=str(path), rotate=(10.0, 20.0, 30.0),
+                            translate=(1.0, 1.0, 1.0)), 3)
+    for dx in (0.05, 0.13):
+        lo = solid.lower
+        counts = np.ceil((solid.upper - lo) / dx - 0.5).astype(np.int64)
+        axes = [lo[k] + (np.arange(counts[k]) + 0.5) * dx for k in range(3)]
+        x = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")])
+        fast = solid.lattice_inside(lo, counts, dx)
+        assert fast.sum() > 100
+        assert np.array_equal(fast, inside_mesh(solid.mesh, x))

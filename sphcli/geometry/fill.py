@@ -42,6 +42,10 @@ def _shape_lattice(solid, dx: float) -> np.ndarray:
     hi = np.asarray(solid.upper, dtype=np.float64)
     counts = np.maximum(np.ceil((hi - lo) / dx - 0.5), 0).astype(np.int64)
     axes = [lo[k] + (np.arange(counts[k]) + 0.5) * dx for k in range(lo.size)]
+    if hasattr(solid, "lattice_inside") and np.all(counts > 0):  # a faster whole-lattice test
+        grids = np.meshgrid(*axes, indexing="ij")
+        x = np.stack([g.ravel() for g in grids])
+        return x[:, solid.lattice_inside(lo, counts, dx)]
     # slabs along the first axis, a chunk of sites at a time
     per_slab = max(int(np.prod(counts[1:])), 1)
     step = max(_CHUNK // per_slab, 1)

@@ -123,34 +123,75 @@ def load_mesh(path, scale: float = 1.0, translate=(0.0, 0.0, 0.0),
                  tuple(map(float, rotate)))
 
 
+@numba.njit(cache=True)
+def _winding_at(x0, x1, x2, p, tri):  # pragma: no cover - compiled
+    """Generalized winding number of the point (x0, x1, x2): the sum over the triangles of
+    their solid angle seen from it (Van Oosterom & Strackee 1983), over 4 pi."""
+    total = 0.0
+    for t in range(tri.shape[0]):
+        ax = p[tri[t, 0], 0] - x0
+        ay = p[tri[t, 0], 1] - x1
+        az = p[tri[t, 0], 2] - x2
+        bx = p[tri[t, 1], 0] - x0
+        by = p[tri[t, 1], 1] - x1
+        bz = p[tri[t, 1], 2] - x2
+        cx = p[tri[t, 2], 0] - x0
+        cy = p[tri[t, 2], 1] - x1
+        cz = p[tri[t, 2], 2] - x2
+        la = math.sqrt(ax * ax + ay * ay + az * az)
+        lb = math.sqrt(bx * bx + by * by + bz * bz)
+        lc = math.sqrt(cx * cx + cy * cy + cz * cz)
+        det = (ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx)
+               + az * (bx * cy - by * cx))
+        den = (la * lb * lc + (ax * bx + ay * by + az * bz) * lc
+               + (bx * cx + by * cy + bz * cz) * la + (cx * ax + cy * ay + cz * az) * lb)
+        total += 2.0 * math.atan2(det, den)
+    return total / (4.0 * math.pi)
+
+
 @numba.njit(cache=True, parallel=True)
 def _winding(x, p, tri):  # pragma: no cover - compiled
-    """Generalized winding number of every point x (n, 3): the sum over the triangles of
-    their solid angle seen from the point (Van Oosterom & Strackee 1983), over 4 pi."""
+    """The winding number of every point x (n, 3)."""
     n = x.shape[0]
     out = np.empty(n)
     for i in numba.prange(n):
-        total = 0.0
-        for t in range(tri.shape[0]):
-            ax = p[tri[t, 0], 0] - x[i, 0]
-            ay = p[tri[t, 0], 1] - x[i, 1]
-            az = p[tri[t, 0], 2] - x[i, 2]
-            bx = p[tri[t, 1], 0] - x[i, 0]
-            by = p[tri[t, 1], 1] - x[i, 1]
-            bz = p[tri[t, 1], 2] - x[i, 2]
-            cx = p[tri[t, 2], 0] - x[i, 0]
-            cy = p[tri[t, 2], 1] - x[i, 1]
-            cz = p[tri[t, 2], 2] - x[i, 2]
-            la = math.sqrt(ax * ax + ay * ay + az * az)
-            lb = math.sqrt(bx * bx + by * by + bz * bz)
-            lc = math.sqrt(cx * cx + cy * cy + cz * cz)
-            det = (ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx)
-                   + az * (bx * cy - by * cx))
-            den = (la * lb * lc + (ax * bx + ay * by + az * bz) * lc
-                   + (bx * cx + by * cy + bz * cz) * la + (cx * ax + cy * ay + cz * az) * lb)
-            total += 2.0 * math.atan2(det, den)
-        out[i] = total / (4.0 * math.pi)
+        out[i] = _winding_at(x[i, 0], x[i, 1], x[i, 2], p, tri)
     return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _lattice_inside(lo, counts, dx, p, tri):  # pragma: no cover - compiled
+    """Which sites lo + (k + 1/2) dx (k < counts, C order) lie inside the mesh, summing the
+    winding number only where it can change: at the sites near a triangle (within dx/2 of
+    its bounding box, in each axis) and at the first site of each run of other sites along
+    the last axis; the rest of a run shares its first site's answer (no triangle crosses
+    the segment between two neighbouring sites that are both away from every triangle)."""
+    n0, n1, n2 = counts[0], counts[1], counts[2]
+    near = np.zeros((n0, n1, n2), dtype=np.bool_)
+    pad = 0.51 * dx
+    for t in range(tri.shape[0]):
+        k0 = np.empty(3, dtype=np.int64)
+        k1 = np.empty(3, dtype=np.int64)
+        for a in range(3):
+            mn = min(p[tri[t, 0], a], p[tri[t, 1], a], p[tri[t, 2], a]) - pad
+            mx = max(p[tri[t, 0], a], p[tri[t, 1], a], p[tri[t, 2], a]) + pad
+            k0[a] = max(int(math.floor((mn - lo[a]) / dx - 0.5)), 0)
+            k1[a] = min(int(math.ceil((mx - lo[a]) / dx - 0.5)), counts[a] - 1)
+        for i in range(k0[0], k1[0] + 1):
+            for j in range(k0[1], k1[1] + 1):
+                for k in range(k0[2], k1[2] + 1):
+                    near[i, j, k] = True
+    out = np.zeros((n0, n1, n2), dtype=np.bool_)
+    for c in numba.prange(n0 * n1):
+        i, j = c // n1, c % n1
+        x0 = lo[0] + (i + 0.5) * dx
+        x1 = lo[1] + (j + 0.5) * dx
+        state = False
+        for k in range(n2):
+            if near[i, j, k] or k == 0 or near[i, j, k - 1]:
+                state = _winding_at(x0, x1, lo[2] + (k + 0.5) * dx, p, tri) > 0.5
+            out[i, j, k] = state
+    return out.reshape(n0 * n1 * n2)
 
 
 def winding_number(mesh: TriangleMesh, x: np.ndarray) -> np.ndarray:
@@ -169,3 +210,12 @@ def inside_mesh(mesh: TriangleMesh, x: np.ndarray) -> np.ndarray:
     if near.any():
         out[near] = winding_number(mesh, x[:, near]) > 0.5
     return out
+
+
+def lattice_inside(mesh: TriangleMesh, lower, counts, dx: float) -> np.ndarray:
+    """Which sites of the lattice lower + (k + 1/2) dx, k < counts (in meshgrid "ij"
+    order, flattened) lie inside the mesh: the same answers as inside_mesh, with the
+    winding number summed only near the surface and once per run of sites away from it."""
+    return _lattice_inside(np.asarray(lower, dtype=np.float64),
+                           np.asarray(counts, dtype=np.int64), float(dx), mesh.points,
+                           mesh.triangles)

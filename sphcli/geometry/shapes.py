@@ -276,6 +276,11 @@ class Mesh:
     def inside(self, x):
         return _mesh.inside_mesh(self.mesh, x)
 
+    def lattice_inside(self, lower, counts, dx: float):
+        """inside() of the sites lower + (k + 1/2) dx, k < counts, flattened in meshgrid
+        "ij" order; summed only where the answer can change (sphcli.geometry.mesh)."""
+        return _mesh.lattice_inside(self.mesh, lower, counts, dx)
+
     def surface(self):
         return _triangles(self.mesh.points, self.mesh.triangles)
 
