@@ -34,6 +34,7 @@ nav:
   - Installation: installation.md
   - Quick start: quickstart.md
   - Case files: case-files.md
+  - Fluid regions of any shape: geometry.md
   - Command line: cli.md
   - Troubleshooting: troubleshooting.md
   - Outputs: outputs.md

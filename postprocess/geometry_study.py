@@ -6,7 +6,6 @@ on 1e5 random points (docs/geometry.md quotes its output).
 """
 from __future__ import annotations
 
-import math
 import sys
 import tempfile
 import time
@@ -16,11 +15,10 @@ import meshio
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_shapes import L_POLYGON, icosphere, prism  # noqa: E402 - the tests' meshes
-
 from sphcli.case.schema import Block, Region  # noqa: E402
 from sphcli.geometry import block_sites, solid_of  # noqa: E402
 from sphcli.geometry.mesh import winding_number  # noqa: E402
+from test_shapes import L_POLYGON, icosphere, prism  # noqa: E402 - the tests' meshes
 
 
 def fraction(region: Region, dim: int, dx: float) -> tuple[int, float]:
@@ -57,6 +55,13 @@ def main() -> None:
             cells.append(f"{rel * 100:+.2f} % ({n} particles, {time.perf_counter() - t:.2f} s)")
         print(f"| {name} | {solid_of(region, 3 if dim == 3 else 2).volume:.6g} | "
               + " | ".join(cells) + " |")
+    print("\n| region | largest error of the filled volume, 20 to 60 across (each integer) |")
+    print("|---|---|")
+    for name, region, dim, across in shapes[:4]:
+        errs = [fraction(region, dim, across / n)[1] for n in range(20, 61)]
+        k = int(np.argmax(np.abs(errs)))
+        print(f"| {name} | {errs[k] * 100:+.2f} % (at {20 + k} across); mean absolute error "
+              f"{np.mean(np.abs(errs)) * 100:.2f} % |")
     rng = np.random.default_rng(0)
     x3 = rng.uniform(0.4, 1.6, size=(3, 100_000))
     x2 = rng.uniform(-0.1, 0.6, size=(2, 100_000))

@@ -382,6 +382,13 @@ def test_error_polygon_too_few_vertices(tmp_path):
                              "vertices, got 2 (allowed: >= 3 vertices)")
 
 
+def test_polygon_closed_by_repeating_its_first_vertex_is_the_same():
+    a = solid_of(Region(shape="polygon", vertices=((0.0, 0.0), (1.0, 0.0), (0.0, 1.0))), 2)
+    b = solid_of(Region(shape="polygon", vertices=((0.0, 0.0), (1.0, 0.0), (0.0, 1.0),
+                                                   (0.0, 0.0))), 2)
+    assert np.array_equal(a.vertices, b.vertices) and a.volume == pytest.approx(0.5)
+
+
 def test_error_polygon_without_area(tmp_path):
     err = error_of(tmp_path, block_2d(
         'shape = "polygon"\nvertices = [[0.0, 0.0], [1.0, 1.0], [0.5, 0.5]]\n'))

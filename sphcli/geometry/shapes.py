@@ -242,6 +242,8 @@ class Polygon:
 
 def _polygon_shape(region, dim: int) -> Polygon:
     v = np.asarray(region.vertices, dtype=np.float64)
+    if v.shape[0] > 1 and np.array_equal(v[0], v[-1]):
+        v = v[:-1]  # closed by repeating the first vertex: the same polygon
     if v.shape[0] < 3:
         raise RegionError("vertices", f"a polygon needs at least 3 vertices, got "
                           f"{v.shape[0]}", ">= 3 vertices")
