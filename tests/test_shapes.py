@@ -538,6 +538,10 @@ def test_short_run_of_a_shaped_block(tmp_path, body, n_cells):
     assert grid.n_cells == n_cells
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(60))
     assert again.returncode == 2 and "--overwrite" in again.stderr  # nothing overwritten
+    from sphcli.io.runfiles import sphcli_files
+    from sphcli.simulation import RUN_FILES
+
+    assert out / "geometry" / "block_0.vtu" in sphcli_files(out, RUN_FILES)  # --overwrite's
 
 
 def test_mesh_lattice_fill_matches_the_winding_number_at_every_site(tmp_path):

@@ -15,15 +15,29 @@ import math
 
 import numpy as np
 
-from .shapes import build_solid
+from .shapes import SHAPE_KEYS, build_solid
 
 _CHUNK = 1 << 20  # sites tested at once (memory of a large bounding box's lattice)
 
 
+_REGION_KEYS = ("shape", *SHAPE_KEYS)
+
+
+def _key(region) -> tuple:
+    """A region's shape keys (hashable: the cache's key, whatever else a block holds)."""
+    return tuple(getattr(region, k) for k in _REGION_KEYS)
+
+
 @functools.lru_cache(maxsize=64)
+def _solid(key: tuple, dim: int):
+    from sphcli.case.schema import Region
+
+    return build_solid(Region(**dict(zip(_REGION_KEYS, key))), dim)
+
+
 def solid_of(region, dim: int):
-    """The region's solid (cached: regions are frozen and hashable)."""
-    return build_solid(region, dim)
+    """The solid of a region (a Block or a Region), cached by its shape keys."""
+    return _solid(_key(region), dim)
 
 
 def is_plain_box(block) -> bool:
@@ -59,20 +73,25 @@ def _shape_lattice(solid, dx: float) -> np.ndarray:
     return np.concatenate(kept, axis=1)
 
 
-@functools.lru_cache(maxsize=4)
 def _sites(block, dim: int, dx: float) -> np.ndarray:
+    return _sites_of(_key(block), tuple(_key(r) for r in block.subtract), dim, dx)
+
+
+@functools.lru_cache(maxsize=4)
+def _sites_of(key: tuple, subtract: tuple, dim: int, dx: float) -> np.ndarray:
     """Cached: the loader, `check`'s count and the run's setup each need a shaped block's
     sites, and a mesh's inside test costs points x triangles."""
     from sphcli.state import block_lattice
 
-    if block.shape == "box":
-        x = block_lattice(block.lower, block.upper, dx)
+    region = dict(zip(_REGION_KEYS, key))
+    if region["shape"] == "box":
+        x = block_lattice(region["lower"], region["upper"], dx)
     else:
-        x = _shape_lattice(solid_of(block, dim), dx)
-    if block.subtract and x.shape[1]:
+        x = _shape_lattice(_solid(key, dim), dx)
+    if subtract and x.shape[1]:
         cut = np.zeros(x.shape[1], dtype=bool)
-        for r in block.subtract:
-            cut |= solid_of(r, dim).inside(x)
+        for r in subtract:
+            cut |= _solid(r, dim).inside(x)
         x = x[:, ~cut]
     x = np.ascontiguousarray(x)
     x.flags.writeable = False
