@@ -561,3 +561,20 @@ def test_mesh_lattice_fill_matches_the_winding_number_at_every_site(tmp_path):
         fast = solid.lattice_inside(lo, counts, dx)
         assert fast.sum() > 100
         assert np.array_equal(fast, inside_mesh(solid.mesh, x))
+
+
+def test_shape_wholly_inside_an_earlier_block_fills_no_particle():
+    from sphcli.state import EmptyBlock
+
+    case = load_case_text(HEAD_2D + """\
+[[blocks]]
+lower = [0.0, 0.0]
+upper = [1.0, 1.0]
+[[blocks]]
+shape = "circle"
+centre = [0.5, 0.5]
+radius = 0.2
+""")
+    with pytest.raises(EmptyBlock, match="blocks.1: fills no particle: earlier blocks cover "
+                                         "all of it"):
+        initial_state(case)
