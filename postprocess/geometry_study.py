@@ -82,6 +82,14 @@ def main() -> None:
           f"({1e5 * 1280 / dt / 1e6:.0f} M point-triangle pairs/s); disagrees with the "
           f"sphere at {np.sum((w > 0.5) != exact)} points (those between the sphere and its "
           f"inscribed mesh) |")
+    big, big_tri = icosphere(0.5, (1.0, 1.0, 1.0), levels=5)
+    meshio.write(str(tmp / "big.stl"), meshio.Mesh(big, [("triangle", big_tri)]))
+    region = Region(shape="mesh", file=str(tmp / "big.stl"))
+    solid_of(region, 3)
+    t = time.perf_counter()
+    n, rel = fraction(region, 3, 0.01)
+    print(f"| filling a mesh of {big_tri.shape[0]} triangles at 100 across (10^6 sites in its "
+          f"bounding box) | {time.perf_counter() - t:.2f} s: {n} particles, {rel * 100:+.3f} % |")
     del inside
 
 

@@ -544,16 +544,25 @@ def test_short_run_of_a_shaped_block(tmp_path, body, n_cells):
     assert out / "geometry" / "block_0.vtu" in sphcli_files(out, RUN_FILES)  # --overwrite's
 
 
-def test_mesh_lattice_fill_matches_the_winding_number_at_every_site(tmp_path):
-    """The fill sums the winding number only near the surface and once per run of sites
-    away from it: the same sites as the plain test of every site."""
+@pytest.mark.parametrize("mesh_name, rotate, dxs", [
+    ("l", (10.0, 20.0, 30.0), (0.05, 0.13)),
+    ("l", None, (0.1, 0.05, 0.25)),  # columns through projected edges and vertices
+    ("ball", (5.0, 0.0, 0.0), (0.03, 0.05)),
+])
+def test_mesh_lattice_fill_matches_the_winding_number_at_every_site(tmp_path, mesh_name,
+                                                                    rotate, dxs):
+    """The fill counts each column's crossings with the triangles (the winding number in
+    full where a column grazes an edge): the same sites as the winding number at each."""
     from sphcli.geometry.mesh import inside_mesh
 
-    pts, tri = prism(L_POLYGON, 1.0, fan_from=3)
-    path = write_mesh(tmp_path / "l.stl", pts, tri)
-    solid = solid_of(Region(shape="mesh", file=str(path), rotate=(10.0, 20.0, 30.0),
-                            translate=(1.0, 1.0, 1.0)), 3)
-    for dx in (0.05, 0.13):
+    if mesh_name == "l":
+        pts, tri = prism(L_POLYGON, 1.0, fan_from=3)
+    else:
+        pts, tri = icosphere(0.5, (1.0, 1.0, 1.0), levels=2)
+    path = write_mesh(tmp_path / "m.stl", pts, tri)
+    solid = solid_of(Region(shape="mesh", file=str(path), rotate=rotate,
+                            translate=None if rotate is None else (1.0, 1.0, 1.0)), 3)
+    for dx in dxs:
         lo = solid.lower
         counts = np.ceil((solid.upper - lo) / dx - 0.5).astype(np.int64)
         axes = [lo[k] + (np.arange(counts[k]) + 0.5) * dx for k in range(3)]

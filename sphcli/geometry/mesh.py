@@ -159,38 +159,107 @@ def _winding(x, p, tri):  # pragma: no cover - compiled
     return out
 
 
+@numba.njit(cache=True)
+def _column_bins(lo, counts, dx, p, tri):  # pragma: no cover - compiled
+    """The triangles whose bounding box in (x, y) holds each lattice column (i, j), column
+    i * counts[1] + j: CSR offsets (columns + 1) and triangle indices."""
+    n0, n1 = counts[0], counts[1]
+    start = np.zeros(n0 * n1 + 1, dtype=np.int64)
+    for rep in range(2):
+        if rep == 1:
+            for c in range(n0 * n1):
+                start[c + 1] += start[c]
+            fill = start[:-1].copy()
+            idx = np.empty(start[-1], dtype=np.int64)
+        for t in range(tri.shape[0]):
+            i0 = j0 = 0
+            i1 = j1 = -1
+            for a in range(2):
+                mn = min(p[tri[t, 0], a], p[tri[t, 1], a], p[tri[t, 2], a])
+                mx = max(p[tri[t, 0], a], p[tri[t, 1], a], p[tri[t, 2], a])
+                k0 = max(int(math.ceil((mn - lo[a]) / dx - 0.5)) - 1, 0)
+                k1 = min(int(math.floor((mx - lo[a]) / dx - 0.5)) + 1, counts[a] - 1)
+                if a == 0:
+                    i0, i1 = k0, k1
+                else:
+                    j0, j1 = k0, k1
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    c = i * n1 + j
+                    if rep == 0:
+                        start[c + 1] += 1
+                    else:
+                        idx[fill[c]] = t
+                        fill[c] += 1
+    return start, idx
+
+
 @numba.njit(cache=True, parallel=True)
-def _lattice_inside(lo, counts, dx, p, tri):  # pragma: no cover - compiled
-    """Which sites lo + (k + 1/2) dx (k < counts, C order) lie inside the mesh, summing the
-    winding number only where it can change: at the sites near a triangle (within dx/2 of
-    its bounding box, in each axis) and at the first site of each run of other sites along
-    the last axis; the rest of a run shares its first site's answer (no triangle crosses
-    the segment between two neighbouring sites that are both away from every triangle)."""
+def _lattice_inside(lo, counts, dx, p, tri, start, idx, tol, tol_z):  # pragma: no cover
+    """Which sites lo + (k + 1/2) dx (k < counts, C order) lie inside the closed, outward
+    oriented mesh. Along each column (i, j) the vertical line crosses the triangles whose
+    projection holds it; a site's winding number is the sum, over the crossings above it,
+    of +1 for a triangle facing up and -1 for one facing down (for a closed mesh this is
+    the generalized winding number). Where this is not clear cut (the line within tol of a
+    projected edge or vertex, or a site within tol_z of a crossing) the winding number is
+    summed over all triangles instead (_winding_at)."""
     n0, n1, n2 = counts[0], counts[1], counts[2]
-    near = np.zeros((n0, n1, n2), dtype=np.bool_)
-    pad = 0.51 * dx
-    for t in range(tri.shape[0]):
-        k0 = np.empty(3, dtype=np.int64)
-        k1 = np.empty(3, dtype=np.int64)
-        for a in range(3):
-            mn = min(p[tri[t, 0], a], p[tri[t, 1], a], p[tri[t, 2], a]) - pad
-            mx = max(p[tri[t, 0], a], p[tri[t, 1], a], p[tri[t, 2], a]) + pad
-            k0[a] = max(int(math.floor((mn - lo[a]) / dx - 0.5)), 0)
-            k1[a] = min(int(math.ceil((mx - lo[a]) / dx - 0.5)), counts[a] - 1)
-        for i in range(k0[0], k1[0] + 1):
-            for j in range(k0[1], k1[1] + 1):
-                for k in range(k0[2], k1[2] + 1):
-                    near[i, j, k] = True
-    out = np.zeros((n0, n1, n2), dtype=np.bool_)
+    out = np.zeros((n0 * n1, n2), dtype=np.bool_)
     for c in numba.prange(n0 * n1):
         i, j = c // n1, c % n1
-        x0 = lo[0] + (i + 0.5) * dx
-        x1 = lo[1] + (j + 0.5) * dx
-        state = False
-        for k in range(n2):
-            if near[i, j, k] or k == 0 or near[i, j, k - 1]:
-                state = _winding_at(x0, x1, lo[2] + (k + 0.5) * dx, p, tri) > 0.5
-            out[i, j, k] = state
+        x = lo[0] + (i + 0.5) * dx
+        y = lo[1] + (j + 0.5) * dx
+        m = start[c + 1] - start[c]
+        zs = np.empty(m)
+        sg = np.empty(m)
+        nz = 0
+        unclear = False
+        for q in range(start[c], start[c + 1]):
+            t = idx[q]
+            a, b, d = tri[t, 0], tri[t, 1], tri[t, 2]
+            ax, ay = p[a, 0] - x, p[a, 1] - y
+            bx, by = p[b, 0] - x, p[b, 1] - y
+            dx_, dy_ = p[d, 0] - x, p[d, 1] - y
+            e0 = bx * dy_ - by * dx_  # weight of a (the edge opposite it)
+            e1 = dx_ * ay - dy_ * ax  # of b
+            e2 = ax * by - ay * bx  # of d
+            area = e0 + e1 + e2  # twice the signed projected area: > 0 facing up
+            if abs(area) <= tol:  # seen edge on: unclear if the line lies in its plane
+                if abs(e0) <= tol and abs(e1) <= tol and abs(e2) <= tol:
+                    unclear = True
+                    break
+                continue
+            if area > 0.0:
+                hit = e0 >= -tol and e1 >= -tol and e2 >= -tol
+            else:
+                hit = e0 <= tol and e1 <= tol and e2 <= tol
+            if not hit:
+                continue
+            if abs(e0) <= tol or abs(e1) <= tol or abs(e2) <= tol:
+                unclear = True  # through a projected edge or vertex
+                break
+            zs[nz] = (e0 * p[a, 2] + e1 * p[b, 2] + e2 * p[d, 2]) / area
+            sg[nz] = 1.0 if area > 0.0 else -1.0
+            nz += 1
+        if unclear:
+            for k in range(n2):
+                out[c, k] = _winding_at(x, y, lo[2] + (k + 0.5) * dx, p, tri) > 0.5
+            continue
+        order = np.argsort(zs[:nz])
+        zs_sorted = zs[:nz][order]
+        sg_sorted = sg[:nz][order]
+        # walk down from the top: the sum of the signs above the site
+        q = nz - 1
+        above = 0.0
+        for k in range(n2 - 1, -1, -1):
+            z = lo[2] + (k + 0.5) * dx
+            while q >= 0 and zs_sorted[q] > z + tol_z:
+                above += sg_sorted[q]
+                q -= 1
+            if q >= 0 and abs(zs_sorted[q] - z) <= tol_z:
+                out[c, k] = _winding_at(x, y, z, p, tri) > 0.5
+            else:
+                out[c, k] = above > 0.5
     return out.reshape(n0 * n1 * n2)
 
 
@@ -214,8 +283,13 @@ def inside_mesh(mesh: TriangleMesh, x: np.ndarray) -> np.ndarray:
 
 def lattice_inside(mesh: TriangleMesh, lower, counts, dx: float) -> np.ndarray:
     """Which sites of the lattice lower + (k + 1/2) dx, k < counts (in meshgrid "ij"
-    order, flattened) lie inside the mesh: the same answers as inside_mesh, with the
-    winding number summed only near the surface and once per run of sites away from it."""
-    return _lattice_inside(np.asarray(lower, dtype=np.float64),
-                           np.asarray(counts, dtype=np.int64), float(dx), mesh.points,
-                           mesh.triangles)
+    order, flattened) lie inside the mesh: the answers of inside_mesh, from the crossings
+    of each lattice column with the triangles (the winding number summed in full only
+    where a column grazes an edge or a site lies on the surface). O(triangles x the
+    columns each covers + sites)."""
+    lo = np.asarray(lower, dtype=np.float64)
+    counts = np.asarray(counts, dtype=np.int64)
+    start, idx = _column_bins(lo, counts, float(dx), mesh.points, mesh.triangles)
+    size = float(np.ptp(mesh.points, axis=0).max())
+    return _lattice_inside(lo, counts, float(dx), mesh.points, mesh.triangles, start, idx,
+                           1e-10 * size * size, 1e-9 * size)
