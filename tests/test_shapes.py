@@ -587,3 +587,42 @@ radius = 0.2
     with pytest.raises(EmptyBlock, match="blocks.1: fills no particle: earlier blocks cover "
                                          "all of it"):
         initial_state(case)
+
+
+def test_block_surfaces_are_closed_outlines_paraview_reads(tmp_path):
+    """geometry/block_N.vtu: triangles enclosing each 3D region (a mesh as placed), the
+    subtracted regions as further cells; line segments around each 2D region."""
+    import pyvista
+
+    from sphcli.geometry import write_block_surfaces
+
+    pts, tri = icosphere(0.5, (1.0, 1.0, 1.0), levels=2)
+    path = write_mesh(tmp_path / "ball.stl", pts, tri)
+    case = load_case(write(tmp_path, HEAD_3D + f"""\
+[[blocks]]
+shape = "mesh"
+file = "{path.name}"
+scale = 0.5
+[[blocks]]
+lower = [1.0, 1.0, 1.0]
+upper = [2.0, 2.0, 1.5]
+subtract = [{{ shape = "sphere", centre = [1.5, 1.5, 1.5], radius = 0.2 }}]
+[[blocks]]
+shape = "cylinder"
+axis = [[1.5, 0.5, 0.2], [1.5, 0.5, 0.9]]
+radius = 0.3
+"""))
+    assert write_block_surfaces(tmp_path, case) == [f"geometry/block_{i}.vtu" for i in range(3)]
+    volumes = []
+    for i in range(3):
+        grid = pyvista.read(tmp_path / "geometry" / f"block_{i}.vtu")
+        assert set(grid.celltypes) == {5}  # VTK_TRIANGLE
+        volumes.append(abs(grid.extract_surface(algorithm="dataset_surface").volume))
+    assert volumes[0] == pytest.approx(solid_of(case.blocks[0], 3).volume, rel=1e-9)
+    assert volumes[1] == pytest.approx(0.5 + 4 / 3 * math.pi * 0.008, rel=0.01)
+    assert volumes[2] == pytest.approx(math.pi * 0.09 * 0.7, rel=0.01)
+    case2 = load_case_text(POLY_MINUS_CIRCLE)
+    (tmp_path / "2d").mkdir()
+    write_block_surfaces(tmp_path / "2d", case2)
+    m = meshio.read(tmp_path / "2d" / "geometry" / "block_0.vtu")
+    assert [c.type for c in m.cells] == ["line"] and len(m.cells[0].data) == 6 + 128
