@@ -626,3 +626,23 @@ radius = 0.3
     write_block_surfaces(tmp_path / "2d", case2)
     m = meshio.read(tmp_path / "2d" / "geometry" / "block_0.vtu")
     assert [c.type for c in m.cells] == ["line"] and len(m.cells[0].data) == 6 + 128
+
+
+def test_the_examples_in_the_geometry_docs_load(tmp_path):
+    """docs/geometry.md's case-file examples are valid (a small mesh in millimetres stands
+    in for the duck)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "geometry.md").read_text()
+    examples = re.findall(r"```toml\n(.*?)```", text, flags=re.S)
+    assert len(examples) == 2
+    (tmp_path / "geometry").mkdir()
+    pts, tri = icosphere(100.0, (0.0, 0.0, 0.0), levels=1)
+    write_mesh(tmp_path / "geometry" / "duck.stl", pts, tri)
+    c2 = load_case(write(tmp_path, HEAD_2D + examples[0], "a.toml"))
+    c3 = load_case(write(tmp_path, HEAD_3D + examples[1], "b.toml"))
+    assert [b.shape for b in c2.blocks] == ["circle", "polygon"]
+    assert [b.shape for b in c3.blocks] == ["cylinder", "mesh", "box"]
+    assert c3.blocks[2].subtract[0].shape == "sphere"
+    assert initial_state(c2).pos.shape[1] > 0 and initial_state(c3).pos.shape[1] > 0
