@@ -646,3 +646,22 @@ def test_the_examples_in_the_geometry_docs_load(tmp_path):
     assert [b.shape for b in c3.blocks] == ["cylinder", "mesh", "box"]
     assert c3.blocks[2].subtract[0].shape == "sphere"
     assert initial_state(c2).pos.shape[1] > 0 and initial_state(c3).pos.shape[1] > 0
+
+
+def test_box_minus_a_mesh_is_the_box_lattice_less_the_sites_inside_the_mesh(tmp_path):
+    from sphcli.geometry.mesh import inside_mesh
+
+    pts, tri = prism(L_POLYGON, 1.0, fan_from=3)
+    path = write_mesh(tmp_path / "l.stl", pts * 0.3 + 0.2, tri)
+    case = load_case(write(tmp_path, HEAD_3D + f"""\
+[[blocks]]
+lower = [0.0, 0.0, 0.0]
+upper = [1.0, 1.0, 0.6]
+subtract = [{{ shape = "mesh", file = "{path.name}", rotate = [0.0, 0.0, 15.0] }}]
+"""))
+    b = case.blocks[0]
+    box = block_lattice(b.lower, b.upper, 0.05)
+    want = box[:, ~inside_mesh(solid_of(b.subtract[0], 3).mesh, box)]
+    got = block_sites(b, 3, 0.05)
+    assert 0 < got.shape[1] < box.shape[1]
+    assert np.array_equal(got, want)

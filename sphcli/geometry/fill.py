@@ -51,26 +51,37 @@ def region_box(region, dim: int) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(s.lower, dtype=np.float64), np.asarray(s.upper, dtype=np.float64)
 
 
-def _shape_lattice(solid, dx: float) -> np.ndarray:
+def _lattice_of(region: dict, solid, dx: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, counts) of the lattice a region is filled on: a box's block_lattice, any
+    other region's bounding box's (sites lower + (k + 1/2) dx below its upper corner)."""
+    if region["shape"] == "box":
+        from sphcli.state import lattice_counts
+
+        return (np.asarray(region["lower"], dtype=np.float64),
+                lattice_counts(region["lower"], region["upper"], dx))
     lo = np.asarray(solid.lower, dtype=np.float64)
     hi = np.asarray(solid.upper, dtype=np.float64)
-    counts = np.maximum(np.ceil((hi - lo) / dx - 0.5), 0).astype(np.int64)
+    return lo, np.maximum(np.ceil((hi - lo) / dx - 0.5), 0).astype(np.int64)
+
+
+def _grid(lo: np.ndarray, counts: np.ndarray, dx: float, s0: int = 0,
+          s1: int | None = None) -> np.ndarray:
+    """The sites (dim, n) of the lattice lo + (k + 1/2) dx, k < counts, slabs s0:s1 along
+    the first axis, in meshgrid "ij" order (sphcli.state.block_lattice's)."""
     axes = [lo[k] + (np.arange(counts[k]) + 0.5) * dx for k in range(lo.size)]
-    if hasattr(solid, "lattice_inside") and np.all(counts > 0):  # a faster whole-lattice test
-        grids = np.meshgrid(*axes, indexing="ij")
-        x = np.stack([g.ravel() for g in grids])
-        return x[:, solid.lattice_inside(lo, counts, dx)]
-    # slabs along the first axis, a chunk of sites at a time
+    grids = np.meshgrid(axes[0][s0:s1], *axes[1:], indexing="ij")
+    return np.stack([g.ravel() for g in grids])
+
+
+def _lattice_mask(solid, lo: np.ndarray, counts: np.ndarray, dx: float) -> np.ndarray:
+    """Which sites of the lattice (lo, counts) lie in the solid: its own whole-lattice test
+    where it has one (a mesh's, by columns), else inside() a chunk of slabs at a time."""
+    if hasattr(solid, "lattice_inside"):
+        return np.asarray(solid.lattice_inside(lo, counts, dx), dtype=bool)
     per_slab = max(int(np.prod(counts[1:])), 1)
     step = max(_CHUNK // per_slab, 1)
-    kept = []
-    for s0 in range(0, int(counts[0]), step):
-        grids = np.meshgrid(axes[0][s0:s0 + step], *axes[1:], indexing="ij")
-        x = np.stack([g.ravel() for g in grids])
-        kept.append(x[:, solid.inside(x)])
-    if not kept:
-        return np.zeros((lo.size, 0))
-    return np.concatenate(kept, axis=1)
+    return np.concatenate([solid.inside(_grid(lo, counts, dx, s0, s0 + step))
+                           for s0 in range(0, int(counts[0]), step)])
 
 
 def _sites(block, dim: int, dx: float) -> np.ndarray:
@@ -79,21 +90,20 @@ def _sites(block, dim: int, dx: float) -> np.ndarray:
 
 @functools.lru_cache(maxsize=4)
 def _sites_of(key: tuple, subtract: tuple, dim: int, dx: float) -> np.ndarray:
-    """Cached: the loader, `check`'s count and the run's setup each need a shaped block's
-    sites, and a mesh's inside test costs points x triangles."""
-    from sphcli.state import block_lattice
-
+    """The sites of the block's lattice inside its region and outside every region it
+    subtracts. Cached: the loader, `check`'s count and the run's setup each need a shaped
+    block's sites."""
     region = dict(zip(_REGION_KEYS, key))
-    if region["shape"] == "box":
-        x = block_lattice(region["lower"], region["upper"], dx)
+    solid = _solid(key, dim)
+    lo, counts = _lattice_of(region, solid, dx)
+    if int(np.prod(counts)) == 0:
+        x = np.zeros((dim, 0))
     else:
-        x = _shape_lattice(_solid(key, dim), dx)
-    if subtract and x.shape[1]:
-        cut = np.zeros(x.shape[1], dtype=bool)
+        keep = (np.ones(int(np.prod(counts)), dtype=bool) if region["shape"] == "box"
+                else _lattice_mask(solid, lo, counts, dx))
         for r in subtract:
-            cut |= _solid(r, dim).inside(x)
-        x = x[:, ~cut]
-    x = np.ascontiguousarray(x)
+            keep &= ~_lattice_mask(_solid(r, dim), lo, counts, dx)
+        x = np.ascontiguousarray(_grid(lo, counts, dx)[:, keep])
     x.flags.writeable = False
     return x
 
