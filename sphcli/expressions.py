@@ -461,6 +461,19 @@ def lattice_chunks(lower, upper, dx: float, chunk: int = 1 << 18):
         yield np.stack([lower[k] + (idx[k] + 0.5) * dx for k in range(lower.size)])
 
 
+def block_chunks(block, dim: int, dx: float, chunk: int = 1 << 18):
+    """The sites a block fills before overlaps (a plain box's lattice, or a shape's sites:
+    sphcli.geometry), in chunks (dim, <= chunk)."""
+    from sphcli.geometry import block_sites, is_plain_box
+
+    if is_plain_box(block):
+        yield from lattice_chunks(block.lower, block.upper, dx, chunk)
+        return
+    x = block_sites(block, dim, dx)
+    for a in range(0, x.shape[1], chunk):
+        yield x[:, a:a + chunk]
+
+
 def first_bad(values: np.ndarray) -> int | None:
     """Index of the first non-finite value, or None."""
     bad = ~np.isfinite(values)

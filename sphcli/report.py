@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from sphcli.case import Case
+from sphcli.geometry import format_region_volume, region_volumes
 from sphcli.integrate import dt_limits
 from sphcli.model import derive, fluid_height
 from sphcli.resources import (
@@ -109,14 +110,14 @@ def mach_speed(case: Case, m) -> tuple[float, str]:
 def _block_speed(b, dx: float) -> float:
     """|velocity| of a block: of its numbers, or the largest over its lattice sites where
     components are expressions (sphcli.expressions)."""
-    from sphcli.expressions import field_at, is_expression, lattice_chunks
+    from sphcli.expressions import block_chunks, field_at, is_expression
 
     if b.velocity is None:
         return 0.0
     if not any(map(is_expression, b.velocity)):
         return float(np.linalg.norm(b.velocity))
     peak = 0.0
-    for x in lattice_chunks(b.lower, b.upper, dx):
+    for x in block_chunks(b, len(b.velocity), dx):
         v = np.stack([field_at(c, x) for c in b.velocity])
         if v.size:
             peak = max(peak, float(np.sqrt((v * v).sum(axis=0)).max()))
@@ -221,6 +222,7 @@ def check_report(case: Case, run_dir: Path | None = None) -> dict:
         "particles_exact": count.exact,
         "output_bytes_uncompressed": output_bytes,
         "blocks_rounded": block_rounding(case),
+        "regions": region_volumes(case),
         "models": selected_models(case),
         "expressions": case_expressions(case),
         "warnings": warnings,
@@ -273,6 +275,11 @@ def format_check(r: dict) -> str:
     if r["blocks_rounded"]:
         lines.append("blocks filled with a whole number of spacings dx (not as asked)")
         lines += [f"  {format_block_rounding(k, b)}" for k, b in r["blocks_rounded"].items()]
+    if r.get("regions"):
+        lines.append("fluid regions (exact volume; filled: particles x dx^dim, before "
+                     "overlaps and bodies)")
+        lines += [f"  {format_region_volume(k, b, r['dimension'])}"
+                  for k, b in r["regions"].items()]
     lines += [f"warning: {w}" for w in r["warnings"]]
     return "\n".join(lines)
 
