@@ -115,3 +115,13 @@ def test_a_missing_reference_is_an_error_not_a_skip(tmp_path, monkeypatch):
 
     with pytest.raises(ValidationError, match="Martin & Moyce"):
         experiment()
+
+
+def test_copy_a_case_with_a_mesh_brings_the_mesh_and_still_loads(tmp_path):
+    # dam_break_obstacle_3d's obstacle is geometry/kleefsman_obstacle.stl, relative to the
+    # case file: the copy keeps that layout, so the copied case loads and fills it.
+    written = copy("dam_break_obstacle_3d", tmp_path / "w")
+    names = sorted(p.relative_to(tmp_path / "w").as_posix() for p in written)
+    assert names == ["dam_break_obstacle_3d.toml", "geometry/kleefsman_obstacle.stl"]
+    c = load_case(tmp_path / "w" / "dam_break_obstacle_3d.toml")
+    assert c.blocks[1].shape == "mesh" and c.blocks[1].kind == "boundary"

@@ -25,7 +25,8 @@ DATA = REPO / "sphcli" / "data"
 def shipped_files() -> list[str]:
     """Every case, study, case-referenced file and reference file in the checkout, as paths
     inside the wheel."""
-    files = [p for p in DATA.rglob("*") if p.is_file() and p.suffix in (".toml", ".csv", ".md")]
+    files = [p for p in DATA.rglob("*")
+             if p.is_file() and p.suffix in (".toml", ".csv", ".md", ".stl")]
     return sorted(p.relative_to(REPO).as_posix() for p in files)
 
 

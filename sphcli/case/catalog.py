@@ -57,7 +57,8 @@ def find(name: str) -> Example:
 
 def referenced_files(path: Path) -> list[Path]:
     """The files a case or study refers to, resolved against its folder, recursively:
-    a study's ``case`` (and what that case refers to), each body's ``motion.file``."""
+    a study's ``case`` (and what that case refers to), each body's ``motion.file``, each
+    block's (and subtracted region's) mesh ``file``."""
     doc = _read(path)
     refs = []
     if isinstance(doc.get("case"), str):
@@ -66,6 +67,13 @@ def referenced_files(path: Path) -> list[Path]:
         motion = body.get("motion", {}) if isinstance(body, dict) else {}
         if isinstance(motion.get("file"), str):
             refs.append(motion["file"])
+    for block in doc.get("blocks", []):
+        if not isinstance(block, dict):
+            continue
+        subtract = block.get("subtract", [])
+        for region in [block] + (subtract if isinstance(subtract, list) else []):
+            if isinstance(region, dict) and isinstance(region.get("file"), str):
+                refs.append(region["file"])
     out = []
     for ref in refs:
         target = (path.parent / ref).resolve()
