@@ -18,6 +18,7 @@ import pytest
 
 from sphcli import resources
 from sphcli.case import load_case
+from sphcli.geometry import block_sites, is_plain_box, site_count
 from sphcli.model import derive
 from sphcli.state import block_lattice, initial_state
 from timeouts import scaled
@@ -87,16 +88,19 @@ def test_sweep_runs_the_other_members(tmp_path):
 
 def test_counts_without_building_bound_the_built_count():
     """The bounds from the numbers alone hold the exact count on every shipped case, and
-    a block's count is block_lattice's."""
+    a block's count is block_lattice's (a shaped block's: the sites it fills)."""
     for path in CASES:
         case = load_case(path, ())
         m = derive(case)
         exact = initial_state(case, m.bodies).kind.size
         c = resources.count_particles(case, m)
         assert c.exact and c.n == exact, path.name
-        blocks = sum(resources._block_count(b.lower, b.upper, case.particles.dx)
-                     for b in case.blocks)
-        assert blocks == sum(block_lattice(b.lower, b.upper, case.particles.dx).shape[1]
+        dx, dim = case.particles.dx, case.domain.dimension
+        # a box's count is block_lattice's; a shaped block's is the sites it fills
+        blocks = sum(resources._block_count(b.lower, b.upper, dx) if is_plain_box(b)
+                     else site_count(b, dim, dx) for b in case.blocks)
+        assert blocks == sum(block_lattice(b.lower, b.upper, dx).shape[1] if is_plain_box(b)
+                             else block_sites(b, dim, dx).shape[1]
                              for b in case.blocks), path.name
         low = blocks - sum(resources._layer_box_count(b, case.domain.lower, case.particles.dx)
                            for b in m.bodies if not b.container and b.polytope is not None)
