@@ -20,7 +20,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from sphcli.geometry import is_plain_box, site_count
+from sphcli.geometry import site_count
 from sphcli.neighbours import list_capacity
 from sphcli.physics import layout
 
@@ -52,13 +52,6 @@ class ParticleCount:
     low: int  # a lower bound (== n when exact)
 
 
-def _block_count(lower, upper, dx: float) -> int:
-    """Sites of sphcli.state.block_lattice, without building them (Python ints: no
-    overflow)."""
-    counts = [max(int(round((u - lo) / dx)), 0) for lo, u in zip(lower, upper)]
-    return math.prod(counts)
-
-
 def _layer_box_count(spec, lower, dx: float) -> int:
     """Lattice sites in the box that sphcli.bodies.boundary_layer_sites searches (an upper
     bound of a body's boundary particles and of the fluid it removes)."""
@@ -73,8 +66,7 @@ def count_particles(case, model) -> ParticleCount:
     memory within the available memory); else bounds from the numbers: the blocks' sites
     (exact) plus or minus what the bodies may add or remove."""
     dx = case.particles.dx
-    blocks = sum(_block_count(b.lower, b.upper, dx) if is_plain_box(b)
-                 else site_count(b, case.domain.dimension, dx) for b in case.blocks)
+    blocks = sum(site_count(b, case.domain.dimension, dx) for b in case.blocks)
     lower = case.domain.lower
     layers = sum(_layer_box_count(b, lower, dx) for b in model.bodies
                  if b.layers > 0 and b.polytope is not None)

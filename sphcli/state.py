@@ -7,7 +7,7 @@ import numpy as np
 
 from sphcli.case.schema import Case
 from sphcli.expressions import vector_at
-from sphcli.geometry import block_contains, block_sites, fill_box, is_plain_box
+from sphcli.geometry import block_contains, block_sites, fill_box
 from sphcli.initial_pressure import Hydrostatics, pressure_field
 from sphcli.velocity_fields import VELOCITY_FIELDS
 
@@ -148,13 +148,6 @@ def initial_particles(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s.pos, s.vel, s.kind
 
 
-def inside_box(x: np.ndarray, lower, upper) -> np.ndarray:
-    """Which points (dim, n) lie in the half-open box [lower, upper)."""
-    lo = np.asarray(lower, dtype=np.float64)[:, None]
-    hi = np.asarray(upper, dtype=np.float64)[:, None]
-    return np.all((x >= lo) & (x < hi), axis=0)
-
-
 def _block_particles(case: Case, hydrostatics: Hydrostatics | None):
     """Positions, velocities and kinds (FLUID, BOUNDARY) of all blocks, in block order; how
     many of each block's sites were dropped because an earlier block covers them
@@ -170,8 +163,7 @@ def _block_particles(case: Case, hydrostatics: Hydrostatics | None):
         x = block_sites(b, dim, dx)  # a box's block_lattice; a shape's sites (sphcli.geometry)
         covered = np.zeros(x.shape[1], dtype=bool)
         for a in case.blocks[:i]:
-            covered |= (inside_box(x, a.lower, a.upper) if is_plain_box(a)
-                        else block_contains(a, dim, x))
+            covered |= block_contains(a, dim, x)  # a box: the half-open [lower, upper)
         box = fill_box(b, x, dx)  # the box its lattice fills, before jitter
         if covered.any():
             merged[f"blocks.{i}"] = int(covered.sum())

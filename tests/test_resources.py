@@ -97,8 +97,7 @@ def test_counts_without_building_bound_the_built_count():
         assert c.exact and c.n == exact, path.name
         dx, dim = case.particles.dx, case.domain.dimension
         # a box's count is block_lattice's; a shaped block's is the sites it fills
-        blocks = sum(resources._block_count(b.lower, b.upper, dx) if is_plain_box(b)
-                     else site_count(b, dim, dx) for b in case.blocks)
+        blocks = sum(site_count(b, dim, dx) for b in case.blocks)
         assert blocks == sum(block_lattice(b.lower, b.upper, dx).shape[1] if is_plain_box(b)
                              else block_sites(b, dim, dx).shape[1]
                              for b in case.blocks), path.name

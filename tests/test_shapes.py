@@ -19,7 +19,7 @@ from sphcli.geometry import block_sites, region_volumes, solid_of
 from sphcli.geometry.mesh import load_mesh, rotation_xyz, winding_number
 from sphcli.geometry.polygon import inside_polygon
 from sphcli.report import check_report, format_check
-from sphcli.state import _block_particles, block_lattice, initial_state, inside_box
+from sphcli.state import _block_particles, block_lattice, initial_state
 from timeouts import scaled
 
 HEAD_2D = """\
@@ -249,7 +249,8 @@ def old_block_positions(case):
         x = block_lattice(b.lower, b.upper, dx)
         covered = np.zeros(x.shape[1], dtype=bool)
         for a in case.blocks[:i]:
-            covered |= inside_box(x, a.lower, a.upper)
+            covered |= np.all((x >= np.asarray(a.lower)[:, None])
+                              & (x < np.asarray(a.upper)[:, None]), axis=0)
         x = np.ascontiguousarray(x[:, ~covered])
         if case.particles.jitter > 0.0 and b.kind == "fluid":
             x += case.particles.jitter * dx * rng.uniform(-1.0, 1.0, size=x.shape)

@@ -119,10 +119,12 @@ def block_sites(block, dim: int, dx: float) -> np.ndarray:
 
 
 def site_count(block, dim: int, dx: float) -> int:
+    """How many sites block_sites gives; a plain box's without building them (Python ints:
+    no overflow)."""
     if is_plain_box(block):
         from sphcli.state import lattice_counts
 
-        return int(np.prod(lattice_counts(block.lower, block.upper, dx)))
+        return math.prod(int(c) for c in lattice_counts(block.lower, block.upper, dx))
     return int(_sites(block, dim, dx).shape[1])
 
 

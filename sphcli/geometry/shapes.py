@@ -73,7 +73,7 @@ class Box:
         return float(np.prod(self.upper - self.lower))
 
     def inside(self, x):
-        """The half-open box [lower, upper) (sphcli.state.inside_box)."""
+        """The half-open box [lower, upper) (where an earlier box block's fluid is)."""
         return np.all((x >= self.lower[:, None]) & (x < self.upper[:, None]), axis=0)
 
     def surface(self):
