@@ -1,14 +1,16 @@
 """Signed distances to polylines and triangle surfaces (sphcli.geometry.distance) against
 brute-force references: the distance to every segment / triangle by numpy, the sign from
-the closed shape's inside test (or, for open ones, the side of the nearest feature)."""
+the closed shape's inside test (or, for open ones, the side of the nearest feature); and
+the loader of open surfaces (sphcli.geometry.mesh.load_surface)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from sphcli.geometry.distance import polyline_distance
+from sphcli.geometry.distance import polyline_distance, surface_distance
+from sphcli.geometry.mesh import MeshError, TriangleMesh, inside_mesh, load_surface
 from sphcli.geometry.polygon import inside_polygon
-from test_shapes import L_POLYGON
+from test_shapes import L_POLYGON, icosphere, prism, write_mesh
 
 RNG_SEED = 20261217
 
@@ -176,3 +178,239 @@ def test_empty_points():
 def test_polyline_errors(x, v, closed, match):
     with pytest.raises(ValueError, match=match):
         polyline_distance(x, v, closed)
+
+
+# --- 3D: brute-force reference ---------------------------------------------------------------
+
+def point_segment_distance(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x (n, 3), a, b (m, 3): (n, m) distances to the closed segments."""
+    e = b - a
+    r = x[:, None, :] - a[None]
+    t = np.clip(np.einsum("nmk,mk->nm", r, e) / np.einsum("mk,mk->m", e, e), 0.0, 1.0)
+    return np.linalg.norm(r - t[..., None] * e[None], axis=2)
+
+
+def triangle_distances(x: np.ndarray, p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(n, T): the distance of each point x (3, n) to each triangle: to its plane where the
+    foot lies inside it (the three edge tests), else to the nearest of its edges."""
+    xs = x.T
+    a, b, c = p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    h = np.einsum("nmk,mk->nm", xs[:, None, :] - a[None], nrm)
+    foot = xs[:, None, :] - h[..., None] * nrm[None]
+    inside = np.ones(h.shape, dtype=bool)
+    for u, w in ((a, b), (b, c), (c, a)):
+        inside &= np.einsum("nmk,mk->nm", np.cross(w - u, foot - u[None]), nrm) >= 0.0
+    edge = np.minimum(np.minimum(point_segment_distance(xs, a, b),
+                                 point_segment_distance(xs, b, c)),
+                      point_segment_distance(xs, c, a))
+    return np.where(inside, np.abs(h), edge)
+
+
+def border_segments(p: np.ndarray, tri: np.ndarray):
+    """The ends (a, b) of the edges used by one triangle."""
+    e = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+    u, counts = np.unique(e, axis=0, return_counts=True)
+    u = u[counts == 1]
+    return p[u[:, 0]], p[u[:, 1]]
+
+
+def check_closed(x, p, tri, reach):
+    """Distances and signs against brute force and the winding-number inside test; NaN
+    exactly where the distance exceeds reach. Returns the reference distances."""
+    d, border = surface_distance(x, p, tri, reach)
+    want = triangle_distances(x, p, tri).min(axis=1)
+    near = want <= reach
+    clear = np.abs(want - reach) > 1e-12
+    assert np.array_equal(np.isnan(d)[clear], ~near[clear])
+    assert np.abs(np.abs(d[near]) - want[near]).max() < 1e-12
+    outside = ~inside_mesh(TriangleMesh(p, tri, 1.0), x)
+    sure = near & (want > 1e-9)
+    assert np.array_equal(d[sure] > 0, outside[sure])  # outward normals: + outside
+    assert not border.any()
+    return want
+
+
+def test_icosphere_distance_and_sign():
+    pts, tri = icosphere(0.5, (0.1, -0.2, 0.3), levels=2)
+    x = random_points([-0.6, -0.9, -0.4], [0.8, 0.5, 1.0], 3000)
+    want = check_closed(x, pts, tri, 0.2)
+    assert 500 < np.sum(want <= 0.2) < 2900  # near points on both sides, far ones NaN
+
+
+def test_icosphere_inwards_flips_the_sign():
+    pts, tri = icosphere(0.5, (0.0, 0.0, 0.0), levels=1)
+    x = random_points([-0.7] * 3, [0.7] * 3, 1000)
+    d_out, _ = surface_distance(x, pts, tri, 0.3)
+    d_in, _ = surface_distance(x, pts, tri[:, ::-1], 0.3)
+    near = ~np.isnan(d_out)
+    assert near.sum() > 300
+    assert np.abs(d_in[near] + d_out[near]).max() < 1e-12
+
+
+def test_l_prism_distance_and_sign():
+    """Non-convex: the concave edge and its end vertices decide the sign near it."""
+    pts, tri = prism(L_POLYGON, 1.0, fan_from=3)
+    x = random_points([-0.4, -0.4, -0.4], [2.4, 2.4, 1.4], 3000)
+    check_closed(x, pts, tri, 0.5)
+
+
+def test_l_prism_sign_near_every_vertex_and_edge():
+    pts, tri = prism(L_POLYGON, 1.0, fan_from=3)
+    e = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]),
+                          axis=1), axis=0)
+    centres = np.concatenate([pts, 0.5 * (pts[e[:, 0]] + pts[e[:, 1]])])
+    rng = np.random.default_rng(RNG_SEED)
+    u = rng.normal(size=(60, 3))
+    u = 1e-3 * u / np.linalg.norm(u, axis=1)[:, None]
+    x = (centres[:, None, :] + u[None]).reshape(-1, 3).T
+    check_closed(x, pts, tri, 0.01)
+
+
+SQUARE = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
+SQUARE_TRI = np.array([[0, 1, 2], [0, 2, 3]])  # normal +z
+# Bent: the square above, then a second one rising from its edge x = 1 (the crease along
+# y), oriented on: normal -x, so the front is the inner side of the bend (x < 1, z > 0).
+BENT = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0],
+                 [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]])
+BENT_TRI = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]])
+
+
+def check_open(x, p, tri, reach, front):
+    """Against brute force: |d|; border where the nearest point lies on a border edge; the
+    sign `front(x)` elsewhere. Returns (d, border)."""
+    d, border = surface_distance(x, p, tri, reach)
+    want = triangle_distances(x, p, tri).min(axis=1)
+    near = want <= reach
+    assert np.array_equal(np.isnan(d), ~near)
+    assert np.abs(np.abs(d[near]) - want[near]).max() < 1e-12
+    a, b = border_segments(p, tri)
+    to_border = point_segment_distance(x.T, a, b).min(axis=1)
+    want_border = near & (to_border <= want + 1e-12)
+    assert np.array_equal(border, want_border)
+    sure = near & ~want_border & (want > 1e-9)
+    assert sure.sum() > 100
+    assert np.array_equal(d[sure] > 0, front(x)[sure])
+    return d, border
+
+
+def test_open_flat_square():
+    x = random_points([-0.5, -0.5, -0.5], [1.5, 1.5, 0.5], 3000)
+    _, border = check_open(x, SQUARE, SQUARE_TRI, 0.4, lambda x: x[2] > 0)
+    assert border.sum() > 300
+    # over its interior: exactly the height, beyond its rim: the border flag
+    d, border = surface_distance(np.array([[0.3, 0.4, 0.25], [0.7, 0.2, -0.1],
+                                           [1.2, 0.5, 0.1], [0.5, 0.5, 0.0]]).T,
+                                 SQUARE, SQUARE_TRI, 0.4)
+    np.testing.assert_allclose(d, [0.25, -0.1, np.hypot(0.2, 0.1), 0.0], atol=1e-15)
+    assert border.tolist() == [False, False, True, False]
+
+
+def test_open_bent_surface_both_sides_of_the_crease():
+    def front(x):
+        return (x[0] < 1.0) & (x[2] > 0.0)
+
+    x = random_points([-0.5, -0.5, -0.5], [1.5, 1.5, 1.5], 4000)
+    check_open(x, BENT, BENT_TRI, 0.4, front)
+    # around the crease, away from the rim: the concave (front) and convex (back) sides
+    ang = np.linspace(0.0, 2 * np.pi, 72, endpoint=False) + 0.01
+    ring = np.stack([1.0 + 0.05 * np.cos(ang), np.full(ang.size, 0.5), 0.05 * np.sin(ang)])
+    d, border = surface_distance(ring, BENT, BENT_TRI, 0.1)
+    assert np.array_equal(d > 0, front(ring))
+    assert front(ring).sum() == 18 and not border.any()  # the inner quarter
+    # beyond the crease's ends (y < 0, y > 1): border vertices
+    d, border = surface_distance(np.array([[1.02, -0.05, -0.01], [0.98, 1.05, 0.01]]).T,
+                                 BENT, BENT_TRI, 0.1)
+    assert border.tolist() == [True, True]
+
+
+def test_small_reach_many_cells():
+    """reach 1e-4 over a unit square: 2e8 cells of side reach, more than the cap; the
+    cells grow and the answers stay those of brute force."""
+    rng = np.random.default_rng(RNG_SEED)
+    x = np.concatenate([rng.random((2, 600)), 3e-4 * rng.random((1, 600)) - 1.5e-4])
+    d, border = check_open(x, SQUARE, SQUARE_TRI, 1e-4, lambda x: x[2] > 0)
+    assert 200 < np.isfinite(d).sum() < 600
+
+
+def test_surface_far_and_empty_points():
+    pts, tri = icosphere(0.5, (0.0, 0.0, 0.0), levels=1)
+    x = np.array([[5.0, 0.0, 0.0], [0.0, 0.0, 0.0], [np.nan, 0.0, 0.0]]).T
+    d, border = surface_distance(x, pts, tri, 0.1)
+    assert np.isnan(d).all() and not border.any()
+    d, border = surface_distance(np.zeros((3, 0)), pts, tri, 0.1)
+    assert d.shape == (0,) and border.shape == (0,)
+
+
+# A third triangle on the square's diagonal edge 0-2: an edge of three triangles.
+NONMANIFOLD = (np.concatenate([SQUARE, [[0.5, 0.5, 1.0]]]), np.array([[0, 1, 2], [0, 2, 3],
+                                                                      [0, 2, 4]]))
+FLIPPED = (SQUARE, np.array([[0, 1, 2], [0, 3, 2]]))
+
+
+@pytest.mark.parametrize("x, p, tri, reach, match", [
+    (np.zeros((3, 2)), *NONMANIFOLD, 0.1,
+     r"surface: 1 edges shared by more than two triangles \(not a manifold surface\)"),
+    (np.zeros((3, 2)), *FLIPPED, 0.1,
+     r"surface: its triangles are not oriented consistently \(1 edges run the same way in "
+     r"both triangles sharing them\)"),
+    (np.zeros((3, 2)), SQUARE, SQUARE_TRI, 0.0,
+     "surface_distance: reach must be finite and > 0, got 0.0"),
+    (np.zeros((3, 2)), SQUARE, SQUARE_TRI, np.inf,
+     "surface_distance: reach must be finite and > 0, got inf"),
+    (np.zeros((3, 2)), SQUARE, np.array([[0, 1, 4]]), 0.1,
+     r"surface: triangle indices must lie in \[0, 3\], got \[0, 4\]"),
+    (np.zeros((2, 2)), SQUARE, SQUARE_TRI, 0.1,
+     r"surface_distance: points must be \(3, n\), got shape \(2, 2\)"),
+    (np.zeros((3, 2)), SQUARE[:, :2], SQUARE_TRI, 0.1,
+     r"surface: points must be \(P, 3\) and triangles \(T, 3\) with T >= 1, got shapes "
+     r"\(4, 2\) and \(2, 3\)"),
+])
+def test_surface_errors(x, p, tri, reach, match):
+    with pytest.raises(ValueError, match=match):
+        surface_distance(x, p, tri, reach)
+
+
+# --- loading open surfaces ------------------------------------------------------------------
+
+def test_load_open_surfaces(tmp_path):
+    s = load_surface(write_mesh(tmp_path / "square.stl", SQUARE, SQUARE_TRI))
+    assert s.border_edges == 4 and s.triangles.shape == (2, 3)
+    a, b, c = s.points[s.triangles[:, 0]], s.points[s.triangles[:, 1]], s.points[s.triangles[:, 2]]
+    assert np.all(np.cross(b - a, c - a)[:, 2] > 0)  # +z as written
+    s = load_surface(write_mesh(tmp_path / "down.stl", SQUARE, SQUARE_TRI[:, ::-1]))
+    a, b, c = s.points[s.triangles[:, 0]], s.points[s.triangles[:, 1]], s.points[s.triangles[:, 2]]
+    assert np.all(np.cross(b - a, c - a)[:, 2] < 0)  # -z as written: not flipped
+    s = load_surface(write_mesh(tmp_path / "bent.obj", BENT, BENT_TRI), scale=2.0,
+                     translate=(1.0, 0.0, 0.0), rotate=(0.0, 0.0, 90.0))
+    assert s.border_edges == 6
+    # placed: 2 p, turned 90 degrees about z, moved 1 along x; same front side
+    x = np.array([[1.0 - 2 * 0.5, 2 * 0.5, 0.3], [1.0 - 2 * 0.5, 2 * 0.5, -0.3]]).T
+    d, border = surface_distance(x, s.points, s.triangles, 0.5)
+    np.testing.assert_allclose(d, [0.3, -0.3], atol=1e-12)
+    pts, tri = icosphere(0.5, (0.0, 0.0, 0.0), levels=1)
+    s = load_surface(write_mesh(tmp_path / "ball.stl", pts, tri))
+    assert s.border_edges == 0 and s.triangles.shape == (80, 3)
+
+
+@pytest.mark.parametrize("p, tri, message", [
+    (*NONMANIFOLD, "mesh file {} is not a manifold surface: 1 edges shared by more than two "
+     "triangles"),
+    (*FLIPPED, "mesh file {}: its triangles are not oriented consistently (1 edges run the "
+     "same way in both triangles sharing them)"),
+])
+def test_load_surface_refuses(tmp_path, p, tri, message):
+    path = write_mesh(tmp_path / "bad.obj", p, tri)
+    with pytest.raises(MeshError) as info:
+        load_surface(path)
+    assert str(info.value) == message.format(path)
+
+
+def test_load_surface_errors(tmp_path):
+    with pytest.raises(MeshError, match="cannot read mesh file .*missing.stl: no such file"):
+        load_surface(tmp_path / "missing.stl")
+    path = write_mesh(tmp_path / "square.stl", SQUARE, SQUARE_TRI)
+    with pytest.raises(ValueError, match=r"load_surface: scale must be > 0 \(a mirror would "
+                       r"swap the surface's sides\), got -1.0"):
+        load_surface(path, scale=-1.0)

@@ -1,6 +1,7 @@
 """Closed triangle meshes (3D): reading (meshio: STL, OBJ, PLY and meshio's other formats),
 placing (scale, rotate, translate), the closedness check, the enclosed volume and the inside
-test by the generalized winding number (Jacobson et al. 2013), compiled with numba."""
+test by the generalized winding number (Jacobson et al. 2013), compiled with numba; and
+open (or closed) oriented triangle surfaces, read as they are (load_surface)."""
 from __future__ import annotations
 
 import functools
@@ -22,6 +23,14 @@ class TriangleMesh:
     points: np.ndarray  # (P, 3)
     triangles: np.ndarray  # (T, 3) indices into points, oriented outwards
     volume: float  # enclosed volume (> 0)
+
+
+@dataclass(frozen=True)
+class TriangleSurface:
+    points: np.ndarray  # (P, 3)
+    triangles: np.ndarray  # (T, 3) indices into points, as oriented in the file: the normals
+    # (p1 - p0) x (p2 - p0) point to the front side
+    border_edges: int  # edges used by one triangle (0: a closed surface)
 
 
 def rotation_xyz(degrees) -> np.ndarray:
@@ -73,6 +82,14 @@ def _edge_counts(tri: np.ndarray) -> tuple[int, int, int]:
     return int(np.sum(counts == 1)), int(np.sum(counts > 2)), int(np.sum(dcounts > 1))
 
 
+def _merge_points(pts: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One point per position (STL repeats them per facet), degenerate triangles dropped."""
+    pts, inverse = np.unique(pts, axis=0, return_inverse=True)
+    tri = inverse.reshape(-1)[tri]
+    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 2] != tri[:, 0])]
+    return pts, tri
+
+
 def signed_volume(points: np.ndarray, tri: np.ndarray) -> float:
     a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
@@ -81,11 +98,7 @@ def signed_volume(points: np.ndarray, tri: np.ndarray) -> float:
 @functools.lru_cache(maxsize=8)
 def _load(path: str, mtime: float, scale: float, translate: tuple, rotate: tuple
           ) -> TriangleMesh:
-    pts, tri = _read_triangles(path)
-    # one point per position (STL repeats them per facet), degenerate triangles dropped
-    pts, inverse = np.unique(pts, axis=0, return_inverse=True)
-    tri = inverse.reshape(-1)[tri]
-    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 2] != tri[:, 0])]
+    pts, tri = _merge_points(*_read_triangles(path))
     if tri.shape[0] < 4:
         raise MeshError(f"mesh file {path}: {tri.shape[0]} triangles, a closed surface "
                         f"needs at least 4")
@@ -121,6 +134,44 @@ def load_mesh(path, scale: float = 1.0, translate=(0.0, 0.0, 0.0),
         mtime = -1.0
     return _load(path, mtime, float(scale), tuple(map(float, translate)),
                  tuple(map(float, rotate)))
+
+
+@functools.lru_cache(maxsize=8)
+def _load_surface(path: str, mtime: float, scale: float, translate: tuple, rotate: tuple
+                  ) -> TriangleSurface:
+    pts, tri = _merge_points(*_read_triangles(path))
+    if tri.shape[0] < 1:
+        raise MeshError(f"mesh file {path}: no triangles with three distinct points")
+    open_edges, nonmanifold, flipped = _edge_counts(tri)
+    if nonmanifold:
+        raise MeshError(f"mesh file {path} is not a manifold surface: {nonmanifold} edges "
+                        f"shared by more than two triangles")
+    if flipped:
+        raise MeshError(f"mesh file {path}: its triangles are not oriented consistently "
+                        f"({flipped} edges run the same way in both triangles sharing them)")
+    pts = pts * scale @ rotation_xyz(rotate).T + np.asarray(translate, dtype=np.float64)
+    return TriangleSurface(np.ascontiguousarray(pts), np.ascontiguousarray(tri), open_edges)
+
+
+def load_surface(path, scale: float = 1.0, translate=(0.0, 0.0, 0.0),
+                 rotate=(0.0, 0.0, 0.0)) -> TriangleSurface:
+    """The triangle surface in `path`, open or closed, placed as load_mesh places a mesh
+    (R (scale p) + translate). Its triangles keep the file's orientation (never flipped:
+    for an open surface the normals (p1 - p0) x (p2 - p0) choose the front side), which must
+    be consistent; each edge may be used by one triangle (a border edge, counted in
+    border_edges) or two. Raises MeshError for a missing or unreadable file, edges shared by
+    more than two triangles or an inconsistent orientation, ValueError for scale <= 0 (a
+    mirror would swap the sides). Cached (path, mtime, placement)."""
+    path = str(path)
+    if not float(scale) > 0.0:
+        raise ValueError(f"load_surface: scale must be > 0 (a mirror would swap the "
+                         f"surface's sides), got {scale}")
+    try:
+        mtime = os.path.getmtime(path)
+    except OSError:
+        mtime = -1.0
+    return _load_surface(path, mtime, float(scale), tuple(map(float, translate)),
+                         tuple(map(float, rotate)))
 
 
 @numba.njit(cache=True)
