@@ -35,6 +35,7 @@ nav:
   - Quick start: quickstart.md
   - Case files: case-files.md
   - Fluid regions of any shape: geometry.md
+  - Walls of any shape: walls.md
   - Expressions in case files: expressions.md
   - Command line: cli.md
   - Troubleshooting: troubleshooting.md

@@ -71,12 +71,19 @@ def selected_models(case: Case) -> dict[str, str]:
         "neighbour search": p.search,
         "container": (("box" + _layers(case.container)) if case.container.enabled else "off"),
         "bodies": ", ".join(
-            f"{b.name} ({b.role}, {b.motion.kind}" + _layers(b) + ")"
+            f"{b.name} ({_role(b)}, {b.motion.kind}" + _layers(b) + ")"
             for b in case.bodies) or "none",
         "probes": ", ".join(f"{p.name} ({p.kind})" for p in case.probes) or "none",
         "periodic axes": ", ".join("xyz"[k] for k, on in enumerate(case.domain.periodic or ())
                                    if on) or "none",
     }
+
+
+def _role(b) -> str:
+    """A body's role as the summary shows it: an open wall's is its solid side."""
+    from sphcli.bodies.walls import OPEN
+
+    return f"open wall, solid {b.side}" if b.shape in OPEN else b.role
 
 
 def _layers(wall) -> str:

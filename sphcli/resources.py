@@ -71,7 +71,8 @@ def count_particles(case, model) -> ParticleCount:
     layers = sum(_layer_box_count(b, lower, dx) for b in model.bodies
                  if b.layers > 0 and b.polytope is not None)
     removed = sum(_layer_box_count(b, lower, dx) for b in model.bodies
-                  if not b.container and b.planes.shape[0] and b.polytope is not None)
+                  if not b.container and (b.planes.shape[0] or b.wall is not None)
+                  and b.polytope is not None)
     high, low = blocks + layers, max(blocks - removed, 0)
     # Building them takes positions and velocities and their concatenated copies.
     build = high * (4 * model.dim * 8 + 16)

@@ -550,7 +550,7 @@ class DiagnosticsOutput(Output):
         s, m = sim.solver, sim.model
         d = frame_diagnostics(s.pos, s.vel, s.rho, s.kind, m.mass, m.gravity, m.rho0)
         self.csv.write({"time": s.t, "step": s.steps, "dt": s.dt, **d,
-                        "penetrations": s.penetrations,
+                        "penetrations": s.penetrations + s.wall_penetrations(),
                         "wall_time": time.perf_counter() - sim.wall0})
 
     def on_end(self, sim):

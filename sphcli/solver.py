@@ -23,6 +23,7 @@ from sphcli.bodies import (
     place_attached,
     place_normals,
     slip_normals,
+    wall_penetrations,
 )
 from sphcli.guards import BlowUp, Guard
 from sphcli.integrate import (
@@ -40,6 +41,7 @@ from sphcli.neighbours import Neighbours, list_capacity
 from sphcli.particles import ParticleState
 from sphcli.passes import Passes
 from sphcli.physics import layout
+from sphcli.state import FLUID
 
 __all__ = ["PHASES", "BlowUp", "Solver", "list_capacity"]
 
@@ -96,7 +98,7 @@ class Solver:
             g = model.grid
             self._slip_ref = slip_normals(model.bodies, self.state.pos, self.body_of,
                                           g.lower, np.asarray(g.lower) + g.length[:model.dim],
-                                          g.periodic[:model.dim].astype(bool))
+                                          g.periodic[:model.dim].astype(bool), model.dx)
         self.penetrations = 0
         self.vmax = 0.0
         self.amax = 0.0
@@ -217,6 +219,15 @@ class Solver:
             place_attached(self.pos, self.vel, self.ids, self.body_of, self._ref, b.Xs, b.Rs,
                            b.Vs, b.Ws)
         self.penetrations = b.collide(self.pos, self.vel, self.kind)
+
+    def wall_penetrations(self) -> int:
+        """Fluid particles deeper than dx/2 into a wall of boundary particles now (walls
+        have no collision planes to count them: sphcli.bodies.walls)."""
+        b = self.bodies
+        if b is None or not any(s.wall is not None for s in b.specs):
+            return 0
+        return wall_penetrations(b, self.pos, np.nonzero(self.kind == FLUID)[0],
+                                 self.model.dx)
 
     # -- the step ---------------------------------------------------------------------------
     def check(self) -> None:

@@ -95,7 +95,7 @@ def initial_state(case: Case, bodies=(), hydrostatics: Hydrostatics | None = Non
     sites moved and its densities set from it; that needs the model's gravity and equation
     of state (`hydrostatics`, sphcli.model.Model.hydrostatics; derived from the case when
     not given)."""
-    from sphcli.bodies import boundary_layer_sites, depth
+    from sphcli.bodies import boundary_layer_sites, takes_fluid
 
     if hydrostatics is None and any(b.pressure != "none" for b in case.blocks):
         from sphcli.model import derive
@@ -107,9 +107,7 @@ def initial_state(case: Case, bodies=(), hydrostatics: Hydrostatics | None = Non
     removed = {}
     fluid = kind == FLUID
     for b in bodies:
-        if b.planes.shape[0] == 0:
-            continue
-        inside = fluid & keep & (depth(b, pos) > -0.499 * dx)
+        inside = fluid & keep & takes_fluid(b, pos, dx)
         if inside.any():
             removed[b.name] = int(inside.sum())
             keep &= ~inside

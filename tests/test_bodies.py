@@ -250,8 +250,9 @@ upper = [1.0, 0.5]
 
 @pytest.mark.parametrize("body,key,text", [
     ('name = "b"\nshape = "polygon"', "bodies.0.vertices", "missing"),
+    # non-convex: a wall of boundary particles alone (tests/test_walls.py), which needs layers
     ('name = "b"\nshape = "polygon"\nvertices = [[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]',
-     "bodies.0.vertices", "not convex"),
+     "bodies.0.boundary_layers", "non-convex polygon has no collision planes"),
     ('name = "container"\nlower = [0, 0]\nupper = [1, 1]', "bodies.0.name", "container"),
     ('name = "b"\nlower = [0, 0]\nupper = [1, 1]\nvertices = [[0, 0], [1, 0], [0, 1]]',
      "bodies.0.vertices", "not used"),

@@ -153,7 +153,8 @@ def normals_of(text):
     per = tuple(case.domain.periodic or (False,) * case.domain.dimension)
     bodies = resolve_bodies(case, per)
     s = initial_state(case, bodies)
-    n = slip_normals(bodies, s.pos, s.body_of, case.domain.lower, case.domain.upper, per)
+    n = slip_normals(bodies, s.pos, s.body_of, case.domain.lower, case.domain.upper, per,
+                     case.particles.dx)
     return s, n
 
 

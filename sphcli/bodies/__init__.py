@@ -17,25 +17,21 @@ from sphcli.bodies.collide import place_attached as place_attached  # re-exporte
 from sphcli.bodies.collide import place_normals as place_normals  # likewise
 from sphcli.bodies.geometry import Polytope, rotation_matrix
 from sphcli.bodies.motion import MOTIONS, MotionSpec, Pose, cross, moment
+from sphcli.bodies.walls import Wall, build_wall
 from sphcli.containers import box_planes, container_box
 
 
 @dataclass(frozen=True)
 class Shape:
     name: str
-    keys: tuple[str, ...]  # the Body keys it is built from
-    build: Callable[..., Polytope]
+    keys: tuple[str, ...]  # the Body keys it is built from (required)
+    build: Callable[..., tuple[Polytope, Wall | None]]  # (body, dim) -> (outline, wall)
+    optional: tuple[str, ...] = ()  # Body keys it may take
+    doc: str = ""
 
 
-SHAPES = {
-    s.name: s
-    for s in (
-        Shape("box", ("lower", "upper"), lambda b, dim: geometry.box(b.lower, b.upper)),
-        Shape("polygon", ("vertices",), lambda b, dim: _dim_only(2, b, geometry.polygon)),
-        Shape("polyhedron", ("vertices",), lambda b, dim: _dim_only(3, b, geometry.polyhedron)),
-        Shape("planes", ("planes",), lambda b, dim: geometry.from_planes(b.planes, dim)),
-    )
-}
+def _convex(build):
+    return lambda b, dim: (build(b, dim), None)
 
 
 def _dim_only(dim, b, build):
@@ -44,8 +40,58 @@ def _dim_only(dim, b, build):
     return build(b.vertices)
 
 
-def body_polytope(b, dim: int) -> Polytope:
+def _polygon_body(b, dim):
+    """A convex polygon keeps its collision planes; any other simple polygon is a wall of
+    boundary particles."""
+    _dim_only(2, b, lambda v: None)
+    if geometry.is_convex(b.vertices):
+        return geometry.polygon(b.vertices), None
+    wall, outline = build_wall(b, dim)
+    return outline, wall
+
+
+def _wall(b, dim):
+    wall, outline = build_wall(b, dim)
+    return outline, wall
+
+
+_PLACE = ("scale", "rotate", "translate")
+SHAPES = {
+    s.name: s
+    for s in (
+        Shape("box", ("lower", "upper"), _convex(lambda b, dim: geometry.box(b.lower, b.upper)),
+              doc="box (lower, upper)"),
+        Shape("polygon", ("vertices",), _polygon_body,
+              doc="polygon (2D vertices in order; convex: collision planes, else a wall of "
+              "boundary particles)"),
+        Shape("polyhedron", ("vertices",),
+              _convex(lambda b, dim: _dim_only(3, b, geometry.polyhedron)),
+              doc="polyhedron (3D vertices, their convex hull)"),
+        Shape("planes", ("planes",), _convex(lambda b, dim: geometry.from_planes(b.planes, dim)),
+              doc="planes (rows n_1 .. n_d, d, inside n . x >= d)"),
+        Shape("circle", ("centre", "radius"), _wall, doc="circle (2D: centre, radius)"),
+        Shape("sphere", ("centre", "radius"), _wall, doc="sphere (3D: centre, radius)"),
+        Shape("cylinder", ("axis", "radius"), _wall, doc="cylinder (3D: axis end points, "
+              "radius)"),
+        Shape("mesh", ("file",), _wall, _PLACE, doc="mesh (3D: a closed triangle mesh file)"),
+        Shape("polyline", ("vertices", "side"), _wall,
+              doc="polyline (2D: an open wall through vertices, side left or right)"),
+        Shape("surface", ("file", "side"), _wall, _PLACE,
+              doc="surface (3D: an open triangle surface file, side front or back)"),
+    )
+}
+# Every Body key that some shape takes (a shape refuses the others).
+SHAPE_KEYS = tuple(dict.fromkeys(k for s in SHAPES.values() for k in s.keys + s.optional))
+
+
+def body_shape(b, dim: int) -> tuple[Polytope, Wall | None]:
+    """The body's outline (a convex polytope with its planes, or a wall's outline without
+    any) and its wall (None for a convex body)."""
     return SHAPES[b.shape].build(b, dim)
+
+
+def body_polytope(b, dim: int) -> Polytope:
+    return body_shape(b, dim)[0]
 
 
 @dataclass(frozen=True)
@@ -58,6 +104,7 @@ class BodySpec:
     layers: int
     motion: MotionSpec
     slip: str = "no"  # the boundary layers' wall condition: "no" or "free"
+    wall: Wall | None = None  # a wall of boundary particles only (no planes), else None
 
     @property
     def free(self) -> bool:
@@ -97,16 +144,27 @@ def resolve_bodies(case, periodic) -> tuple[BodySpec, ...]:
         out.append(BodySpec("container", True, planes, poly if len(keep) == 2 * dim
                             else None, c.elasticity, c.boundary_layers, fixed, c.slip))
     for b in case.bodies:
-        poly = body_polytope(b, dim)
+        poly, wall = body_shape(b, dim)
         out.append(BodySpec(b.name, b.role == "container", poly.planes, poly, b.elasticity,
-                            b.boundary_layers, _motion_spec(b.motion, dim, poly), b.slip))
+                            b.boundary_layers, _motion_spec(b.motion, dim, poly), b.slip,
+                            wall))
     return tuple(out)
 
 
 # ---- particles that belong to bodies ----------------------------------------------------
 def depth(spec: BodySpec, pts: np.ndarray) -> np.ndarray:
-    """Depth of points (dim, n) into the body's solid side at t = 0 (> 0: solid)."""
+    """Depth of points (dim, n) into a convex body's solid side at t = 0 (> 0: solid)."""
     return depth_into_solid(np.ascontiguousarray(pts), spec.planes, spec.container)
+
+
+def takes_fluid(spec: BodySpec, pts: np.ndarray, dx: float) -> np.ndarray:
+    """Which fluid sites (dim, n) the body takes at t = 0: those in its solid or closer than
+    dx/2 to it (a wall: sphcli.bodies.walls.Wall.removes)."""
+    if spec.wall is not None:
+        return spec.wall.removes(np.ascontiguousarray(pts), dx)
+    if spec.planes.shape[0] == 0:
+        return np.zeros(pts.shape[1], dtype=bool)
+    return depth(spec, pts) > -0.499 * dx
 
 
 def layer_box(spec: BodySpec, lower, dx: float) -> tuple[np.ndarray, np.ndarray]:
@@ -128,13 +186,16 @@ def boundary_layer_sites(spec: BodySpec, lower, dx: float) -> np.ndarray:
     k0, k1 = layer_box(spec, lower, dx)
     axes = [lower[k] + (np.arange(k0[k], k1[k] + 1) + 0.5) * dx for k in range(dim)]
     pts = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")])
-    d = depth(spec, pts)
-    keep = (d > 0.0) & (d < spec.layers * dx)
+    if spec.wall is not None:
+        keep = spec.wall.layer_sites(pts, dx)
+    else:
+        d = depth(spec, pts)
+        keep = (d > 0.0) & (d < spec.layers * dx)
     return np.ascontiguousarray(pts[:, keep])
 
 
 def slip_normals(specs, pos: np.ndarray, body_of: np.ndarray, lower, upper,
-                 periodic) -> np.ndarray:
+                 periodic, dx: float) -> np.ndarray:
     """The wall normals (dim, n), in the bodies' reference frame (t = 0), of the boundary
     particles of free-slip bodies, pointing into the fluid; zero for every other particle.
     pos: the particles at t = 0, body_of: their body (or -1).
@@ -145,7 +206,8 @@ def slip_normals(specs, pos: np.ndarray, body_of: np.ndarray, lower, upper,
     they lie deeper behind, the one whose wall they continue; those on the corner's diagonal
     (as deep behind both) the bisector of the two. A face on a periodic axis's
     seam (perpendicular to it, at the domain's bound) is no wall: the fluid flows through
-    it into the periodic image, so it is never chosen."""
+    it into the periodic image, so it is never chosen. A wall's particle takes minus
+    the gradient of its depth into the wall's solid."""
     dim = pos.shape[0]
     out = np.zeros_like(pos)
     lower = np.asarray(lower, dtype=np.float64)
@@ -153,6 +215,9 @@ def slip_normals(specs, pos: np.ndarray, body_of: np.ndarray, lower, upper,
     for b, spec in enumerate(specs):
         sel = np.nonzero(body_of == b)[0]
         if spec.slip != "free" or sel.size == 0:
+            continue
+        if spec.wall is not None:  # minus the gradient of the depth into its solid
+            out[:, sel] = spec.wall.normals(np.ascontiguousarray(pos[:, sel]), dx)
             continue
         n, d = spec.planes[:, :dim], spec.planes[:, dim]
         seam = np.zeros(n.shape[0], dtype=bool)
@@ -382,6 +447,20 @@ class BodySet:
             return None
         p = self.poses[b]
         return p.X + (s.polytope.vertices - s.motion.pivot) @ p.R.T
+
+
+def wall_penetrations(bodies: BodySet, pos: np.ndarray, fluid: np.ndarray, dx: float) -> int:
+    """How many fluid particles (indices `fluid` into pos) lie deeper than dx/2 into a
+    wall's solid (sphcli.bodies.walls), each wall at its pose now."""
+    n = 0
+    for b, s in enumerate(bodies.specs):
+        if s.wall is None or fluid.size == 0:
+            continue
+        p = bodies.poses[b]
+        # body frame at t = 0: x_ref = pivot + R^T (x - X)
+        ref = s.motion.pivot[:, None] + p.R.T @ (pos[:, fluid] - p.X[:, None])
+        n += int(np.count_nonzero(s.wall.penetrated(np.ascontiguousarray(ref), dx)))
+    return n
 
 
 def attached_particle_loads(bodies: BodySet, pos, acc, ids, body_of, gravity):

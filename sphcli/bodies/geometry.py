@@ -23,6 +23,7 @@ class Polytope:
     centroid: np.ndarray  # (dim,)
     inertia: np.ndarray  # second moment about the centroid per unit density: (1, 1) in 2D
     #                      (polar, about z), (3, 3) tensor in 3D
+    open: bool = False  # a wall's open outline (sphcli.bodies.walls): a polyline, a surface
 
     @property
     def dim(self) -> int:
@@ -38,6 +39,21 @@ def box(lower, upper) -> Polytope:
     if lo.size == 2:
         return polygon(corners[[0, 2, 3, 1]])
     return polyhedron(corners)
+
+
+def is_convex(vertices) -> bool:
+    """Whether a 2D polygon's vertices, in order (either sense), never turn against its
+    orientation: a convex polygon (polygon() then builds it; it refuses other faults)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3:
+        return True  # polygon() says what is wrong
+    x, y = v[:, 0], v[:, 1]
+    if (x * np.roll(y, -1) - np.roll(x, -1) * y).sum() < 0:
+        v = v[::-1]
+    scale = np.ptp(v, axis=0).max()
+    e = np.roll(v, -1, axis=0) - v
+    turn = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
+    return not np.any(turn < -1e-12 * scale * scale)
 
 
 def polygon(vertices) -> Polytope:

@@ -680,12 +680,15 @@ def _check_density_diffusion(case: Case, ctx: _Context) -> None:
 
 
 def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
-    """Each body's shape must be a proper convex polytope with the keys its shape needs,
-    names unique, motion keys consistent; schedule files are resolved against the case
-    file's folder and read here, so a bad one fails before any run."""
-    from sphcli.bodies import SHAPES, body_polytope
+    """Each body's shape must be a proper convex polytope or wall (sphcli.bodies.walls)
+    with the keys its shape needs, names unique, motion keys consistent; mesh and schedule
+    files are resolved against the case file's folder and read here, so a bad one fails
+    before any run."""
+    from sphcli.bodies import SHAPE_KEYS, SHAPES, body_shape
     from sphcli.bodies.geometry import GeometryError
     from sphcli.bodies.motion import MOTIONS, MotionError
+    from sphcli.bodies.walls import WallError
+    from sphcli.geometry import RegionError
 
     dim = case.domain.dimension
     seen: dict[str, int] = {}
@@ -700,18 +703,36 @@ def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
                             f"{item_key('bodies', seen[b.name])})")
         seen[b.name] = i
         needs = SHAPES[b.shape].keys
+        takes = needs + SHAPES[b.shape].optional
         for k in needs:
             if getattr(b, k) is None:
                 raise ctx.error(f"{key}.{k}", f"missing: shape {_show(b.shape)} needs "
                                 f"{' and '.join(needs)}", related=[f"{key}.shape"])
-        for k in ("lower", "upper", "vertices", "planes"):
-            if k not in needs and getattr(b, k) is not None:
+        for k in SHAPE_KEYS:
+            if k not in takes and getattr(b, k) is not None:
                 raise ctx.error(f"{key}.{k}", f"not used by shape {_show(b.shape)} (it "
-                                f"takes {' and '.join(needs)})", related=[f"{key}.shape"])
+                                f"takes {' and '.join(takes)})", related=[f"{key}.shape"])
+        if b.file is not None and not Path(b.file).is_absolute():
+            b = dataclasses.replace(b, file=str((base / b.file).resolve()))
         try:
-            poly = body_polytope(b, dim)
+            poly, wall = body_shape(b, dim)
         except GeometryError as e:
             raise ctx.error(f"{key}.{needs[0]}", str(e)) from None
+        except (WallError, RegionError) as e:
+            raise ctx.error(f"{key}.{e.key}", str(e), e.allowed,
+                            related=[f"{key}.shape"]) from None
+        if wall is not None and b.boundary_layers < 1:
+            what = "a non-convex polygon" if b.shape == "polygon" else f"a {b.shape}"
+            raise ctx.error(f"{key}.boundary_layers", f"{what} has no collision planes: its "
+                            f"wall is made of boundary particles alone, and "
+                            f"boundary_layers = 0 gives none: set boundary_layers to at "
+                            f"least particles.h_over_dx (the kernel's reach)",
+                            allowed=">= 1 (at least h_over_dx)", related=[f"{key}.shape"])
+        if wall is not None and not wall.closed and b.motion.kind == "free":
+            raise ctx.error(f"{key}.motion.kind", f"an open {b.shape} encloses no volume: it "
+                            f"has no mass or inertia of its own to move freely",
+                            allowed="a prescribed motion (fixed, rotation, oscillation, "
+                            "translation, schedule, expression)", related=[f"{key}.shape"])
         if _outside_box(poly, case.domain.lower, case.domain.upper):
             raise ctx.error(f"{key}.{needs[0]}", f"the body lies wholly outside the domain "
                             f"(lower = {_show(case.domain.lower)}, upper = "
@@ -741,7 +762,7 @@ def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:
                             related=[f"{mk}.kind"] if e.about_kind else []) from None
         if m is not b.motion:
             b = dataclasses.replace(b, motion=m)
-        del poly
+        del poly, wall
         bodies.append(b)
     return dataclasses.replace(case, bodies=tuple(bodies))
 

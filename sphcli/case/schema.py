@@ -406,15 +406,41 @@ class Body:
     name: str = _req("Name (in logs and output files).")
     role: str = _f("container", "container: the fluid stays inside; obstacle: outside.",
                    choices=lambda: ["container", "obstacle"])
-    shape: str = _f("box", "box (lower, upper); polygon (2D vertices in order); polyhedron "
-                    "(3D vertices, their convex hull); planes (rows n_1 .. n_d, d, inside "
-                    "n . x >= d).", choices=_shape_names)
+    shape: str = _f("box", "Convex, with collision planes and optional boundary layers: box "
+                    "(lower, upper); polygon (2D vertices in order); polyhedron (3D vertices, "
+                    "their convex hull); planes (rows n_1 .. n_d, d, inside n . x >= d). "
+                    "Walls of boundary particles only (boundary_layers >= 1; docs/geometry.md): "
+                    "a non-convex polygon; circle, sphere (centre, radius); cylinder (axis, "
+                    "radius); mesh (3D: a closed triangle mesh file); and open ones: polyline "
+                    "(2D vertices, side) and surface (3D: a triangle surface file, side).",
+                    choices=_shape_names)
     lower: tuple[float, ...] | None = _f(None, "box: lower corner.", "m", length="dim")
     upper: tuple[float, ...] | None = _f(None, "box: upper corner.", "m", length="dim")
     vertices: tuple[tuple[float, ...], ...] | None = _f(
-        None, "polygon / polyhedron: the corners, one [x, y(, z)] each.", "m", length="dim")
+        None, "polygon / polyhedron / polyline: the corners, one [x, y(, z)] each.", "m",
+        length="dim")
     planes: tuple[tuple[float, ...], ...] | None = _f(
         None, "planes: one [n_1, .., n_d, d] row per face.", "m")
+    centre: tuple[float, ...] | None = _f(None, "circle / sphere: centre.", "m", length="dim")
+    radius: float | None = _f(None, "circle / sphere / cylinder: radius.", "m", gt=0.0)
+    axis: tuple[tuple[float, ...], ...] | None = _f(
+        None, "cylinder: the two end points of its axis, [[x, y, z], [x, y, z]].", "m",
+        length="dim")
+    file: str | None = _f(None, "mesh / surface: a triangle mesh file (STL, OBJ, PLY), path "
+                          "relative to the case file (mesh: closed; surface: open or closed, "
+                          "consistently oriented).")
+    scale: float | None = _f(None, "mesh / surface: factor applied to its points first "
+                             "(default 1).", "-", gt=0.0)
+    rotate: tuple[float, ...] | None = _f(
+        None, "mesh / surface: rotation after scaling, [ax, ay, az] degrees about the x, "
+        "then the y, then the z axis (default: none).", "deg")
+    translate: tuple[float, ...] | None = _f(
+        None, "mesh / surface: displacement applied last (default: none).", "m")
+    side: str | None = _f(
+        None, "polyline / surface (required): the wall's solid side, where its boundary "
+        "layers go: left or right of a polyline's direction of travel (vertex 0 to the "
+        "last); front (where a surface's triangle normals point) or back.",
+        choices=lambda: ["back", "front", "left", "right"])
     elasticity: float = _f(0.01, "Collision elasticity e: normal speed -v_n becomes e v_n.",
                            "-", min=0.0, max=1.0)
     boundary_layers: int = _f(0, "Layers of boundary particles (spacing dx) filling the "

@@ -16,6 +16,7 @@ from .framelock import FrameLock
 from .vtu import cut_numbered, write_pvd, write_vtu
 
 VTK_POLYGON = 7
+VTK_LINE = 3
 BODY_DIR = "bodies"
 
 
@@ -153,9 +154,15 @@ class BodiesWriter:
         pts = np.zeros((verts.shape[0], 3), dtype="<f8")
         pts[:, :self.dim] = verts
         faces = s.polytope.faces
+        if s.polytope.open and self.dim == 2:  # an open wall: its segments, not a polygon
+            loop = faces[0]
+            faces = tuple((a, b) for a, b in zip(loop[:-1], loop[1:]))
+            cell = VTK_LINE
+        else:
+            cell = VTK_POLYGON
         conn = np.array([i for f in faces for i in f], dtype="<i8")
         offs = np.cumsum([len(f) for f in faces]).astype("<i8")
-        types = np.full(len(faces), VTK_POLYGON, dtype=np.uint8)
+        types = np.full(len(faces), cell, dtype=np.uint8)
         entries = self._pvd[s.name]
         rel = f"{BODY_DIR}/{s.name}_{len(entries):06d}.vtu"
         write_vtu(self.run_dir / rel, pts, {}, {"TimeValue": np.array([time], dtype="<f8"),
