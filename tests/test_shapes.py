@@ -318,11 +318,14 @@ def test_subtract_inline_and_as_tables_are_the_same():
 
 
 def test_box_minus_region_and_overlap_with_a_shape():
+    # fill = "corner": the circle's bounding box's corner lattice is the box's, so that the
+    # box's sites in the circle are the circle's own (a fitted offset would shift them)
     text = HEAD_2D + """\
 [[blocks]]
 shape = "circle"
 centre = [0.5, 0.5]
 radius = 0.3
+fill = "corner"
 [[blocks]]
 lower = [0.0, 0.0]
 upper = [1.0, 1.0]
@@ -436,8 +439,8 @@ def test_error_region_fills_no_particle(tmp_path):
     err = error_of(tmp_path, block_2d('shape = "circle"\ncentre = [1.0, 1.0]\nradius = 0.005\n'))
     assert str(err).endswith(
         "case.toml:20: blocks.0.centre: the circle fills no particle: no lattice site "
-        "(spacing dx = 0.02 m, from its bounding box's lower corner) lies inside it: make it "
-        "larger or dx smaller")
+        "(spacing dx = 0.02 m, from its bounding box's lower corner, at any offset tried) lies "
+        "inside it: make it larger or dx smaller")
     err = error_of(tmp_path, block_2d(
         'shape = "circle"\ncentre = [1.0, 1.0]\nradius = 0.2\n'
         'subtract = [{ lower = [0.5, 0.5], upper = [1.5, 1.5] }]\n'))

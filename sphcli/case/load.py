@@ -550,6 +550,12 @@ def _check_regions(case: Case, ctx: _Context, base: Path) -> Case:
             resolved.append(r)
         block = dataclasses.replace(resolved[0], subtract=tuple(resolved[1:]))
         blocks.append(block)
+        if block.kind == "boundary" and block.fill == "volume":
+            raise ctx.error(f"{key}.fill", "a boundary block is filled on the lattice of its "
+                            "bounding box's corner (sites lower + (k + 1/2) dx), never "
+                            "shifted to fit its volume: walls stay where they are drawn, "
+                            "next to the fluid", allowed='"corner" (or leave it out) for a '
+                            'boundary block', related=[f"{key}.kind"])
         if block.shape == "box" and not block.subtract:
             continue
         fields = [f for f in ("lower", "centre", "axis", "vertices", "file")
@@ -572,7 +578,8 @@ def _check_regions(case: Case, ctx: _Context, base: Path) -> Case:
             why = ("its regions in subtract cover all of its sites" if block.subtract
                    and site_count(dataclasses.replace(block, subtract=()), dim, dx)
                    else f"no lattice site (spacing dx = {dx:g} m, from its bounding box's "
-                   f"lower corner) lies inside it: make it larger or dx smaller")
+                   f"lower corner, at any offset tried) lies inside it: make it larger or "
+                   f"dx smaller")
             raise ctx.error(where, f"the {block.shape} fills no particle: {why}",
                             related=[f"{key}.shape", "particles.dx"])
     return dataclasses.replace(case, blocks=tuple(blocks))

@@ -213,6 +213,15 @@ class Block(Region):
                    "the density, pressure and viscous sums but move only with `velocity` "
                    "(DualSPHysics-style dynamic boundary, e.g. walls with no slip).",
                    choices=lambda: ["boundary", "fluid"])
+    fill: str | None = _f(
+        None, "The lattice of a block that is not a box (docs/geometry.md). volume: its "
+        "offset along each axis without a flat face of the region (a box's faces, a polygon's "
+        "horizontal or vertical edges, an axis-aligned cylinder's ends, a mesh's axis-aligned "
+        "faces) fitted so that particles x dx^dim comes within 0.25 % of the exact volume "
+        "(flat faces keep the dx/2 offset of a box's). corner: sites lower + (k + 1/2) dx "
+        "from the bounding box's lower corner, as before. Default: volume for a fluid block, "
+        "corner for a boundary one (walls stay on the corner lattice; volume is refused).",
+        choices=lambda: ["corner", "volume"])
     pressure: str = _f("none", "Initial pressure of a fluid block. none: density rho0 on the "
                        "lattice, p = 0 (under gravity the column falls and oscillates about "
                        "its compressed rest state until damped). hydrostatic: at rest from the "

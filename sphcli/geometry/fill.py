@@ -3,10 +3,20 @@ volumes for `sphcli check`, and its surface for the run directory.
 
 A box block without `subtract` is filled exactly as before shapes existed
 (sphcli.state.block_lattice: round(extent / dx) sites along each axis from its lower corner,
-half a spacing in from the faces). Any other region is filled on the lattice of its
-bounding box: sites lower + (k + 1/2) dx, those inside the region kept; so a flat face on
-the bounding box's lower side keeps the dx/2 offset of a box's faces. The regions in
-`subtract` are then removed (a site inside any of them is dropped).
+half a spacing in from the faces). Any other region is filled on a lattice of spacing dx
+from its bounding box's lower corner lo: sites lo + (k + f) dx, those inside the region
+kept, the regions in `subtract` then removed (a site inside any of them is dropped).
+
+The offset f (per axis, in [0, 1)) is 1/2 along an axis where the region (or a region it
+subtracts) has a flat face perpendicular to it (FLAT_FACES: a box's faces, a polygon's
+horizontal or vertical edges, an axis-aligned cylinder's ends, a mesh's axis-aligned
+triangles), so such a face keeps the dx/2 offset of a box's faces. Along the other axes a
+fluid block's offset is fitted to its volume (`fill = "volume"`, the default): the count of
+a curved region scatters with the lattice's offset (averaged over uniformly random offsets
+it is exactly volume / dx^dim), so the candidates OFFSETS tries in turn (f = 1/2 first,
+today's lattice, then a low-discrepancy sequence) are filled until one's count lies within
+FIT_TOLERANCE of volume / dx^dim, else the closest is taken. A boundary block, and a block
+with `fill = "corner"`, keeps f = 1/2 along every axis.
 """
 from __future__ import annotations
 
@@ -51,9 +61,122 @@ def region_box(region, dim: int) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(s.lower, dtype=np.float64), np.asarray(s.upper, dtype=np.float64)
 
 
-def _lattice_of(region: dict, solid, dx: float) -> tuple[np.ndarray, np.ndarray]:
-    """(lower, counts) of the lattice a region is filled on: a box's block_lattice, any
-    other region's bounding box's (sites lower + (k + 1/2) dx below its upper corner)."""
+# --- flat faces: the axes along which a region's lattice keeps the offset 1/2 ----------------
+
+# A face is flat perpendicular to axis k when it lies within FLAT_WITHIN dx of a plane
+# x_k = c: the sites next to it then all sit at the same distance from it, to a thousandth
+# of a spacing (generous for a mesh read in single precision and rotated, whose "flat"
+# faces tilt by ~1e-7 of their size).
+FLAT_WITHIN = 1e-3
+# Flat faces perpendicular to an axis whose area (2D: length) adds up to less than one
+# lattice cell's cross-section, dx^(dim - 1), are ignored: they hold about one site next
+# to them at most, so their offset moves the count by about a particle, which the fitted
+# offset takes into account anyway (a mesh's tiny flat cap, a polygon's short step).
+
+
+def _flat_none(solid, dim: int, dx: float) -> np.ndarray:
+    return np.zeros(dim, dtype=bool)
+
+
+def _flat_box(solid, dim: int, dx: float) -> np.ndarray:
+    return np.ones(dim, dtype=bool)
+
+
+def _flat_cylinder(solid, dim: int, dx: float) -> np.ndarray:
+    """Its two ends, discs of the cylinder's radius perpendicular to its axis e, span
+    2 r sqrt(1 - e_k^2) along axis k."""
+    e, _ = solid._axis
+    span = 2.0 * solid.radius * np.sqrt(np.clip(1.0 - e * e, 0.0, 1.0))
+    return (span <= FLAT_WITHIN * dx) & (2.0 * math.pi * solid.radius ** 2 >= dx ** (dim - 1))
+
+
+def _flat_polygon(solid, dim: int, dx: float) -> np.ndarray:
+    """Edges of constant x_k (a horizontal edge: k = y; a vertical one: k = x)."""
+    v = solid.vertices
+    edge = np.roll(v, -1, axis=0) - v
+    length = np.linalg.norm(edge, axis=1)
+    return np.array([length[np.abs(edge[:, k]) <= FLAT_WITHIN * dx].sum() >= dx
+                     for k in range(dim)])
+
+
+def _flat_mesh(solid, dim: int, dx: float) -> np.ndarray:
+    """Triangles of constant x_k (their three corners within FLAT_WITHIN dx along k)."""
+    p = solid.mesh.points[solid.mesh.triangles]  # (T, 3 corners, 3)
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    span = np.ptp(p, axis=1)  # (T, 3): each triangle's extent along each axis
+    return np.array([area[span[:, k] <= FLAT_WITHIN * dx].sum() >= dx ** (dim - 1)
+                     for k in range(dim)])
+
+
+# Which axes each shape has a flat face perpendicular to: (solid, dim, dx) -> bool (dim,).
+# One entry per sphcli.geometry.shapes.REGION_SHAPES name (a test checks that).
+FLAT_FACES = {
+    "box": _flat_box,
+    "circle": _flat_none,
+    "sphere": _flat_none,
+    "cylinder": _flat_cylinder,
+    "polygon": _flat_polygon,
+    "mesh": _flat_mesh,
+}
+
+
+def flat_axes(key: tuple, subtract: tuple, dim: int, dx: float) -> np.ndarray:
+    """The axes along which the block's lattice keeps the offset 1/2: those its region or
+    a region it subtracts has a flat face perpendicular to (their faces are the block's)."""
+    flat = np.zeros(dim, dtype=bool)
+    for k in (key, *subtract):
+        flat |= FLAT_FACES[k[0]](_solid(k, dim), dim, dx)
+    return flat
+
+
+# --- the lattice's offset ---------------------------------------------------------------------
+
+FILL_MODES = ("volume", "corner")
+# The fitted offset is taken once its count lies within this fraction of volume / dx^dim,
+# or within half a particle (a count is whole: the best any offset can do) for a region of
+# under 200 particles: a quarter of the 1 % the filled volume is held to, so that the first
+# candidates (1/2, then the sequence's first few) usually end the search.
+FIT_TOLERANCE = 0.0025
+N_OFFSETS = 16  # candidates tried at most (each one a filling of the bounding box)
+
+
+def fill_mode(block) -> str:
+    """A block's `fill`: as given, else "corner" for a boundary block (walls stay on the
+    lattice of their bounding box's corner) and "volume" for a fluid one."""
+    mode = getattr(block, "fill", None)
+    if mode is None:
+        mode = "corner" if getattr(block, "kind", "fluid") == "boundary" else "volume"
+    return mode
+
+
+@functools.lru_cache(maxsize=8)
+def offsets(free: tuple) -> tuple:
+    """The candidate offsets f (dim,) of a lattice whose axes `free` may shift, in the
+    order tried: 1/2 along every axis first (the corner lattice), then the additive
+    recurrence f_i = frac(1/2 + i alpha) (Roberts' R_m sequence: alpha_j = g^-(j + 1), g
+    the root > 1 of g^(m + 1) = g + 1 for m free axes; low-discrepancy, so that a few
+    candidates cover [0, 1)^m evenly) on the free axes, 1/2 on the others."""
+    free = np.asarray(free, dtype=bool)
+    m = int(free.sum())
+    out = [np.full(free.size, 0.5)]
+    if m == 0:
+        return tuple(out)
+    g = 2.0
+    for _ in range(64):
+        g = (1.0 + g) ** (1.0 / (m + 1))
+    alpha = g ** -np.arange(1, m + 1)
+    for i in range(1, N_OFFSETS):
+        f = np.full(free.size, 0.5)
+        f[free] = np.mod(0.5 + i * alpha, 1.0)
+        out.append(f)
+    return tuple(out)
+
+
+def _lattice_of(region: dict, solid, dx: float,
+                f: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(origin, counts) of the lattice a region is filled on, its sites origin + (k + 1/2)
+    dx: a box's block_lattice; any other region's sites lo + (k + f) dx from its bounding
+    box's lower corner lo, below its upper corner (f = 1/2: the corner lattice)."""
     if region["shape"] == "box":
         from sphcli.state import lattice_counts
 
@@ -61,7 +184,9 @@ def _lattice_of(region: dict, solid, dx: float) -> tuple[np.ndarray, np.ndarray]
                 lattice_counts(region["lower"], region["upper"], dx))
     lo = np.asarray(solid.lower, dtype=np.float64)
     hi = np.asarray(solid.upper, dtype=np.float64)
-    return lo, np.maximum(np.ceil((hi - lo) / dx - 0.5), 0).astype(np.int64)
+    f = np.full(lo.size, 0.5) if f is None else f
+    counts = np.maximum(np.ceil((hi - lo) / dx - f), 0).astype(np.int64)
+    return lo + (f - 0.5) * dx, counts
 
 
 def _grid(lo: np.ndarray, counts: np.ndarray, dx: float, s0: int = 0,
@@ -85,25 +210,56 @@ def _lattice_mask(solid, lo: np.ndarray, counts: np.ndarray, dx: float) -> np.nd
 
 
 def _sites(block, dim: int, dx: float) -> np.ndarray:
-    return _sites_of(_key(block), tuple(_key(r) for r in block.subtract), dim, dx)
+    return _sites_of(_key(block), tuple(_key(r) for r in block.subtract), dim, dx,
+                     fill_mode(block))
+
+
+def _fill(region: dict, key: tuple, subtract: tuple, dim: int, dx: float,
+          f: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """(origin, counts, keep, apart) of the lattice of offset f: which of its sites the
+    block keeps, and whether no site lies in a subtracted region outside the region or in
+    two of them (else the block's exact volume, which assumes so, is not its volume)."""
+    solid = _solid(key, dim)
+    lo, counts = _lattice_of(region, solid, dx, f)
+    n = int(np.prod(counts))
+    if n == 0:
+        return lo, counts, np.zeros(0, dtype=bool), True
+    keep = (np.ones(n, dtype=bool) if region["shape"] == "box"
+            else _lattice_mask(solid, lo, counts, dx))
+    if not subtract:
+        return lo, counts, keep, True
+    inside = keep.copy()
+    taken = np.zeros(n, dtype=np.int32)
+    for r in subtract:
+        m = _lattice_mask(_solid(r, dim), lo, counts, dx)
+        taken += m
+        keep &= ~m
+    return lo, counts, keep, bool(not np.any(taken[~inside]) and taken.max() <= 1)
 
 
 @functools.lru_cache(maxsize=4)
-def _sites_of(key: tuple, subtract: tuple, dim: int, dx: float) -> np.ndarray:
+def _sites_of(key: tuple, subtract: tuple, dim: int, dx: float, fill: str) -> np.ndarray:
     """The sites of the block's lattice inside its region and outside every region it
-    subtracts. Cached: the loader, `check`'s count and the run's setup each need a shaped
-    block's sites."""
+    subtracts, the lattice's offset fitted to the block's volume where fill = "volume"
+    (the module's docstring). Cached: the loader, `check`'s count and the run's setup
+    each need a shaped block's sites."""
     region = dict(zip(_REGION_KEYS, key))
-    solid = _solid(key, dim)
-    lo, counts = _lattice_of(region, solid, dx)
-    if int(np.prod(counts)) == 0:
-        x = np.zeros((dim, 0))
-    else:
-        keep = (np.ones(int(np.prod(counts)), dtype=bool) if region["shape"] == "box"
-                else _lattice_mask(solid, lo, counts, dx))
-        for r in subtract:
-            keep &= ~_lattice_mask(_solid(r, dim), lo, counts, dx)
-        x = np.ascontiguousarray(_grid(lo, counts, dx)[:, keep])
+    lo, counts, keep, apart = _fill(region, key, subtract, dim, dx, None)
+    free = ~flat_axes(key, subtract, dim, dx)
+    if fill == "volume" and region["shape"] != "box" and free.any() and apart:
+        target = (_solid(key, dim).volume
+                  - sum(_solid(r, dim).volume for r in subtract)) / dx ** dim
+        tol = max(FIT_TOLERANCE * target, 0.5)
+        best = abs(int(keep.sum()) - target)
+        for f in offsets(tuple(free.tolist()))[1:]:
+            if best <= tol:
+                break
+            o, c, k, _ = _fill(region, key, subtract, dim, dx, f)
+            err = abs(int(k.sum()) - target)
+            if err < best:
+                lo, counts, keep, best = o, c, k, err
+    x = (np.zeros((dim, 0)) if keep.size == 0
+         else np.ascontiguousarray(_grid(lo, counts, dx)[:, keep]))
     x.flags.writeable = False
     return x
 
