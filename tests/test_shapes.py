@@ -151,9 +151,180 @@ def test_mesh_filled_volume_within_one_percent(tmp_path):
     mesh = solid_of(region, 3).mesh
     assert mesh.triangles.shape[0] == 1280
     assert mesh.volume == pytest.approx(4 / 3 * math.pi * 0.125, rel=0.02)  # inscribed
-    # 33 across: +0.12 % (at 20 across the lattice's count scatters by up to 1.7 % for this
-    # mesh and dx: docs/geometry.md)
+    # 33 across (every resolution from 20 across: the test below)
     assert filled_fraction(region, 3, 0.03) == pytest.approx(1.0, abs=0.01)
+
+
+# Shapes 1 m across (a circle's or a sphere's diameter, a cylinder's; the z-aligned
+# cylinder 1 m long, so its flat ends lie on the lattice at each resolution), placed off
+# any lattice of their own. On the corner lattice (fill = "corner") the circle errs by up
+# to 1.7 %, the sphere 2.0 %, the icosphere 1.7 % over these resolutions (docs/geometry.md).
+ROUND_REGIONS = {
+    "circle": (Region(shape="circle", centre=(0.7, 0.9), radius=0.5), 2, 60),
+    "sphere": (Region(shape="sphere", centre=(1.0, 1.0, 1.0), radius=0.5), 3, 60),
+    "z cylinder": (Region(shape="cylinder", axis=((0.31, 0.27, 0.1), (0.31, 0.27, 1.1)),
+                          radius=0.5), 3, 60),
+    "oblique cylinder": (Region(shape="cylinder", axis=((0.1, 0.2, 0.3), (0.9, 0.7, 1.1)),
+                                radius=0.5), 3, 40),  # 20 to 40 across: 3x the sites
+}
+
+
+def fractions_over_resolutions(region: Region, dim: int, last: int) -> np.ndarray:
+    return np.array([filled_fraction(region, dim, 1.0 / n) for n in range(20, last + 1)])
+
+
+@pytest.mark.parametrize("name", list(ROUND_REGIONS))
+def test_filled_volume_within_one_percent_at_every_resolution_from_20_across(name):
+    region, dim, last = ROUND_REGIONS[name]
+    err = fractions_over_resolutions(region, dim, last) - 1.0
+    worst = int(np.argmax(np.abs(err)))
+    assert abs(err[worst]) <= 0.01, f"{name}: {err[worst]:+.2%} at {20 + worst} across"
+
+
+def test_mesh_filled_volume_within_one_percent_at_every_resolution_from_20_across(tmp_path):
+    pts, tri = icosphere(0.5, (1.0, 1.0, 1.0))
+    region = Region(shape="mesh", file=str(write_mesh(tmp_path / "ball.stl", pts, tri)))
+    err = fractions_over_resolutions(region, 3, 40) - 1.0  # 20 to 40 across
+    worst = int(np.argmax(np.abs(err)))
+    assert abs(err[worst]) <= 0.01, f"{err[worst]:+.2%} at {20 + worst} across"
+
+
+def corner_sites(region: Region, dim: int, dx: float) -> np.ndarray:
+    """The sites lo + (k + 1/2) dx of the region's bounding box [lo, hi) inside it, from
+    scratch: the corner lattice (fill = "corner"; every shape's before fill existed)."""
+    s = solid_of(region, dim)
+    lo, hi = np.asarray(s.lower), np.asarray(s.upper)
+    n = np.maximum(np.ceil((hi - lo) / dx - 0.5), 0).astype(int)  # the sites below hi
+    axes = [lo[k] + (np.arange(n[k]) + 0.5) * dx for k in range(dim)]
+    x = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")])
+    return x[:, s.inside(x)]
+
+
+def block_of(region: Region, **keys):
+    from sphcli.case.schema import Block
+
+    return Block(**{k: getattr(region, k) for k in Region.__dataclass_fields__}, **keys)
+
+
+def test_fill_corner_and_boundary_blocks_keep_the_corner_lattice(tmp_path):
+    pts, tri = icosphere(0.5, (1.0, 1.0, 1.0), levels=2)
+    mesh = Region(shape="mesh", file=str(write_mesh(tmp_path / "ball.stl", pts, tri)))
+    circle, dx = ROUND_REGIONS["circle"][0], 1.0 / 26  # the circle's worst: +1.71 %
+    for region, dim in ((circle, 2), (ROUND_REGIONS["sphere"][0], 3), (mesh, 3)):
+        want = corner_sites(region, dim, dx)
+        fitted = block_sites(block_of(region), dim, dx)
+        assert not np.array_equal(fitted, want), region.shape  # shifted: else no test
+        for keys in ({"fill": "corner"}, {"kind": "boundary"},
+                     {"kind": "boundary", "fill": "corner"}):
+            got = block_sites(block_of(region, **keys), dim, dx)
+            assert np.array_equal(got, want), (region.shape, keys)
+    # the loader's default for a boundary block: the corner lattice too
+    case = load_case_text(block_2d('kind = "boundary"\nshape = "circle"\n'
+                                   'centre = [0.7, 0.9]\nradius = 0.5\n'))
+    assert case.blocks[0].fill is None
+    assert np.array_equal(block_sites(case.blocks[0], 2, 0.02), corner_sites(circle, 2, 0.02))
+
+
+def test_flat_faces_keep_the_dx_over_2_offset():
+    """A z-aligned cylinder's ends and a polygon's horizontal bottom edge lie half a spacing
+    from their nearest sites, as a box's faces do, while the lattice shifts along the axes
+    without a flat face (the fit changes the count there)."""
+    dx = 1.0 / 26
+    cyl = ROUND_REGIONS["z cylinder"][0]
+    x = block_sites(block_of(cyl), 3, dx)
+    assert x[2].min() == pytest.approx(0.1 + dx / 2, abs=1e-12)
+    assert x[2].max() == pytest.approx(1.1 - dx / 2, abs=1e-12)  # 1 m: 26 spacings
+    assert x.shape[1] != corner_sites(cyl, 3, dx).shape[1]  # shifted across the axis
+    tri = Region(shape="polygon", vertices=((0.13, 0.21), (1.13, 0.21), (0.5, 1.08)))
+    for dx in (1.0 / 20, 1.0 / 23, 1.0 / 37):
+        x = block_sites(block_of(tri), 2, dx)
+        assert x[1].min() == pytest.approx(0.21 + dx / 2, abs=1e-12)
+        assert x.shape[1] * dx ** 2 == pytest.approx(0.435, rel=0.01)
+
+
+def test_flat_face_registry_covers_every_shape_and_finds_the_flat_faces(tmp_path):
+    from sphcli.geometry.fill import FLAT_FACES, flat_axes
+    from sphcli.geometry.shapes import REGION_SHAPES
+
+    assert set(FLAT_FACES) == set(REGION_SHAPES)
+
+    def flat(region, dim, dx=0.02, subtract=()):
+        b = block_of(region, subtract=subtract)
+        from sphcli.geometry.fill import _key
+
+        return flat_axes(_key(b), tuple(_key(r) for r in subtract), dim, dx).tolist()
+
+    cyl = lambda a, b: Region(shape="cylinder", axis=(a, b), radius=0.3)  # noqa: E731
+    assert flat(ROUND_REGIONS["circle"][0], 2) == [False, False]
+    assert flat(ROUND_REGIONS["sphere"][0], 3) == [False, False, False]
+    assert flat(cyl((0.5, 0.5, 0.1), (0.5, 0.5, 0.9)), 3) == [False, False, True]
+    assert flat(cyl((0.1, 0.5, 0.5), (0.9, 0.5, 0.5)), 3) == [True, False, False]
+    assert flat(cyl((0.1, 0.2, 0.3), (0.9, 0.7, 1.1)), 3) == [False, False, False]
+    assert flat(cyl((0.1, 0.5, 0.5), (0.9, 0.6, 0.5)), 3) == [False, False, False]
+    assert flat(Region(shape="box", lower=(0, 0), upper=(1, 1)), 2) == [True, True]
+    slanted = ((0.0, 0.0), (1.0, 0.3), (0.4, 0.5), (0.2, 1.1))
+    assert flat(Region(shape="polygon", vertices=slanted), 2) == [False, False]
+    bottom = ((0.13, 0.21), (1.13, 0.21), (0.5, 1.08))
+    assert flat(Region(shape="polygon", vertices=bottom), 2) == [False, True]
+    side = ((0.13, 0.21), (0.13, 1.21), (0.9, 0.5))
+    assert flat(Region(shape="polygon", vertices=side), 2) == [True, False]
+    assert flat(Region(shape="polygon", vertices=tuple(map(tuple, L_POLYGON))), 2) == [True,
+                                                                                         True]
+    # a step shorter than dx (one site next to it at most) is not a flat face
+    step = ((0.0, 0.0), (1.0, 0.3), (0.4, 0.5), (0.4 + 0.01, 0.5), (0.2, 1.1))
+    assert flat(Region(shape="polygon", vertices=step), 2) == [False, False]
+    assert flat(Region(shape="polygon", vertices=step), 2, dx=0.005) == [False, True]
+    # a circle less a box: the box's faces are the block's
+    box = Region(shape="box", lower=(0.5, 0.5), upper=(0.6, 0.6))
+    assert flat(ROUND_REGIONS["circle"][0], 2, subtract=(box,)) == [True, True]
+    pts, tri = icosphere(0.5, (1.0, 1.0, 1.0), levels=2)
+    ball = Region(shape="mesh", file=str(write_mesh(tmp_path / "ball.stl", pts, tri)))
+    assert flat(ball, 3) == [False, False, False]
+    pts, tri = prism(L_POLYGON, 1.0, fan_from=3)
+    path = str(write_mesh(tmp_path / "l.stl", pts, tri))
+    assert flat(Region(shape="mesh", file=path), 3) == [True, True, True]
+    # turned by 1e-7 degrees (its faces tilt by 2e-9 of their size: flat), then by 10
+    assert flat(Region(shape="mesh", file=path, rotate=(1e-7, 1e-7, 1e-7)), 3) == [True] * 3
+    assert flat(Region(shape="mesh", file=path, rotate=(0.0, 0.0, 10.0)), 3) == [False, False,
+                                                                                 True]
+
+
+def test_subtracted_regions_not_inside_the_block_keep_the_corner_lattice():
+    """The exact volume the fit aims at assumes the subtracted regions inside the block
+    and apart: where a site shows otherwise, the corner lattice."""
+    circle, dx = ROUND_REGIONS["circle"][0], 1.0 / 26
+    out = Region(shape="circle", centre=(1.2, 0.9), radius=0.1)  # half outside the circle
+    inner = Region(shape="circle", centre=(0.7, 0.9), radius=0.1)
+    for subtract, fitted in (((out,), False), ((inner,), True), ((inner, inner), False)):
+        got = block_sites(block_of(circle, subtract=subtract), 2, dx)
+        corner = corner_sites(circle, 2, dx)
+        for r in subtract:
+            corner = corner[:, ~solid_of(r, 2).inside(corner)]
+        assert np.array_equal(got, corner) != fitted, subtract
+
+
+def test_error_fill_invalid_or_volume_for_a_boundary_block(tmp_path):
+    circle = 'shape = "circle"\ncentre = [1.0, 1.0]\nradius = 0.2\n'
+    err = error_of(tmp_path, block_2d(circle + 'fill = "centre"\n'))
+    assert str(err).endswith('case.toml:22: blocks.0.fill: invalid value "centre" '
+                             '(allowed: corner, volume)')
+    err = error_of(tmp_path, block_2d(circle + 'kind = "boundary"\nfill = "volume"\n'))
+    assert str(err).endswith(
+        "case.toml:23: blocks.0.fill: a boundary block is filled on the lattice of its "
+        "bounding box's corner (sites lower + (k + 1/2) dx), never shifted to fit its volume: "
+        "walls stay where they are drawn, next to the fluid (allowed: \"corner\" (or leave it "
+        "out) for a boundary block)")
+    assert err.key == "blocks.0.fill"
+
+
+def test_cli_refuses_a_bad_fill_with_exit_2(tmp_path):
+    case = write(tmp_path, block_2d('shape = "circle"\ncentre = [1.0, 1.0]\nradius = 0.2\n'
+                                    'fill = 1\n'))
+    proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "check", str(case)],
+                          capture_output=True, text=True, timeout=scaled(120))
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip() == (f"sphcli: error: {case}:22: blocks.0.fill: expected a "
+                                   "string, got integer")
 
 
 def test_mesh_placement_scale_rotate_translate(tmp_path):

@@ -217,8 +217,9 @@ def _sites(block, dim: int, dx: float) -> np.ndarray:
 def _fill(region: dict, key: tuple, subtract: tuple, dim: int, dx: float,
           f: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """(origin, counts, keep, apart) of the lattice of offset f: which of its sites the
-    block keeps, and whether no site lies in a subtracted region outside the region or in
-    two of them (else the block's exact volume, which assumes so, is not its volume)."""
+    block keeps, and whether the subtracted regions look inside the region and apart (their
+    bounding boxes in its bounding box, no site in one of them outside the region or in
+    two of them; else the block's exact volume, which assumes so, is not its volume)."""
     solid = _solid(key, dim)
     lo, counts = _lattice_of(region, solid, dx, f)
     n = int(np.prod(counts))
@@ -230,11 +231,14 @@ def _fill(region: dict, key: tuple, subtract: tuple, dim: int, dx: float,
         return lo, counts, keep, True
     inside = keep.copy()
     taken = np.zeros(n, dtype=np.int32)
+    apart = True
     for r in subtract:
-        m = _lattice_mask(_solid(r, dim), lo, counts, dx)
+        sub = _solid(r, dim)
+        apart &= bool(np.all(sub.lower >= solid.lower) and np.all(sub.upper <= solid.upper))
+        m = _lattice_mask(sub, lo, counts, dx)
         taken += m
         keep &= ~m
-    return lo, counts, keep, bool(not np.any(taken[~inside]) and taken.max() <= 1)
+    return lo, counts, keep, apart and not np.any(taken[~inside]) and taken.max() <= 1
 
 
 @functools.lru_cache(maxsize=4)
