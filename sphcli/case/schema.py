@@ -121,6 +121,12 @@ def _region_shape_names():
     return list(REGION_SHAPES)
 
 
+def _fill_modes():
+    from sphcli.geometry.fill import FILL_MODES
+
+    return sorted(FILL_MODES)
+
+
 def _format_names():
     from sphcli.io import WRITERS
 
@@ -221,7 +227,7 @@ class Block(Region):
         "(flat faces keep the dx/2 offset of a box's). corner: sites lower + (k + 1/2) dx "
         "from the bounding box's lower corner, as before. Default: volume for a fluid block, "
         "corner for a boundary one (walls stay on the corner lattice; volume is refused).",
-        choices=lambda: ["corner", "volume"])
+        choices=_fill_modes)
     pressure: str = _f("none", "Initial pressure of a fluid block. none: density rho0 on the "
                        "lattice, p = 0 (under gravity the column falls and oscillates about "
                        "its compressed rest state until damped). hydrostatic: at rest from the "

@@ -85,7 +85,7 @@ def _flat_box(solid, dim: int, dx: float) -> np.ndarray:
 def _flat_cylinder(solid, dim: int, dx: float) -> np.ndarray:
     """Its two ends, discs of the cylinder's radius perpendicular to its axis e, span
     2 r sqrt(1 - e_k^2) along axis k."""
-    e, _ = solid._axis
+    e = (solid.end - solid.start) / np.linalg.norm(solid.end - solid.start)
     span = 2.0 * solid.radius * np.sqrt(np.clip(1.0 - e * e, 0.0, 1.0))
     return (span <= FLAT_WITHIN * dx) & (2.0 * math.pi * solid.radius ** 2 >= dx ** (dim - 1))
 
@@ -131,7 +131,7 @@ def flat_axes(key: tuple, subtract: tuple, dim: int, dx: float) -> np.ndarray:
 
 # --- the lattice's offset ---------------------------------------------------------------------
 
-FILL_MODES = ("volume", "corner")
+FILL_MODES = ("volume", "corner")  # a block's `fill` (sphcli.case.schema.Block)
 # The fitted offset is taken once its count lies within this fraction of volume / dx^dim,
 # or within half a particle (a count is whole: the best any offset can do) for a region of
 # under 200 particles: a quarter of the 1 % the filled volume is held to, so that the first
@@ -143,10 +143,9 @@ N_OFFSETS = 16  # candidates tried at most (each one a filling of the bounding b
 def fill_mode(block) -> str:
     """A block's `fill`: as given, else "corner" for a boundary block (walls stay on the
     lattice of their bounding box's corner) and "volume" for a fluid one."""
-    mode = getattr(block, "fill", None)
-    if mode is None:
-        mode = "corner" if getattr(block, "kind", "fluid") == "boundary" else "volume"
-    return mode
+    if block.fill is not None:
+        return block.fill
+    return "corner" if block.kind == "boundary" else "volume"
 
 
 @functools.lru_cache(maxsize=8)
