@@ -54,7 +54,8 @@ def test_the_ode_keeps_the_area_and_starts_stretching():
 
 def test_drop_follows_the_elliptic_solution(tmp_path):
     """dx = R / 12.5 (coarser than shipped), to A0 t = 0.8: the long semi-axis within 1 %
-    of the ODE's (measured +0.1 %; at the shipped dx +0.3 %), the mean density within
+    of the ODE's (measured +0.29 %, at the shipped dx +0.40 %, on the drop's volume-fitted
+    lattice; +0.09 % and +0.34 % with fill = "corner"), the mean density within
     0.5 % of rho0 (the start's pressure expression is the flow's own: without it the drop
     is compressed by 0.3 % until the pressure builds). Not bounded: the short semi-axis,
     2 R / 12.5 = 6 particles across at the end, reads 5 % wider than the ODE's at this dx
