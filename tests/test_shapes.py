@@ -225,6 +225,26 @@ def test_fill_corner_and_boundary_blocks_keep_the_corner_lattice(tmp_path):
     assert np.array_equal(block_sites(case.blocks[0], 2, 0.02), corner_sites(circle, 2, 0.02))
 
 
+def test_the_fitted_sites_are_the_same_for_the_run_check_and_resources():
+    """One filling for the whole chain: the run's initial positions, `check`'s region count
+    and the count sphcli.resources and the loader take (site_count); fill survives the
+    resolved case's round trip."""
+    from sphcli.geometry import site_count
+
+    text = block_2d('shape = "circle"\ncentre = [0.7, 0.9]\nradius = 0.5\n'
+                    'pressure = "hydrostatic"\n').replace("dx = 0.02", f"dx = {1 / 26!r}")
+    case = load_case_text(text)
+    x = block_sites(case.blocks[0], 2, 1 / 26)
+    assert x.shape[1] != corner_sites(ROUND_REGIONS["circle"][0], 2, 1 / 26).shape[1]
+    s = initial_state(case)
+    assert np.array_equal(s.pos[0], x[0])  # a hydrostatic start compresses along y only
+    assert (region_volumes(case)["blocks.0"]["particles"] == site_count(case.blocks[0], 2, 1 / 26)
+            == x.shape[1] == s.pos.shape[1])
+    corner = load_case_text(text.replace('pressure = "hydrostatic"\n', 'fill = "corner"\n'))
+    assert corner.blocks[0].fill == "corner"
+    assert load_case_text(case_to_toml(corner)) == corner
+
+
 def test_flat_faces_keep_the_dx_over_2_offset():
     """A z-aligned cylinder's ends and a polygon's horizontal bottom edge lie half a spacing
     from their nearest sites, as a box's faces do, while the lattice shifts along the axes
