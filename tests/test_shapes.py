@@ -3,6 +3,7 @@ against the exact ones, inside tests against brute force, box blocks filled as b
 every error the loader gives, `check`'s report and short runs through `sphcli run`."""
 from __future__ import annotations
 
+import functools
 import json
 import math
 import subprocess
@@ -243,6 +244,26 @@ def test_the_fitted_sites_are_the_same_for_the_run_check_and_resources():
     corner = load_case_text(text.replace('pressure = "hydrostatic"\n', 'fill = "corner"\n'))
     assert corner.blocks[0].fill == "corner"
     assert load_case_text(case_to_toml(corner)) == corner
+
+
+def test_without_a_candidate_within_tolerance_the_closest_is_taken(monkeypatch):
+    """No tolerance at all: every candidate is filled and the first closest one taken."""
+    import sphcli.geometry.fill as fill
+
+    circle, dx = ROUND_REGIONS["circle"][0], 1.0 / 26
+    b = block_of(circle)
+    key, region = fill._key(b), dict(zip(fill._REGION_KEYS, fill._key(b)))
+    target = solid_of(circle, 2).volume / dx ** 2
+    fills = [fill._fill(region, key, (), 2, dx, f) for f in fill.offsets((True, True))]
+    errors = [abs(int(k.sum()) - target) for _, _, k, _ in fills]
+    best = int(np.argmin(errors))
+    assert len(errors) == fill.N_OFFSETS and errors[best] < 0.5 < errors[0]
+    monkeypatch.setattr(fill, "FIT_TOLERANCE", 0.0)
+    monkeypatch.setattr(fill, "FIT_FLOOR", 0.0)
+    monkeypatch.setattr(fill, "_sites_of", functools.lru_cache(maxsize=4)(
+        fill._sites_of.__wrapped__))  # a cache of its own: the tolerance changes the sites
+    lo, counts, keep, _ = fills[best]
+    assert np.array_equal(block_sites(b, 2, dx), fill._grid(lo, counts, dx)[:, keep])
 
 
 def test_flat_faces_keep_the_dx_over_2_offset():

@@ -137,6 +137,7 @@ FILL_MODES = ("volume", "corner")  # a block's `fill` (sphcli.case.schema.Block)
 # under 200 particles: a quarter of the 1 % the filled volume is held to, so that the first
 # candidates (1/2, then the sequence's first few) usually end the search.
 FIT_TOLERANCE = 0.0025
+FIT_FLOOR = 0.5  # particles
 N_OFFSETS = 16  # candidates tried at most (each one a filling of the bounding box)
 
 
@@ -248,11 +249,12 @@ def _sites_of(key: tuple, subtract: tuple, dim: int, dx: float, fill: str) -> np
     each need a shaped block's sites."""
     region = dict(zip(_REGION_KEYS, key))
     lo, counts, keep, apart = _fill(region, key, subtract, dim, dx, None)
-    free = ~flat_axes(key, subtract, dim, dx)
-    if fill == "volume" and region["shape"] != "box" and free.any() and apart:
+    free = (~flat_axes(key, subtract, dim, dx) if fill == "volume" and apart
+            else np.zeros(dim, dtype=bool))  # a box's faces are flat: free is all False
+    if free.any():
         target = (_solid(key, dim).volume
                   - sum(_solid(r, dim).volume for r in subtract)) / dx ** dim
-        tol = max(FIT_TOLERANCE * target, 0.5)
+        tol = max(FIT_TOLERANCE * target, FIT_FLOOR)
         best = abs(int(keep.sum()) - target)
         for f in offsets(tuple(free.tolist()))[1:]:
             if best <= tol:
