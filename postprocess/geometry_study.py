@@ -5,7 +5,7 @@ fill = "corner" (the lattice of the bounding box's corner, every shape's before 
 and the speed of the inside tests on 1e5 random points (docs/geometry.md quotes its
 output).
 
-    python postprocess/geometry_study.py          # writes nothing; prints four tables
+    python postprocess/geometry_study.py          # writes nothing; prints three tables
 """
 from __future__ import annotations
 

@@ -132,12 +132,13 @@ def flat_axes(key: tuple, subtract: tuple, dim: int, dx: float) -> np.ndarray:
 # --- the lattice's offset ---------------------------------------------------------------------
 
 FILL_MODES = ("volume", "corner")  # a block's `fill` (sphcli.case.schema.Block)
-# The fitted offset is taken once its count lies within this fraction of volume / dx^dim,
-# or within half a particle (a count is whole: the best any offset can do) for a region of
-# under 200 particles: a quarter of the 1 % the filled volume is held to, so that the first
-# candidates (1/2, then the sequence's first few) usually end the search.
+# The fitted offset is taken once its count lies within FIT_TOLERANCE of volume / dx^dim
+# (a quarter of the 1 % the filled volume is held to, so that the first candidates, 1/2
+# and the sequence's first few, usually end the search), or within FIT_FLOOR particles
+# where that is more (under 200 particles: a count is whole, half a particle is the best
+# any offset can be sure of).
 FIT_TOLERANCE = 0.0025
-FIT_FLOOR = 0.5  # particles
+FIT_FLOOR = 0.5
 N_OFFSETS = 16  # candidates tried at most (each one a filling of the bounding box)
 
 
