@@ -268,13 +268,73 @@ def test_l_prism_sign_near_every_vertex_and_edge():
     check_closed(x, pts, tri, 0.01)
 
 
+def star_prism(height: float = 1.0):
+    """The counter-clockwise star extruded over [0, height], caps fanned from their centres:
+    closed, outward; sharp edges at the tips (36 degrees), concave ones between them."""
+    poly = star()
+    m = poly.shape[0]
+    pts = np.concatenate([np.c_[poly, np.zeros(m)], np.c_[poly, np.full(m, height)],
+                          [[0.0, 0.0, 0.0], [0.0, 0.0, height]]])
+    tri = []
+    for i in range(m):
+        j = (i + 1) % m
+        tri += [(i, j, m + j), (i, m + j, m + i), (2 * m + 1, m + i, m + j), (2 * m, j, i)]
+    return pts, np.array(tri)
+
+
+def fanned_pyramid(fan: int = 24):
+    """A tall square pyramid (apex 3 above a unit base), one side split into `fan` thin
+    triangles meeting at the apex: the angle weights, not the triangle counts, must decide
+    the apex's pseudo-normal."""
+    base = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
+    apex = np.array([[0.5, 0.5, 3.0]])
+    s = np.linspace(0.0, 1.0, fan + 1)[1:-1]
+    side = np.c_[s, np.zeros_like(s), np.zeros_like(s)]  # on the edge 0-1
+    pts = np.concatenate([base, apex, side])
+    chain = [0] + list(range(5, 5 + side.shape[0])) + [1]
+    tri = [(a, b, 4) for a, b in zip(chain[:-1], chain[1:])]  # the fanned side, -y
+    tri += [(1, 2, 4), (2, 3, 4), (3, 0, 4)]
+    # the base, -z: fanned from vertex 3 over the chain 0 .. 1 and vertex 2
+    rim = chain + [2]
+    tri += [(3, b, a) for a, b in zip(rim[:-1], rim[1:])]
+    return pts, np.array(tri)
+
+
+@pytest.mark.parametrize("shape", ["star prism", "fanned pyramid"])
+def test_sharp_edges_and_tips(shape):
+    """Near every vertex and edge midpoint, in all directions: at a 36 degree edge one face
+    normal is not enough, at the pyramid's apex triangle counts would tip the vertex normal."""
+    pts, tri = star_prism() if shape == "star prism" else fanned_pyramid()
+    e = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]),
+                          axis=1), axis=0)
+    centres = np.concatenate([pts, 0.5 * (pts[e[:, 0]] + pts[e[:, 1]])])
+    rng = np.random.default_rng(RNG_SEED)
+    u = rng.normal(size=(80, 3))
+    u = 1e-2 * u / np.linalg.norm(u, axis=1)[:, None]
+    x = (centres[:, None, :] + u[None]).reshape(-1, 3).T
+    check_closed(x, pts, tri, 0.05)
+    lo, hi = pts.min(axis=0) - 0.3, pts.max(axis=0) + 0.3
+    check_closed(random_points(lo, hi, 2000), pts, tri, 0.3)
+
+
 SQUARE = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
 SQUARE_TRI = np.array([[0, 1, 2], [0, 2, 3]])  # normal +z
-# Bent: the square above, then a second one rising from its edge x = 1 (the crease along
-# y), oriented on: normal -x, so the front is the inner side of the bend (x < 1, z > 0).
-BENT = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0],
-                 [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]])
-BENT_TRI = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]])
+
+
+def bent(angle_deg: float):
+    """The square above, then a second unit square rising from its edge x = 1 (the crease,
+    along y) at `angle_deg` to it (90: upright, less: leaning back over it), oriented on
+    from the first: the front is the inside of the bend. Returns (points, triangles,
+    front(x)) with front the wedge between them."""
+    phi = np.radians(angle_deg)
+    ux, uz = -np.cos(phi), np.sin(phi)  # the second square's direction from the crease
+    pts = np.concatenate([SQUARE, [[1.0 + ux, 0.0, uz], [1.0 + ux, 1.0, uz]]])
+    tri = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]])
+
+    def front(x):
+        return (x[2] > 0.0) & (ux * x[2] - uz * (x[0] - 1.0) > 0.0)
+
+    return pts, tri, front
 
 
 def check_open(x, p, tri, reach, front):
@@ -307,22 +367,35 @@ def test_open_flat_square():
     assert border.tolist() == [False, False, True, False]
 
 
-def test_open_bent_surface_both_sides_of_the_crease():
-    def front(x):
-        return (x[0] < 1.0) & (x[2] > 0.0)
-
+@pytest.mark.parametrize("angle", [90.0, 30.0])
+def test_open_bent_surface_both_sides_of_the_crease(angle):
+    pts, tri, front = bent(angle)
     x = random_points([-0.5, -0.5, -0.5], [1.5, 1.5, 1.5], 4000)
-    check_open(x, BENT, BENT_TRI, 0.4, front)
-    # around the crease, away from the rim: the concave (front) and convex (back) sides
+    check_open(x, pts, tri, 0.4, front)
+    # around the crease, away from the rim: the inner (front) and outer (back) sides
     ang = np.linspace(0.0, 2 * np.pi, 72, endpoint=False) + 0.01
     ring = np.stack([1.0 + 0.05 * np.cos(ang), np.full(ang.size, 0.5), 0.05 * np.sin(ang)])
-    d, border = surface_distance(ring, BENT, BENT_TRI, 0.1)
+    d, border = surface_distance(ring, pts, tri, 0.1)
     assert np.array_equal(d > 0, front(ring))
-    assert front(ring).sum() == 18 and not border.any()  # the inner quarter
+    assert front(ring).sum() == round(72 * angle / 360) and not border.any()
     # beyond the crease's ends (y < 0, y > 1): border vertices
     d, border = surface_distance(np.array([[1.02, -0.05, -0.01], [0.98, 1.05, 0.01]]).T,
-                                 BENT, BENT_TRI, 0.1)
+                                 pts, tri, 0.1)
     assert border.tolist() == [True, True]
+
+
+def test_open_border_yields_on_a_tie():
+    """A U of three squares (inside: the front), the walls listed first: (1, 0.5, 1) is 1
+    from the bottom and from both walls' top edges (border edges): not beyond the rim
+    (lattice points meet such ties), on the bottom's front side."""
+    pts = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 1.0, 0.0], [0.0, 1.0, 0.0],
+                    [0.0, 0.0, 1.0], [0.0, 1.0, 1.0], [2.0, 0.0, 1.0], [2.0, 1.0, 1.0]])
+    walls = [[0, 3, 4], [3, 5, 4], [1, 6, 2], [2, 6, 7]]
+    bottom = [[0, 1, 2], [0, 2, 3]]
+    x = np.array([[1.0], [0.5], [1.0]])
+    for tri in (walls + bottom, bottom + walls):
+        d, border = surface_distance(x, pts, np.array(tri), 1.5)
+        assert d.tolist() == [1.0] and border.tolist() == [False]
 
 
 def test_small_reach_many_cells():
@@ -382,7 +455,8 @@ def test_load_open_surfaces(tmp_path):
     s = load_surface(write_mesh(tmp_path / "down.stl", SQUARE, SQUARE_TRI[:, ::-1]))
     a, b, c = s.points[s.triangles[:, 0]], s.points[s.triangles[:, 1]], s.points[s.triangles[:, 2]]
     assert np.all(np.cross(b - a, c - a)[:, 2] < 0)  # -z as written: not flipped
-    s = load_surface(write_mesh(tmp_path / "bent.obj", BENT, BENT_TRI), scale=2.0,
+    pts, tri, _ = bent(90.0)
+    s = load_surface(write_mesh(tmp_path / "bent.obj", pts, tri), scale=2.0,
                      translate=(1.0, 0.0, 0.0), rotate=(0.0, 0.0, 90.0))
     assert s.border_edges == 6
     # placed: 2 p, turned 90 degrees about z, moved 1 along x; same front side

@@ -119,7 +119,7 @@ _FACE = 6
 _MAX_CELLS = 1 << 22
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):  # pragma: no cover
     """The point of triangle abc nearest to p and the feature holding it (0-2 a vertex,
     3-5 an edge, 6 the interior), by the Voronoi regions of its features (Ericson,
