@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sphcli.geometry.distance import polyline_distance, surface_distance
+from sphcli.geometry.distance import polyline_distance, prepare_surface, surface_distance
 from sphcli.geometry.mesh import MeshError, TriangleMesh, inside_mesh, load_surface
 from sphcli.geometry.polygon import inside_polygon
 from test_shapes import L_POLYGON, icosphere, prism, write_mesh
@@ -405,6 +405,27 @@ def test_small_reach_many_cells():
     x = np.concatenate([rng.random((2, 600)), 3e-4 * rng.random((1, 600)) - 1.5e-4])
     d, border = check_open(x, SQUARE, SQUARE_TRI, 1e-4, lambda x: x[2] > 0)
     assert 200 < np.isfinite(d).sum() < 600
+
+
+def test_point_at_reach_is_kept():
+    """Exactly reach from the square, on the grid's far faces: kept (d = +-reach)."""
+    x = np.array([[0.5, 0.5, 0.25], [0.5, 0.5, -0.25], [1.25, 0.5, 0.0], [0.5, 0.5, 0.2500001]]).T
+    d, border = surface_distance(x, SQUARE, SQUARE_TRI, 0.25)
+    assert d[:3].tolist() == [0.25, -0.25, 0.25] and np.isnan(d[3])
+    assert border.tolist() == [False, False, True, False]
+
+
+def test_prepared_surface_answers_as_surface_distance():
+    pts, tri, _ = bent(30.0)
+    s = prepare_surface(pts, tri)
+    assert s.border_edges == 6
+    x = random_points([-0.5, -0.5, -0.5], [1.5, 1.5, 1.5], 500)
+    for reach in (0.1, 0.7):
+        d, border = s.distance(x, reach)
+        d_once, border_once = surface_distance(x, pts, tri, reach)
+        assert np.array_equal(d, d_once, equal_nan=True)
+        assert np.array_equal(border, border_once)
+    assert np.isnan(s.distance(x, 0.1)[0]).sum() > np.isnan(s.distance(x, 0.7)[0]).sum()
 
 
 def test_surface_far_and_empty_points():

@@ -10,6 +10,7 @@ points beyond it)."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -116,7 +117,8 @@ def polyline_distance(x, vertices, closed: bool) -> tuple[np.ndarray, np.ndarray
 _EDGE0 = 3
 _FACE = 6
 # Cells of the point binning: at most this many (the cell then grows beyond reach).
-_MAX_CELLS = 1 << 22
+_MAX_CELLS = 1 << 21
+_MIN_CELLS = 1 << 12  # allowed however few the points and triangles
 
 
 @numba.njit(cache=True)
@@ -321,7 +323,78 @@ def _surface_features(p: np.ndarray, tri: np.ndarray):
         np.add.at(vn, tri[:, k], angle[:, None] * fn)
     vb = np.zeros(p.shape[0], dtype=bool)
     vb[edges[counts == 1].reshape(-1)] = True
-    return use, fn, en, eb, vn, vb
+    return use, fn, en, eb, vn, vb, int(np.sum(counts == 1))
+
+
+@dataclass(frozen=True)
+class PreparedSurface:
+    """A triangle surface with the pseudo-normals of its features (prepare_surface), for
+    repeated distance queries (distance) without recomputing them."""
+    points: np.ndarray  # (P, 3)
+    triangles: np.ndarray  # (T, 3), normal (p1 - p0) x (p2 - p0) to the front
+    use: np.ndarray  # (T,) not degenerate (zero area: left out of the search)
+    fn: np.ndarray  # (T, 3) unit normals
+    en: np.ndarray  # (T, 3, 3) the pseudo-normal of each triangle's edge k (k to k + 1)
+    eb: np.ndarray  # (T, 3) the edge is a border edge
+    vn: np.ndarray  # (P, 3) the angle weighted vertex pseudo-normals
+    vb: np.ndarray  # (P,) the vertex lies on a border edge
+    tlo: np.ndarray  # (T, 3) triangle bounding boxes
+    thi: np.ndarray
+    border_edges: int  # edges used by one triangle (0: closed)
+
+    def distance(self, x, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """(d, border) of the points x (3, n): as surface_distance."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        if x.ndim != 2 or x.shape[0] != 3:
+            raise ValueError(f"surface_distance: points must be (3, n), got shape {x.shape}")
+        reach = float(reach)
+        if not (reach > 0.0 and math.isfinite(reach)):
+            raise ValueError(f"surface_distance: reach must be finite and > 0, got {reach}")
+        lo = self.tlo.min(axis=0) - reach
+        h, nc = _grid(self.thi.max(axis=0) + reach - lo, reach,
+                      min(_MAX_CELLS, max(_MIN_CELLS, 8 * (x.shape[1] + self.use.size))))
+        pstart, pidx = _bin_points(x, lo, h, nc)
+        tstart, tidx = _bin_triangles(self.tlo, self.thi, self.use, reach, lo, h, nc)
+        return _surface_distance(x, self.points, self.triangles, self.tlo, self.thi, self.fn,
+                                 self.en, self.eb, self.vn, self.vb, reach, pstart, pidx,
+                                 tstart, tidx)
+
+
+def _grid(ext: np.ndarray, reach: float, max_cells: int) -> tuple[float, np.ndarray]:
+    """The cell side h (>= reach) and the cells per axis (floor(ext / h) + 1: the far face
+    of the box inside the last cell) of a grid over a box of sides ext, at most max_cells
+    cells (h grows beyond reach to keep to it)."""
+    def cells(h):
+        return np.floor(ext / h).astype(np.int64) + 1
+
+    h = reach
+    if np.prod(cells(h).astype(float)) > max_cells:
+        h = max(reach, float(np.prod(ext) / max_cells) ** (1.0 / 3.0))
+        while np.prod(cells(h).astype(float)) > max_cells:
+            h *= 1.05
+    return h, cells(h)
+
+
+def prepare_surface(points, triangles) -> PreparedSurface:
+    """The triangle surface points (P, 3), triangles (T, 3) (consistently oriented, open or
+    closed, manifold) with its features' pseudo-normals and bounding boxes, for
+    PreparedSurface.distance. Raises ValueError for bad shapes, indices out of range, edges
+    shared by more than two triangles or inconsistent orientation."""
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    tri = np.ascontiguousarray(triangles, dtype=np.int64)
+    if p.ndim != 2 or p.shape[1] != 3 or tri.ndim != 2 or tri.shape[1] != 3 or \
+            tri.shape[0] == 0:
+        raise ValueError(f"surface: points must be (P, 3) and triangles (T, 3) with T >= 1, "
+                         f"got shapes {p.shape} and {tri.shape}")
+    if tri.min() < 0 or tri.max() >= p.shape[0]:
+        raise ValueError(f"surface: triangle indices must lie in [0, {p.shape[0] - 1}], got "
+                         f"[{tri.min()}, {tri.max()}]")
+    if not np.all(np.isfinite(p)):
+        raise ValueError("surface: points must be finite")
+    use, fn, en, eb, vn, vb, border_edges = _surface_features(p, tri)
+    tlo = np.ascontiguousarray(np.min(p[tri], axis=1))
+    thi = np.ascontiguousarray(np.max(p[tri], axis=1))
+    return PreparedSurface(p, tri, use, fn, en, eb, vn, vb, tlo, thi, border_edges)
 
 
 def surface_distance(x, points, triangles, reach: float) -> tuple[np.ndarray, np.ndarray]:
@@ -337,36 +410,9 @@ def surface_distance(x, points, triangles, reach: float) -> tuple[np.ndarray, np
     d = 0. The points are binned into cells of side >= reach; each point is compared with
     the triangles whose bounding box padded by reach overlaps its cell (parallel over the
     cells). Raises ValueError for bad shapes, reach <= 0, indices out of range, edges
-    shared by more than two triangles or inconsistent orientation."""
-    p = np.ascontiguousarray(points, dtype=np.float64)
-    tri = np.ascontiguousarray(triangles, dtype=np.int64)
-    x = np.ascontiguousarray(x, dtype=np.float64)
-    if x.ndim != 2 or x.shape[0] != 3:
+    shared by more than two triangles or inconsistent orientation. For repeated queries
+    against one surface: prepare_surface(points, triangles).distance(x, reach)."""
+    x = np.asarray(x)
+    if x.ndim != 2 or x.shape[0] != 3:  # before the surface's checks
         raise ValueError(f"surface_distance: points must be (3, n), got shape {x.shape}")
-    if p.ndim != 2 or p.shape[1] != 3 or tri.ndim != 2 or tri.shape[1] != 3 or \
-            tri.shape[0] == 0:
-        raise ValueError(f"surface: points must be (P, 3) and triangles (T, 3) with T >= 1, "
-                         f"got shapes {p.shape} and {tri.shape}")
-    if tri.min() < 0 or tri.max() >= p.shape[0]:
-        raise ValueError(f"surface: triangle indices must lie in [0, {p.shape[0] - 1}], got "
-                         f"[{tri.min()}, {tri.max()}]")
-    if not np.all(np.isfinite(p)):
-        raise ValueError("surface: points must be finite")
-    reach = float(reach)
-    if not (reach > 0.0 and math.isfinite(reach)):
-        raise ValueError(f"surface_distance: reach must be finite and > 0, got {reach}")
-    use, fn, en, eb, vn, vb = _surface_features(p, tri)
-    tlo = np.ascontiguousarray(np.min(p[tri], axis=1))
-    thi = np.ascontiguousarray(np.max(p[tri], axis=1))
-    lo = tlo.min(axis=0) - reach
-    ext = thi.max(axis=0) + reach - lo
-    h = reach
-    if np.prod(np.ceil(ext / h)) > _MAX_CELLS:
-        h = max(reach, float(np.prod(ext) / _MAX_CELLS) ** (1.0 / 3.0))
-        while np.prod(np.ceil(ext / h)) > _MAX_CELLS:
-            h *= 1.05
-    nc = np.maximum(np.ceil(ext / h), 1).astype(np.int64)
-    pstart, pidx = _bin_points(x, lo, h, nc)
-    tstart, tidx = _bin_triangles(tlo, thi, use, reach, lo, h, nc)
-    return _surface_distance(x, p, tri, tlo, thi, fn, en, eb, vn, vb, reach, pstart, pidx,
-                             tstart, tidx)
+    return prepare_surface(points, triangles).distance(x, reach)
