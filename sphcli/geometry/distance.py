@@ -326,7 +326,7 @@ def _surface_features(p: np.ndarray, tri: np.ndarray):
     return use, fn, en, eb, vn, vb, int(np.sum(counts == 1))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compared by identity
 class PreparedSurface:
     """A triangle surface with the pseudo-normals of its features (prepare_surface), for
     repeated distance queries (distance) without recomputing them."""

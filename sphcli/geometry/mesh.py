@@ -25,7 +25,7 @@ class TriangleMesh:
     volume: float  # enclosed volume (> 0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compared by identity
 class TriangleSurface:
     points: np.ndarray  # (P, 3)
     triangles: np.ndarray  # (T, 3) indices into points, as oriented in the file: the normals
