@@ -4,6 +4,8 @@ the closed shape's inside test (or, for open ones, the side of the nearest featu
 the loader of open surfaces (sphcli.geometry.mesh.load_surface)."""
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -426,6 +428,23 @@ def test_prepared_surface_answers_as_surface_distance():
         assert np.array_equal(d, d_once, equal_nan=True)
         assert np.array_equal(border, border_once)
     assert np.isnan(s.distance(x, 0.1)[0]).sum() > np.isnan(s.distance(x, 0.7)[0]).sum()
+
+
+def test_zero_area_triangle_is_left_out():
+    """A sliver (0, 4, 1), its vertex 4 on the square's edge 0-1: no NaN, no division by
+    zero; distances those of the square, signs by z over its interior."""
+    pts = np.concatenate([SQUARE, [[0.5, 0.0, 0.0]]])
+    tri = np.array([[0, 1, 2], [0, 2, 3], [0, 4, 1]])
+    x = random_points([-0.5, -0.5, -0.5], [1.5, 1.5, 0.5], 1000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no 0 / 0 for its normal
+        d, _ = surface_distance(x, pts, tri, 0.4)
+    want = triangle_distances(x, SQUARE, SQUARE_TRI).min(axis=1)
+    near = want <= 0.4
+    assert np.array_equal(np.isnan(d), ~near)
+    assert np.abs(np.abs(d[near]) - want[near]).max() < 1e-12
+    over = near & (x[0] > 0) & (x[0] < 1) & (x[1] > 0) & (x[1] < 1)
+    assert np.array_equal(d[over] > 0, x[2, over] > 0)
 
 
 def test_surface_far_and_empty_points():

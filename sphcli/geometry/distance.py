@@ -22,8 +22,8 @@ import numpy as np
 def _polyline_distance(px, py, vx, vy, wx, wy, closed):  # pragma: no cover
     """Signed distance of every point (px, py) to the polyline (vx, vy) (segment k joins
     vertex k to k + 1, mod V when closed); (wx, wy): the pseudo-normal of each vertex (the
-    sum of its segments' unit left normals). Ties go
-    to the first feature found, except that an end vertex yields to any other feature."""
+    sum of its segments' unit left normals). Ties go to the first feature found, except
+    that an end vertex yields to any other feature."""
     n = px.size
     nv = vx.size
     nseg = nv if closed else nv - 1
@@ -254,9 +254,9 @@ def _surface_distance(x, p, tri, tlo, thi, fn, en, eb, vn, vb, reach, pstart, pi
                         or x2 < tlo[t, 2] - reach or x2 > thi[t, 2] + reach):
                     continue
                 a, b, e = tri[t, 0], tri[t, 1], tri[t, 2]
-                h = ((x0 - p[a, 0]) * fn[t, 0] + (x1 - p[a, 1]) * fn[t, 1]
-                     + (x2 - p[a, 2]) * fn[t, 2])
-                if h * h > best:  # the plane is already farther than the best
+                hp = ((x0 - p[a, 0]) * fn[t, 0] + (x1 - p[a, 1]) * fn[t, 1]
+                      + (x2 - p[a, 2]) * fn[t, 2])
+                if hp * hp > best:  # the plane is already farther than the best
                     continue
                 cx, cy, cz, f = _closest_on_triangle(
                     x0, x1, x2, p[a, 0], p[a, 1], p[a, 2], p[b, 0], p[b, 1], p[b, 2],
@@ -297,7 +297,8 @@ def _surface_features(p: np.ndarray, tri: np.ndarray):
     cross = np.cross(b - a, c - a)
     twice_area = np.linalg.norm(cross, axis=1)
     longest = np.max([np.einsum("ij,ij->i", u, u) for u in (b - a, c - b, a - c)], axis=0)
-    use = twice_area > 1e-12 * longest  # |sin| of the largest angle's neighbours > ~1e-12
+    # height over the longest edge (about): below 1e-12 a sliver, left out of the search
+    use = twice_area > 1e-12 * longest
     fn = np.zeros_like(cross)
     fn[use] = cross[use] / twice_area[use, None]
     directed = np.stack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]], axis=1)  # (T,3,2)
@@ -409,7 +410,10 @@ def surface_distance(x, points, triangles, reach: float) -> tuple[np.ndarray, np
     the rim of an open surface (on a tie another feature wins). Points on the surface get
     d = 0. The points are binned into cells of side >= reach; each point is compared with
     the triangles whose bounding box padded by reach overlaps its cell (parallel over the
-    cells). Raises ValueError for bad shapes, reach <= 0, indices out of range, edges
+    cells). Zero-area triangles are left out of the search (their points lie on their
+    neighbours' edges); near them the edge pseudo-normals and border flags follow the
+    mesh's topology (edge use counts), which may misjudge the sign or the rim there.
+    Raises ValueError for bad shapes, reach <= 0, indices out of range, edges
     shared by more than two triangles or inconsistent orientation. For repeated queries
     against one surface: prepare_surface(points, triangles).distance(x, reach)."""
     x = np.asarray(x)
