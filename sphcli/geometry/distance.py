@@ -10,6 +10,7 @@ points beyond it)."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -21,8 +22,8 @@ import numpy as np
 def _polyline_distance(px, py, vx, vy, wx, wy, closed):  # pragma: no cover
     """Signed distance of every point (px, py) to the polyline (vx, vy) (segment k joins
     vertex k to k + 1, mod V when closed); (wx, wy): the pseudo-normal of each vertex (the
-    sum of its segments' unit left normals). Ties go
-    to the first feature found, except that an end vertex yields to any other feature."""
+    sum of its segments' unit left normals). Ties go to the first feature found, except
+    that an end vertex yields to any other feature."""
     n = px.size
     nv = vx.size
     nseg = nv if closed else nv - 1
@@ -116,10 +117,11 @@ def polyline_distance(x, vertices, closed: bool) -> tuple[np.ndarray, np.ndarray
 _EDGE0 = 3
 _FACE = 6
 # Cells of the point binning: at most this many (the cell then grows beyond reach).
-_MAX_CELLS = 1 << 22
+_MAX_CELLS = 1 << 21
+_MIN_CELLS = 1 << 12  # allowed however few the points and triangles
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):  # pragma: no cover
     """The point of triangle abc nearest to p and the feature holding it (0-2 a vertex,
     3-5 an edge, 6 the interior), by the Voronoi regions of its features (Ericson,
@@ -252,9 +254,9 @@ def _surface_distance(x, p, tri, tlo, thi, fn, en, eb, vn, vb, reach, pstart, pi
                         or x2 < tlo[t, 2] - reach or x2 > thi[t, 2] + reach):
                     continue
                 a, b, e = tri[t, 0], tri[t, 1], tri[t, 2]
-                h = ((x0 - p[a, 0]) * fn[t, 0] + (x1 - p[a, 1]) * fn[t, 1]
-                     + (x2 - p[a, 2]) * fn[t, 2])
-                if h * h > best:  # the plane is already farther than the best
+                hp = ((x0 - p[a, 0]) * fn[t, 0] + (x1 - p[a, 1]) * fn[t, 1]
+                      + (x2 - p[a, 2]) * fn[t, 2])
+                if hp * hp > best:  # the plane is already farther than the best
                     continue
                 cx, cy, cz, f = _closest_on_triangle(
                     x0, x1, x2, p[a, 0], p[a, 1], p[a, 2], p[b, 0], p[b, 1], p[b, 2],
@@ -295,7 +297,8 @@ def _surface_features(p: np.ndarray, tri: np.ndarray):
     cross = np.cross(b - a, c - a)
     twice_area = np.linalg.norm(cross, axis=1)
     longest = np.max([np.einsum("ij,ij->i", u, u) for u in (b - a, c - b, a - c)], axis=0)
-    use = twice_area > 1e-12 * longest  # |sin| of the largest angle's neighbours > ~1e-12
+    # height over the longest edge (about): below 1e-12 a sliver, left out of the search
+    use = twice_area > 1e-12 * longest
     fn = np.zeros_like(cross)
     fn[use] = cross[use] / twice_area[use, None]
     directed = np.stack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]], axis=1)  # (T,3,2)
@@ -321,7 +324,78 @@ def _surface_features(p: np.ndarray, tri: np.ndarray):
         np.add.at(vn, tri[:, k], angle[:, None] * fn)
     vb = np.zeros(p.shape[0], dtype=bool)
     vb[edges[counts == 1].reshape(-1)] = True
-    return use, fn, en, eb, vn, vb
+    return use, fn, en, eb, vn, vb, int(np.sum(counts == 1))
+
+
+@dataclass(frozen=True, eq=False)  # arrays: compared by identity
+class PreparedSurface:
+    """A triangle surface with the pseudo-normals of its features (prepare_surface), for
+    repeated distance queries (distance) without recomputing them."""
+    points: np.ndarray  # (P, 3)
+    triangles: np.ndarray  # (T, 3), normal (p1 - p0) x (p2 - p0) to the front
+    use: np.ndarray  # (T,) not degenerate (zero area: left out of the search)
+    fn: np.ndarray  # (T, 3) unit normals
+    en: np.ndarray  # (T, 3, 3) the pseudo-normal of each triangle's edge k (k to k + 1)
+    eb: np.ndarray  # (T, 3) the edge is a border edge
+    vn: np.ndarray  # (P, 3) the angle weighted vertex pseudo-normals
+    vb: np.ndarray  # (P,) the vertex lies on a border edge
+    tlo: np.ndarray  # (T, 3) triangle bounding boxes
+    thi: np.ndarray
+    border_edges: int  # edges used by one triangle (0: closed)
+
+    def distance(self, x, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """(d, border) of the points x (3, n): as surface_distance."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        if x.ndim != 2 or x.shape[0] != 3:
+            raise ValueError(f"surface_distance: points must be (3, n), got shape {x.shape}")
+        reach = float(reach)
+        if not (reach > 0.0 and math.isfinite(reach)):
+            raise ValueError(f"surface_distance: reach must be finite and > 0, got {reach}")
+        lo = self.tlo.min(axis=0) - reach
+        h, nc = _grid(self.thi.max(axis=0) + reach - lo, reach,
+                      min(_MAX_CELLS, max(_MIN_CELLS, 8 * (x.shape[1] + self.use.size))))
+        pstart, pidx = _bin_points(x, lo, h, nc)
+        tstart, tidx = _bin_triangles(self.tlo, self.thi, self.use, reach, lo, h, nc)
+        return _surface_distance(x, self.points, self.triangles, self.tlo, self.thi, self.fn,
+                                 self.en, self.eb, self.vn, self.vb, reach, pstart, pidx,
+                                 tstart, tidx)
+
+
+def _grid(ext: np.ndarray, reach: float, max_cells: int) -> tuple[float, np.ndarray]:
+    """The cell side h (>= reach) and the cells per axis (floor(ext / h) + 1: the far face
+    of the box inside the last cell) of a grid over a box of sides ext, at most max_cells
+    cells (h grows beyond reach to keep to it)."""
+    def cells(h):
+        return np.floor(ext / h).astype(np.int64) + 1
+
+    h = reach
+    if np.prod(cells(h).astype(float)) > max_cells:
+        h = max(reach, float(np.prod(ext) / max_cells) ** (1.0 / 3.0))
+        while np.prod(cells(h).astype(float)) > max_cells:
+            h *= 1.05
+    return h, cells(h)
+
+
+def prepare_surface(points, triangles) -> PreparedSurface:
+    """The triangle surface points (P, 3), triangles (T, 3) (consistently oriented, open or
+    closed, manifold) with its features' pseudo-normals and bounding boxes, for
+    PreparedSurface.distance. Raises ValueError for bad shapes, indices out of range, edges
+    shared by more than two triangles or inconsistent orientation."""
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    tri = np.ascontiguousarray(triangles, dtype=np.int64)
+    if p.ndim != 2 or p.shape[1] != 3 or tri.ndim != 2 or tri.shape[1] != 3 or \
+            tri.shape[0] == 0:
+        raise ValueError(f"surface: points must be (P, 3) and triangles (T, 3) with T >= 1, "
+                         f"got shapes {p.shape} and {tri.shape}")
+    if tri.min() < 0 or tri.max() >= p.shape[0]:
+        raise ValueError(f"surface: triangle indices must lie in [0, {p.shape[0] - 1}], got "
+                         f"[{tri.min()}, {tri.max()}]")
+    if not np.all(np.isfinite(p)):
+        raise ValueError("surface: points must be finite")
+    use, fn, en, eb, vn, vb, border_edges = _surface_features(p, tri)
+    tlo = np.ascontiguousarray(np.min(p[tri], axis=1))
+    thi = np.ascontiguousarray(np.max(p[tri], axis=1))
+    return PreparedSurface(p, tri, use, fn, en, eb, vn, vb, tlo, thi, border_edges)
 
 
 def surface_distance(x, points, triangles, reach: float) -> tuple[np.ndarray, np.ndarray]:
@@ -336,37 +410,13 @@ def surface_distance(x, points, triangles, reach: float) -> tuple[np.ndarray, np
     the rim of an open surface (on a tie another feature wins). Points on the surface get
     d = 0. The points are binned into cells of side >= reach; each point is compared with
     the triangles whose bounding box padded by reach overlaps its cell (parallel over the
-    cells). Raises ValueError for bad shapes, reach <= 0, indices out of range, edges
-    shared by more than two triangles or inconsistent orientation."""
-    p = np.ascontiguousarray(points, dtype=np.float64)
-    tri = np.ascontiguousarray(triangles, dtype=np.int64)
-    x = np.ascontiguousarray(x, dtype=np.float64)
-    if x.ndim != 2 or x.shape[0] != 3:
+    cells). Zero-area triangles are left out of the search (their points lie on their
+    neighbours' edges); near them the edge pseudo-normals and border flags follow the
+    mesh's topology (edge use counts), which may misjudge the sign or the rim there.
+    Raises ValueError for bad shapes, reach <= 0, indices out of range, edges
+    shared by more than two triangles or inconsistent orientation. For repeated queries
+    against one surface: prepare_surface(points, triangles).distance(x, reach)."""
+    x = np.asarray(x)
+    if x.ndim != 2 or x.shape[0] != 3:  # before the surface's checks
         raise ValueError(f"surface_distance: points must be (3, n), got shape {x.shape}")
-    if p.ndim != 2 or p.shape[1] != 3 or tri.ndim != 2 or tri.shape[1] != 3 or \
-            tri.shape[0] == 0:
-        raise ValueError(f"surface: points must be (P, 3) and triangles (T, 3) with T >= 1, "
-                         f"got shapes {p.shape} and {tri.shape}")
-    if tri.min() < 0 or tri.max() >= p.shape[0]:
-        raise ValueError(f"surface: triangle indices must lie in [0, {p.shape[0] - 1}], got "
-                         f"[{tri.min()}, {tri.max()}]")
-    if not np.all(np.isfinite(p)):
-        raise ValueError("surface: points must be finite")
-    reach = float(reach)
-    if not (reach > 0.0 and math.isfinite(reach)):
-        raise ValueError(f"surface_distance: reach must be finite and > 0, got {reach}")
-    use, fn, en, eb, vn, vb = _surface_features(p, tri)
-    tlo = np.ascontiguousarray(np.min(p[tri], axis=1))
-    thi = np.ascontiguousarray(np.max(p[tri], axis=1))
-    lo = tlo.min(axis=0) - reach
-    ext = thi.max(axis=0) + reach - lo
-    h = reach
-    if np.prod(np.ceil(ext / h)) > _MAX_CELLS:
-        h = max(reach, float(np.prod(ext) / _MAX_CELLS) ** (1.0 / 3.0))
-        while np.prod(np.ceil(ext / h)) > _MAX_CELLS:
-            h *= 1.05
-    nc = np.maximum(np.ceil(ext / h), 1).astype(np.int64)
-    pstart, pidx = _bin_points(x, lo, h, nc)
-    tstart, tidx = _bin_triangles(tlo, thi, use, reach, lo, h, nc)
-    return _surface_distance(x, p, tri, tlo, thi, fn, en, eb, vn, vb, reach, pstart, pidx,
-                             tstart, tidx)
+    return prepare_surface(points, triangles).distance(x, reach)
