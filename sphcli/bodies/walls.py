@@ -147,14 +147,14 @@ def _polyline_distance(vertices: np.ndarray, closed: bool):
 
 
 def _surface_distance(points: np.ndarray, triangles: np.ndarray, sign: float):
-    from sphcli.geometry.distance import surface_distance
+    from sphcli.geometry.distance import prepare_surface
 
-    p = np.ascontiguousarray(points, dtype=np.float64)
-    t = np.ascontiguousarray(triangles, dtype=np.int64)
+    # pseudo-normals once, not at every frame's penetration count
+    surface = prepare_surface(np.ascontiguousarray(points, dtype=np.float64),
+                              np.ascontiguousarray(triangles, dtype=np.int64))
 
     def f(x, reach):
-        d, border = surface_distance(np.ascontiguousarray(x, dtype=np.float64), p, t,
-                                     float(reach))
+        d, border = surface.distance(np.ascontiguousarray(x, dtype=np.float64), float(reach))
         return np.where(border, np.nan, sign * d)
     return f
 
