@@ -426,3 +426,4 @@ def test_penetration_count_inside_a_mesh_wall(tmp_path):
     s.pos[:, fluid[0]] = [0.4, 0.4, 0.5]  # deep in the L's corner square (0.1 m from faces)
     s.pos[:, fluid[1]] = [0.62, 0.62, 0.5]  # in the L's notch: outside, not counted
     assert s.wall_penetrations() == 1
+

@@ -170,10 +170,12 @@ def takes_fluid(spec: BodySpec, pts: np.ndarray, dx: float) -> np.ndarray:
 def layer_box(spec: BodySpec, lower, dx: float) -> tuple[np.ndarray, np.ndarray]:
     """The lattice index range k0..k1 (per axis, inclusive) of the box that
     boundary_layer_sites searches: the body's bounding box padded by layers + 1 dx."""
-    poly = spec.polytope
     pad = (spec.layers + 1) * dx
-    lo = poly.vertices.min(axis=0) - pad
-    hi = poly.vertices.max(axis=0) + pad
+    if spec.wall is not None:  # the surface's exact box: a round outline is inscribed in it
+        lo, hi = spec.wall.lower - pad, spec.wall.upper + pad
+    else:
+        lo = spec.polytope.vertices.min(axis=0) - pad
+        hi = spec.polytope.vertices.max(axis=0) + pad
     lower = np.asarray(lower, dtype=np.float64)
     return np.floor((lo - lower) / dx - 0.5), np.ceil((hi - lower) / dx - 0.5)
 

@@ -59,6 +59,8 @@ class Wall:
     region_distance: Callable[[np.ndarray, float], np.ndarray]
     inside: Callable[[np.ndarray], np.ndarray] | None  # closed: the region's inside test
     layers: int
+    lower: np.ndarray  # the surface's exact bounding box (a circle's, not its outline's)
+    upper: np.ndarray
 
     def depth(self, x: np.ndarray, reach: float) -> np.ndarray:
         """Depth of points (dim, n) into the solid (> 0: solid), exact within reach of
@@ -259,7 +261,9 @@ def build_wall(b, dim: int) -> tuple[Wall, Polytope]:
         vol, cen, inertia = _mesh_moments(m.points, m.triangles)
         outline = _outline(m.points, m.triangles, vol, cen, inertia, 3)
         dist = _surface_distance(m.points, m.triangles, -1.0)
-    return Wall(b.shape, True, obstacle, dist, solid.inside, layers), outline
+    return Wall(b.shape, True, obstacle, dist, solid.inside, layers,
+                np.asarray(solid.lower, dtype=np.float64),
+                np.asarray(solid.upper, dtype=np.float64)), outline
 
 
 def _build_open(b, dim: int, layers: int) -> tuple[Wall, Polytope]:
@@ -292,7 +296,7 @@ def _build_open(b, dim: int, layers: int) -> tuple[Wall, Polytope]:
             raise WallError("vertices", f"vertices {k} and {k + 1} coincide")
         outline = _outline(v, [range(v.shape[0])], 0.0, v.mean(axis=0), [[0.0]], 2, True)
         return Wall("polyline", False, positive, _polyline_distance(v, False), None,
-                    layers), outline
+                    layers, v.min(axis=0), v.max(axis=0)), outline
     if b.file is None:
         raise WallError("file", "missing: a surface needs file (STL, OBJ, PLY)")
     from sphcli.geometry.mesh import MeshError, load_surface
@@ -308,4 +312,4 @@ def _build_open(b, dim: int, layers: int) -> tuple[Wall, Polytope]:
     cen = (a[:, None] * pts[tri].mean(axis=1)).sum(axis=0) / a.sum()
     outline = _outline(pts, tri, 0.0, cen, np.zeros((3, 3)), 3, True)
     return Wall("surface", False, positive, _surface_distance(pts, tri, 1.0), None,
-                layers), outline
+                layers, pts.min(axis=0), pts.max(axis=0)), outline
