@@ -345,7 +345,7 @@ def test_free_body_momentum_balance(layers):
 @pytest.fixture(scope="module")
 def floating(tmp_path_factory):
     return run(REPO / "cases/floating_box_2d.toml", tmp_path_factory.mktemp("float") / "run",
-               "particles.dx=0.02", "time.end=3.0")
+               "particles.dx=0.02", "time.end=3.0", threads=2)
 
 
 def submerged_fraction(run_dir: Path, t_from: float, dx: float) -> float:

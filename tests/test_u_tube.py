@@ -73,7 +73,7 @@ def test_the_theory_and_the_case_agree_on_the_column():
 
 def _run(tmp_path, dx: float):
     c = load_case(cases_dir() / CASE, (f"particles.dx={dx!r}", "output.formats=[\"vtkhdf\"]"))
-    run_case(c, tmp_path / "run", threads=1, overwrite=True)
+    run_case(c, tmp_path / "run", threads=2, overwrite=True)
     return c, tmp_path / "run"
 
 

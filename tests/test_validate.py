@@ -80,7 +80,7 @@ KNOWN_OPEN: set[str] = set()
 def suite(tmp_path_factory):
     out = tmp_path_factory.mktemp("validate") / "validation"
     proc = subprocess.run([sys.executable, "-m", "sphcli", "validate", "--quick", "--out",
-                           str(out), "--threads", "1"], capture_output=True, text=True,
+                           str(out), "--threads", "2"], capture_output=True, text=True,
                           timeout=scaled(1800))  # a cold numba cache compiles for minutes
     return out, proc
 
@@ -101,7 +101,7 @@ def test_suite_runs_and_holds_its_bounds(suite):
 
 def test_metrics_json_structure(suite, metrics):
     out, _ = suite
-    assert metrics["version"] == 1 and metrics["quick"] is True and metrics["threads"] == 1
+    assert metrics["version"] == 1 and metrics["quick"] is True and metrics["threads"] == 2
     assert metrics["passed"] is (not KNOWN_OPEN) and metrics["wall_time_s"] > 0
     assert list(metrics["benchmarks"]) == list(quick_benchmarks())
     assert "dam_break_pressure" in BENCHMARKS and "dam_break_pressure" not in quick_benchmarks()
