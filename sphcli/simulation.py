@@ -42,6 +42,7 @@ from sphcli.model import Model, derive
 from sphcli.probes import ProbeSampler
 from sphcli.resources import check_resources
 from sphcli.runlog import LOG_FILE, Progress, callback_logging, progress_every_default, run_logging
+from sphcli.schemes import SCHEMES
 from sphcli.solver import PHASES, BlowUp, Solver
 from sphcli.state import block_rounding, format_block_rounding, initial_state
 
@@ -297,11 +298,9 @@ class Simulation:
         return self.solver.steps if self.solver is not None else 0
 
     def _build_solver(self) -> Solver:
-        c, init = self.case, self.init
-        return Solver(self.model, init.pos, init.vel, init.kind, threads=self.threads,
-                      integrator=c.time.integrator, cfl=c.time.cfl, force=c.time.force,
-                      viscous=c.time.viscous, dt_fixed=c.time.dt, body_of=init.body_of,
-                      rho=init.rho)
+        """The case's scheme's solver (sphcli.schemes)."""
+        return SCHEMES[self.case.solver.scheme].build(self.case, self.model, self.init,
+                                                      self.threads)
 
     def _frame(self, stop=None, checked: bool = False) -> None:
         """on_frame for every output (the state computed at a frame time). The state is
@@ -543,15 +542,19 @@ class BodiesOutput(Output):
 class DiagnosticsOutput(Output):
     """diagnostics.csv: a row of global quantities per frame (flushed)."""
 
-    def __init__(self, run_dir: Path, dim: int, keep: int | None = None):
-        self.csv = DiagnosticsCSV(run_dir / "diagnostics.csv", diagnostics_columns(dim), keep)
+    def __init__(self, run_dir: Path, dim: int, keep: int | None = None,
+                 extra: tuple[str, ...] = ()):
+        # extra: the scheme's own columns after WCSPH's (sphcli.schemes.Scheme.columns)
+        self.csv = DiagnosticsCSV(run_dir / "diagnostics.csv",
+                                  diagnostics_columns(dim) + list(extra), keep)
 
     def on_frame(self, sim):
         s, m = sim.solver, sim.model
         d = frame_diagnostics(s.pos, s.vel, s.rho, s.kind, m.mass, m.gravity, m.rho0)
         self.csv.write({"time": s.t, "step": s.steps, "dt": s.dt, **d,
                         "penetrations": s.penetrations + s.wall_penetrations(),
-                        "wall_time": time.perf_counter() - sim.wall0})
+                        "wall_time": time.perf_counter() - sim.wall0,
+                        **s.scheme_diagnostics()})
 
     def on_end(self, sim):
         self.csv.close()
@@ -792,7 +795,8 @@ def _outputs(case: Case, model: Model, run_dir: Path, threads: int,
         writers = [WRITERS[f].resume(run_dir, model.dim, attrs, compression=o.compression,
                                      **cut[f]) for f in o.formats]
     outputs: list[Output] = [FrameWriters(writers), BodiesOutput(run_dir, attrs, frame_times),
-                             DiagnosticsOutput(run_dir, model.dim, frames)]
+                             DiagnosticsOutput(run_dir, model.dim, frames,
+                                               SCHEMES[case.solver.scheme].columns)]
     if case.probes:
         outputs.append(ProbesOutput(run_dir, samples))
     outputs.append(CheckpointOutput(run_dir, o.checkpoint_every, o.checkpoint_wall))

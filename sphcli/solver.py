@@ -78,12 +78,24 @@ class Solver:
         # Blow-up detection (sphcli.guards): checked at the start of every step and before
         # every frame; it keeps a copy of the last state that passed.
         self.guard = Guard(model, dt_fixed, self.coeffs)
+        self._init_bodies(body_of)
+        self.penetrations = 0
+        self.vmax = 0.0
+        self.amax = 0.0
+        self.timers = dict.fromkeys(PHASES, 0.0)
+        self._have_forces = False
+        compiler.notice_if_cold(self.mod, self.passes.used())
+
+    def _init_bodies(self, body_of) -> None:
+        """The bodies (collisions; boundary particles that belong to one, placed from its
+        pose) and the free-slip normals of their walls."""
+        model = self.model
         # Bodies: collisions for all; boundary particles that belong to one (body_of >= 0,
         # by particle id) are placed from its pose every step, ref their offset from its
         # pivot at t = 0.
         self.bodies = (BodySet(model.bodies, model.dim, model.gravity, model.mass)
                        if any(b.planes.shape[0] for b in model.bodies) else None)
-        self.body_of = (np.full(n, -1, dtype=np.int64) if body_of is None
+        self.body_of = (np.full(self.n, -1, dtype=np.int64) if body_of is None
                         else np.ascontiguousarray(body_of, dtype=np.int64))
         self._attached = bool((self.body_of >= 0).any())
         if self._attached:
@@ -99,12 +111,6 @@ class Solver:
             self._slip_ref = slip_normals(model.bodies, self.state.pos, self.body_of,
                                           g.lower, np.asarray(g.lower) + g.length[:model.dim],
                                           g.periodic[:model.dim].astype(bool), model.dx)
-        self.penetrations = 0
-        self.vmax = 0.0
-        self.amax = 0.0
-        self.timers = dict.fromkeys(PHASES, 0.0)
-        self._have_forces = False
-        compiler.notice_if_cold(self.mod, self.passes.used())
 
     # -- the state and work arrays, as the run loop, writers and tests read them -----------
     pos = property(lambda self: self.state.pos)
@@ -261,6 +267,11 @@ class Solver:
         self.state.dt = dt
         self.state.steps += 1
         return dt
+
+    def scheme_diagnostics(self) -> dict:
+        """The scheme's own diagnostics.csv columns since the last frame (none for WCSPH;
+        sphcli.schemes)."""
+        return {}
 
     # -- views in particle-id order, for output ---------------------------------------------
     def by_id(self, a: np.ndarray) -> np.ndarray:

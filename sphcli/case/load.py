@@ -82,6 +82,7 @@ def load_case_text(text: str, file: str = "<string>", overrides: Sequence[str] =
     base = Path(file).parent if not file.startswith("<") else Path.cwd()
     case = _check_regions(case, ctx, base)
     _check_geometry(case, ctx)
+    _check_scheme(case, ctx)  # before the checks of keys the scheme refuses outright
     _check_block_pressure(case, ctx)
     case = _check_bodies(case, ctx, base)
     _check_probes(case, ctx)
@@ -677,6 +678,13 @@ def _check_density_diffusion(case: Case, ctx: _Context) -> None:
                         allowed="true only with particles.density = "
                         + " or ".join(_show(n) for n in rate),
                         related=["particles.density"])
+
+
+def _check_scheme(case: Case, ctx: _Context) -> None:
+    """The keys the case's [solver] scheme refuses (sphcli.schemes: each scheme's rules)."""
+    from sphcli.schemes import check
+
+    check(case, ctx.error)
 
 
 def _check_bodies(case: Case, ctx: _Context, base: Path) -> Case:

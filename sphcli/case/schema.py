@@ -103,6 +103,12 @@ def _integrator_names():
     return sorted(INTEGRATORS)
 
 
+def _scheme_names():
+    from sphcli.schemes import SCHEMES
+
+    return sorted(SCHEMES)
+
+
 def _motion_names():
     from sphcli.bodies.motion import MOTIONS
 
@@ -474,6 +480,44 @@ class Time:
 
 
 @dataclass(frozen=True)
+class DFSPHSettings:
+    density_tolerance: float = _f(0.001, "The density solve stops when the fluid's mean "
+                                  "compression rho*/rho0 - 1 (negative values counted as 0) "
+                                  "is at most this (0.001: 0.1 %).", "-", gt=0.0, max=0.1)
+    divergence_tolerance: float = _f(0.001, "The divergence solve stops when the fluid's "
+                                     "mean compression rate dt max(D rho/Dt, 0) / rho0 is at "
+                                     "most this.", "-", gt=0.0, max=0.1)
+    min_iterations: int = _f(2, "Fewest Jacobi iterations of either solve.", "-", min=0,
+                             max=1000)
+    max_iterations: int = _f(100, "Most Jacobi iterations of either solve (the step goes on "
+                             "with the error reached; diagnostics.csv shows it).", "-",
+                             min=1, max=10000)
+    cfl: float = _f(0.4, "CFL number C on the flow speed: dt <= C h / |v|max (no speed of "
+                    "sound; time.force and time.viscous limits apply too).", "-", gt=0.0,
+                    max=1.0)
+    boundary: str = _f("extrapolated", "How boundary particles take part. extrapolated: "
+                       "with the fluid's particle mass (a wall of lattice layers reads like "
+                       "fluid at rest) and a pressure extrapolated from the fluid next to "
+                       "them, with its hydrostatic part (Adami, Hu & Adams 2012); akinci: "
+                       "with the volumes psi_b = rho0 / sum_k W_bk over the boundary "
+                       "particles and the fluid particle's own pressure mirrored (Akinci "
+                       "et al. 2012, as SPlisHSPlasH: for walls of one layer).",
+                       choices=lambda: ["akinci", "extrapolated"])
+    warm_start: bool = _f(True, "Start each solve from the last step's pressures (density: "
+                          "all of it; divergence: half).")
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    scheme: str = _f("wcsph", "wcsph: weakly compressible (an equation of state, dt from "
+                     "c0); dfsph: divergence-free SPH (Bender & Koschier 2015, 2017), a "
+                     "density and a divergence solve per step, dt from the flow speed "
+                     "(docs/dfsph.md).", choices=_scheme_names)
+    dfsph: DFSPHSettings = _f(DFSPHSettings(), "DFSPH's solves and time step (used with "
+                              "scheme = \"dfsph\").")
+
+
+@dataclass(frozen=True)
 class Probe:
     name: str = _req("Name: the probes.csv columns are NAME.FIELD (NAME.height for a "
                      "gauge, NAME.pressure for a sensor; NAME.FIELD_avg for the moving "
@@ -532,6 +576,7 @@ class Case:
     time: Time = _req("End time and time stepping.")
     blocks: tuple[Block, ...] = _req("Fluid blocks ([[blocks]] tables), filled at spacing dx.")
     meta: Meta = _f(Meta(), "Name and description.")
+    solver: SolverSettings = _f(SolverSettings(), "The solution scheme (WCSPH or DFSPH).")
     fluid: Fluid = _f(Fluid(), "Fluid properties and equation of state.")
     viscosity: Viscosity = _f(Viscosity(), "Viscous terms; any combination.")
     near_pressure: NearPressure = _f(NearPressure(), "Clustering relief (spec 5.1).")

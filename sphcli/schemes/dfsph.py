@@ -1,0 +1,370 @@
+"""Divergence-free SPH (Bender & Koschier 2015, "Divergence-free smoothed particle
+hydrodynamics", SCA; 2017, "Divergence-free SPH for incompressible and viscous fluids",
+IEEE TVCG 23(3)), beside the weakly compressible solver (docs/dfsph.md).
+
+One step (their Algorithm 1, begun at its loop's first line):
+  neighbours (the grid's sort; full lists with W and grad W stored per pair), densities
+  by summation with the boundary particles' volumes, the factors 1 / D_i once;
+  divergence solve (Algorithm 2, warm started): D rho / Dt -> 0 with the current
+  velocities; non-pressure accelerations (gravity, laminar and Monaghan viscosity);
+  dt from the CFL number on the flow speed (and the force and viscous limits), no c0;
+  v* = v + dt a_np; constant-density solve (Algorithm 3, warm started): rho + dt
+  D rho* / Dt -> rho0; x <- x + dt v; the bodies and collisions (Solver.constrain).
+
+The pressure accelerations of a pair are antisymmetric (momentum is kept to round-off);
+boundary particles see the fluid particle's own pressure (pressure mirroring, Akinci et al.
+2012) and gather the reaction on them, which free bodies receive through the particle loads.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numba
+import numpy as np
+
+from sphcli.grid import permute
+from sphcli.guards import Guard
+from sphcli.kernels import get_kernel
+from sphcli.model import Model, lattice_sum
+from sphcli.neighbours import Neighbours, list_capacity
+from sphcli.particles import ParticleState
+from sphcli.schemes import DFSPH_COLUMNS
+from sphcli.schemes import dfsph_kernels as dk
+from sphcli.solver import PHASES, Solver
+
+# The share of the last step's pressures each solve starts from (warm start). All of it
+# (measured in cases/hydrostatic_dfsph_2d.toml at dx = 0.04) makes the tank's pressure
+# swing from step to step by +-20 % and its particles move at 10 % of sqrt(g H) (the
+# mean-error criteria leave smooth errors in the pressure, which the next warm start
+# amplifies); half of it holds the pressure band means within 0.3 % of rho0 g H and the
+# particles under 5 % of sqrt(g H), at about 30 density iterations per step instead of 15.
+WARM_D = 0.5
+WARM_V = 0.5
+COLUMNS = DFSPH_COLUMNS  # the diagnostics.csv columns DFSPH adds (sphcli.schemes)
+
+
+def gradient_calibration(grad_kernel: str, density_kernel: str, dim: int,
+                         kappa: float) -> float:
+    """-(1/d) sum_j V x_ij . grad W_ij over the unit lattice with H = kappa, V the volume
+    that makes the lattice's density sum exact: 1 for an exact gradient."""
+    g = get_kernel(grad_kernel)
+    s, _ = lattice_sum(density_kernel, dim, kappa)
+    volume = 1.0 / (get_kernel(density_kernel).norm(dim, kappa) * s)
+    n = int(math.ceil(kappa)) + 1
+    axes = [np.arange(-n, n + 1, dtype=np.float64)] * dim
+    pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, dim)
+    r = np.sqrt((pts ** 2).sum(axis=1))
+    q = r / kappa
+    dfq = np.array([g.dfq(float(x)) if x < 1.0 else 0.0 for x in q])
+    return float(-(volume * r * r * dfq).sum() * g.sigma[dim] / kappa ** (dim + 2) / dim)
+
+
+class _Work:
+    """What sphcli.checkpoint reads of a solver's work arrays (acc only: the warm starts are
+    not saved, a resumed run starts its solves cold)."""
+
+    def __init__(self, acc):
+        self.acc = acc
+        self.aux = None
+        self.near = None
+        self.accb = None
+
+
+class DFSPHSolver(Solver):
+    """Solver's interface (compute, step, check, frame, constrain, ...) with the DFSPH step.
+    settings: the case's [solver.dfsph] table."""
+
+    def __init__(self, model: Model, pos, vel, kind=None, *, threads: int, settings,
+                 force: float = 0.25, viscous: float = 0.125, dt_fixed: float | None = None,
+                 body_of=None, nu: float = 0.0, monaghan_alpha: float = 0.0,
+                 kernel: str, density_kernel: str | None = None,
+                 gradient_kernel: str | None = None, **_ignored):
+        self.model = model
+        self.threads = threads
+        numba.set_num_threads(threads)
+        self.settings = settings
+        self.state = ParticleState.initial(pos, vel, kind, model.rho0, transport=False,
+                                           continuity=False)
+        n = self.state.n
+        self.n = n
+        dim = model.dim
+        self.neighbours = Neighbours(model.grid, "full", n, threads, dim,
+                                     model.lattice_neighbours)
+        cap = list_capacity(model.lattice_neighbours)
+        self._nl = np.zeros((n, cap), dtype=np.int64)
+        self._cnt = np.zeros(n, dtype=np.int64)
+        self._w = np.zeros((n, cap))
+        self._gw = np.zeros((n, cap, dim))
+        self._cells = np.zeros(n, dtype=np.int64)
+        dens = get_kernel(density_kernel or kernel)
+        grad = get_kernel(gradient_kernel or kernel)
+        self._dkid = dk.KERNEL_IDS[dens.name]
+        self._gkid = dk.KERNEL_IDS[grad.name]
+        self._w_norm = dens.norm(dim, model.H)
+        # The gradient calibrated to the lattice like the mass is to the density (sphcli.
+        # model): sum_j V x_ij (x) grad W_ij = -I on the initial lattice, so that a pressure
+        # gradient is read exactly there (uncalibrated, Wendland C2 at H = 2 dx reads it
+        # 6 % low in 2D, 5 % in 3D, and the solved pressures would be as much too high).
+        self._g_norm = grad.sigma[dim] / model.H ** (dim + 2) / gradient_calibration(
+            grad.name, dens.name, dim, model.H / model.dx)
+        self._akinci = settings.boundary == "akinci"
+        self._zero_g = np.zeros(dim)
+        self._w0 = self._w_norm * dens.f(0.0)
+        # A pair's term in D_i is (m g_norm f'(q)/q r)^2 ~ (m g_norm H)^2: far below it,
+        # a particle has no neighbours and no pressure.
+        self._d_floor = 1e-12 * (model.mass * self._g_norm * model.H) ** 2
+        self._psi = np.zeros(n)
+        self._inv_d = np.zeros(n)
+        self._rate = np.zeros(n)
+        self._err = np.zeros(n)
+        self._comp = np.zeros(n)
+        self._dk = np.zeros(n)
+        self._kappa = np.zeros(n)  # the density solve's p / rho^2 (warm start, output)
+        self._kappa_v = np.zeros(n)  # the divergence solve's
+        self._p = np.zeros(n)
+        self._dvp = np.zeros((dim, n))
+        self._swap = np.zeros(n)
+        self.passes = _Work(np.zeros((dim, n)))
+        self._omega = 0.5
+        self._nu = float(nu)
+        self._ac0h = float(monaghan_alpha) * model.c0 * model.h
+        self._eta2 = 0.01 * model.h * model.h
+        self.coeffs = (settings.cfl, force, viscous)
+        self.dt_fixed = dt_fixed
+        self.guard = Guard(model, dt_fixed, (0.25, force, viscous))
+        self._init_bodies(body_of)
+        self.penetrations = 0
+        self.vmax = 0.0
+        self.amax = 0.0
+        self.timers = dict.fromkeys(PHASES, 0.0)
+        self._have_forces = False
+        self._dt_full = 0.0  # the last step's dt that was not cut short
+        self._swap_k = np.zeros(n)
+        # sum over the steps since the last frame of (kappa dt + kappa_v dt_v): the
+        # pressure written is its mean over that time (p = rho^2 impulse / time)
+        self._impulse = np.zeros(n)
+        self._impulse_t = 0.0
+        self._reset_stats()
+        self.last = {"density_iterations": 0, "divergence_iterations": 0,
+                     "density_error": 0.0, "density_error_max": 0.0,
+                     "divergence_error": 0.0}
+
+    # -- what differs from WCSPH's solver --------------------------------------------------
+    @property
+    def p(self) -> np.ndarray:
+        return self._p
+
+    @property
+    def nl(self) -> np.ndarray:
+        return self._nl
+
+    @property
+    def cnt(self) -> np.ndarray:
+        return self._cnt
+
+    def _sort(self) -> None:
+        """Cell order for the state and for the warm starts."""
+        g = self.neighbours.grid
+        order = g.sort(self.state.pos)
+        self.state.reorder(order)
+        for name in ("_kappa", "_kappa_v", "_impulse"):
+            a = getattr(self, name)
+            permute(a, order, self._swap)
+            setattr(self, name, self._swap)
+            self._swap = a
+        permute(g.cells, order, self._cells)
+
+    def compute(self) -> None:
+        """Neighbours (lists, W, grad W), boundary volumes, densities and factors at the
+        current positions; the pressure field p = kappa rho^2 of the last density solve."""
+        t0 = time.perf_counter()
+        self._sort()
+        nb = self.neighbours
+        m = self.model
+        while True:
+            dk.build_pairs(self.state.pos, self._cells, nb.cell_start, nb.dims, nb.per,
+                           nb.box, m.H, self._dkid, self._gkid, self._w_norm, self._g_norm,
+                           self._nl, self._cnt, self._w, self._gw)
+            longest = int(self._cnt.max()) if self.n else 0
+            if longest <= self._nl.shape[1]:
+                break
+            cap = int(longest * 1.25) + 8
+            self._nl = np.zeros((self.n, cap), dtype=np.int64)
+            self._w = np.zeros((self.n, cap))
+            self._gw = np.zeros((self.n, cap, m.dim))
+        t1 = time.perf_counter()
+        dk.densities(self.kind, self._nl, self._cnt, self._w, self._gw, m.mass, self._w0,
+                     m.rho0, self._akinci, 1.0, self._psi, self.state.rho,
+                     self._inv_d, self._d_floor)
+        if self._impulse_t > 0.0:
+            dk.pressure_of(self._impulse, 1.0 / self._impulse_t, self.rho, self.kind,
+                           self._p)
+        t2 = time.perf_counter()
+        self.timers["neighbours"] += t1 - t0
+        self.timers["density"] += t2 - t1
+        self._have_forces = True
+
+    # -- the solves ------------------------------------------------------------------------
+    def _solve(self, kappa: np.ndarray, dt: float, density: bool, tol: float,
+               warm: float) -> tuple[int, float, float]:
+        """Jacobi iterations of one pressure solve on the current velocities, from the warm
+        start warm * kappa: (iterations, mean error, max error) where the error is the
+        compression rho*/rho0 - 1 (density) or dt D rho/Dt / rho0 (divergence) the final
+        velocities give."""
+        m = self.model
+        s = self.settings
+        args = (self.kind, self._nl, self._cnt, self._gw, m.mass, self._psi)
+
+        if warm > 0.0:
+            np.multiply(kappa, warm, out=self._dk)
+            kappa[:] = self._dk
+            if not self._akinci:
+                # the boundary's kappa from the warm fluid's (its dk: all of it)
+                kappa[self.kind != 0] = 0.0
+                self._extrapolate(kappa, density)
+            dk.apply_kappa(self.vel, *args, self._dk, dt, self._dvp)
+        else:
+            kappa[:] = 0.0
+        it = 0
+        while True:
+            dk.divergence(self.vel, *args, self._rate)
+            dk.kappa_update(self.kind, self.rho, self._rate, self._inv_d, kappa, self._dk,
+                            self._err, self._comp, dt, m.rho0, self._omega, density)
+            if not self._akinci:
+                self._extrapolate(kappa, density)
+            residual, _ = dk.fluid_stats(self._err, self.kind)
+            if (it >= s.min_iterations and residual <= tol) or it >= s.max_iterations:
+                # kappa_update's last change was not applied: take it back.
+                kappa -= self._dk
+                mean, big = dk.fluid_stats(self._comp, self.kind)
+                return it, mean, big
+            dk.apply_kappa(self.vel, *args, self._dk, dt, self._dvp)
+            it += 1
+
+    def _impulse_add(self, kappa: np.ndarray, dt: float) -> None:
+        self._impulse += dt * kappa
+
+    def _extrapolate(self, kappa: np.ndarray, density: bool) -> None:
+        """The boundary particles' kappa from the fluid's (boundary = "extrapolated")."""
+        nb = self.neighbours
+        g = self.model.gravity if density else self._zero_g
+        dk.boundary_kappa(self.pos, self.kind, self._nl, self._cnt, self._w, kappa, self._dk,
+                          g, self.model.rho0, nb.per, nb.box)
+
+    def next_dt(self) -> float:
+        """CFL on the flow speed, the force limit of the non-pressure accelerations and the
+        viscous limit (no c0); a fixed time.dt if the case has one."""
+        self.vmax, self.amax = self.guard.check(self)
+        self.guard.snapshot(self)
+        if self.dt_fixed is not None:
+            return self.dt_fixed
+        m = self.model
+        cfl, force, viscous = self.coeffs
+        vmax = dk.speed_max_fluid(self.vel, self.kind)
+        lims = [cfl * m.h / vmax if vmax > 0.0 else math.inf,
+                force * math.sqrt(m.h / self.amax) if self.amax > 0.0 else math.inf]
+        nu = max(self._nu, self._ac0h / (2.0 * (m.dim + 2)))
+        if nu > 0.0:
+            lims.append(viscous * m.h * m.h / nu)
+        return min(lims)
+
+    def check(self) -> None:
+        self.vmax, self.amax = self.guard.check(self)
+
+    def step(self, dt_max: float = math.inf) -> float:
+        m = self.model
+        s = self.settings
+        if not self._have_forces:
+            self.compute()
+        t0 = time.perf_counter()
+        self._dvp[:] = 0.0
+        # Divergence solve on the velocities the last step left (Algorithm 1 ends its loop
+        # with it), over the last full step's dt: its velocity change does not depend on
+        # dt, its kappa_v (the pressure it stands for over dt) does, and a step cut short
+        # to hit an output time would give the next warm start a pressure much too high.
+        dt_div = self._dt_full if self._dt_full > 0.0 else None
+        it_v, err_v = 0, 0.0
+        if dt_div is not None:
+            it_v, err_v, _ = self._solve(self._kappa_v, dt_div, False, s.divergence_tolerance,
+                                         WARM_V if s.warm_start else 0.0)
+            self._impulse_add(self._kappa_v, dt_div)
+        # Non-pressure accelerations, then the time step.
+        dk.viscous_forces(self.pos, self.vel, self.rho, self.kind, self._nl, self._cnt,
+                          self._gw, m.mass, self._psi, m.rho0, m.gravity, self._nu,
+                          self._ac0h, self._eta2, self.neighbours.per, self.neighbours.box,
+                          self.acc)
+        dt_free = self.next_dt()
+        dt = min(dt_free, dt_max)
+        cut = dt < 0.5 * dt_free  # cut short to hit an output time
+        if cut:
+            # kappa of a short step holds its compression over dt^2: not the warm start
+            # of the next
+            np.copyto(self._swap_k, self._kappa)
+        dk.kick_fluid(self.vel, self.acc, self.kind, dt)
+        it_d, err_d, err_max = self._solve(self._kappa, dt, True, s.density_tolerance,
+                                           WARM_D if s.warm_start else 0.0)
+        self._impulse_add(self._kappa, dt)
+        self._impulse_t += dt
+        if cut:
+            np.copyto(self._kappa, self._swap_k)
+        else:
+            self._dt_full = dt
+        dk.total_acc(self.acc, self._dvp, self.kind, dt, m.gravity)
+        t1 = time.perf_counter()
+        self.timers["forces"] += t1 - t0
+        self._have_forces = False
+        self.drift(dt, dt)
+        self.constrain(dt)
+        self.timers["integrate"] += time.perf_counter() - t1
+        self.state.t += dt
+        self.state.dt = dt
+        self.state.steps += 1
+        self.last = {"density_iterations": it_d, "divergence_iterations": it_v,
+                     "density_error": err_d, "density_error_max": err_max,
+                     "divergence_error": err_v}
+        st = self._stats
+        st["steps"] += 1
+        st["it_d"] += it_d
+        st["it_d_max"] = max(st["it_d_max"], it_d)
+        st["it_v"] += it_v
+        st["it_v_max"] = max(st["it_v_max"], it_v)
+        st["err"] += err_d
+        st["err_mean_max"] = max(st["err_mean_max"], err_d)
+        st["err_max"] = max(st["err_max"], err_max)
+        self.iterations_total[0] += it_d
+        self.iterations_total[1] += it_v
+        return dt
+
+    def drift(self, dt: float, kick_dt: float) -> None:
+        from sphcli.integrate import drift
+
+        drift(self.pos, self.vel, dt)
+
+    # -- diagnostics -----------------------------------------------------------------------
+    def _reset_stats(self) -> None:
+        self._stats = {"steps": 0, "it_d": 0, "it_d_max": 0, "it_v": 0, "it_v_max": 0,
+                       "err": 0.0, "err_mean_max": 0.0, "err_max": 0.0}
+        if not hasattr(self, "iterations_total"):
+            self.iterations_total = [0, 0]
+
+    def scheme_diagnostics(self) -> dict:
+        """Since the last frame: the iterations of both solves (mean and max per step), the
+        density solve's final mean compression (its mean over the steps, and its largest:
+        at most solver.dfsph.density_tolerance unless a solve stopped at max_iterations)
+        and the largest particle compression of any step; NaN at a frame no step led to
+        (t = 0)."""
+        st = self._stats
+        k = st["steps"]
+        nan = math.nan
+        out = {"density_iterations_mean": st["it_d"] / k if k else nan,
+               "density_iterations_max": st["it_d_max"] if k else nan,
+               "divergence_iterations_mean": st["it_v"] / k if k else nan,
+               "divergence_iterations_max": st["it_v_max"] if k else nan,
+               "density_error_mean": st["err"] / k if k else nan,
+               "density_error_mean_max": st["err_mean_max"] if k else nan,
+               "density_error_max": st["err_max"] if k else nan}
+        self._reset_stats()
+        self._impulse[:] = 0.0
+        self._impulse_t = 0.0
+        return out

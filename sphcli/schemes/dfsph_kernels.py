@@ -1,0 +1,400 @@
+"""The numba passes of divergence-free SPH (sphcli.schemes.dfsph): full neighbour lists
+with the kernel values and gradients of each pair stored once per step, the densities and
+the DFSPH factor, and the Jacobi sweeps of the two pressure solves.
+
+Every pass is a gather: each particle writes only its own entries (the lists hold both
+directions of every pair), so the results do not depend on the number of threads; the
+sums over particles (the solves' mean errors) are taken in fixed chunks, in order, for the
+same reason.
+
+Notation (Bender & Koschier 2017, with kappa = p / rho^2 instead of their p / rho):
+  a fluid particle's pressure acceleration   a_i = -sum_j m (k_i + k_j) grad W_ij
+                                                   - sum_b psi_b k_i grad W_ib,
+  D_i = |sum_j m grad W_ij + sum_b psi_b grad W_ib|^2 + sum_j |m grad W_ij|^2
+  (fluid j only in the second sum), so that a change dk_i of particle i's own kappa
+  changes its predicted density by -dt^2 dk_i D_i (the Jacobi approximation).
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from sphcli import kernels as K
+from sphcli.grid import MAX_FULL_SPANS, _cell_coords, full_spans, min_image
+
+_par = nb.njit(cache=True, parallel=True)
+_jit = nb.njit(cache=True)
+_inline = nb.njit(cache=True, inline="always")
+
+# Kernel ids of the pair table builder (numba cannot cache a function taking another as an
+# argument, so the kernel is picked by number here; tests check the table covers KERNELS).
+KERNEL_IDS = {name: i for i, name in enumerate(
+    ("gaussian", "lucy", "spiky", "poly6", "cubic_spline", "wendland_c2", "wendland_c4"))}
+
+
+@_inline
+def _f(kid, q):
+    if kid == 0:
+        return K.gaussian_f(q)
+    if kid == 1:
+        return K.lucy_f(q)
+    if kid == 2:
+        return K.spiky_f(q)
+    if kid == 3:
+        return K.poly6_f(q)
+    if kid == 4:
+        return K.cubic_spline_f(q)
+    if kid == 5:
+        return K.wendland_c2_f(q)
+    return K.wendland_c4_f(q)
+
+
+@_inline
+def _dfq(kid, q):
+    if kid == 0:
+        return K.gaussian_dfq(q)
+    if kid == 1:
+        return K.lucy_dfq(q)
+    if kid == 2:
+        return K.spiky_dfq(q)
+    if kid == 3:
+        return K.poly6_dfq(q)
+    if kid == 4:
+        return K.cubic_spline_dfq(q)
+    if kid == 5:
+        return K.wendland_c2_dfq(q)
+    return K.wendland_c4_dfq(q)
+
+
+@_jit
+def kernel_values(kid, q):
+    """f(q) and f'(q)/q of kernel kid (tests)."""
+    return _f(kid, q), _dfq(kid, q)
+
+
+CHUNK = 256  # particles per piece of work (the span buffer is allocated once per piece)
+
+
+@_par
+def build_pairs(pos, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g_norm,
+                nl, cnt, w, gw):
+    """Full neighbour lists (j != i, r < H) in cell order, with W_ij (density kernel) and
+    grad_i W_ij (gradient kernel). cells: each sorted particle's cell. Rows longer than the
+    lists hold are counted in cnt but not stored: the caller grows the lists and repeats."""
+    dim = pos.shape[0]
+    n = pos.shape[1]
+    cap = nl.shape[1]
+    H2 = H * H
+    inv_h = 1.0 / H
+    pieces = (n + CHUNK - 1) // CHUNK
+    for piece in nb.prange(pieces):
+        spans = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
+        d = np.empty(3)
+        for i in range(piece * CHUNK, min(n, (piece + 1) * CHUNK)):
+            ix, iy, iz = _cell_coords(cells[i], dims)
+            ns = full_spans(cell_start, ix, iy, iz, dims, per, spans)
+            k = 0
+            for s in range(ns):
+                for j in range(spans[s, 0], spans[s, 1]):
+                    if j == i:
+                        continue
+                    r2 = 0.0
+                    for a in range(dim):
+                        d[a] = min_image(pos[a, i] - pos[a, j], per[a], box[a], box[3 + a])
+                        r2 += d[a] * d[a]
+                    if r2 >= H2:
+                        continue
+                    if k < cap:
+                        q = math.sqrt(r2) * inv_h
+                        nl[i, k] = j
+                        w[i, k] = w_norm * _f(dkid, q)
+                        gs = g_norm * _dfq(gkid, q)
+                        for a in range(dim):
+                            gw[i, k, a] = gs * d[a]
+                    k += 1
+            cnt[i] = k
+
+
+@_par
+def densities(kind, nl, cnt, w, gw, mass, w0, rho0, akinci, mirror, psi, rho, inv_d,
+              d_floor):
+    """Boundary volumes psi_b (Akinci et al. 2012: rho0 / sum_k W_bk over the boundary
+    neighbours and itself; else the fluid's mass, a boundary particle standing in for fluid
+    at rest density), then each fluid particle's density rho_i = m W_0 + sum_j m W_ij +
+    sum_b psi_b W_ib and its 1 / D_i (0 where D_i <= d_floor: a particle without
+    neighbours), D_i = S_i . (S_i + (mirror - 1) B_i) + sum_j |m grad W_ij|^2, S_i the sum
+    of m_j grad W_ij over all neighbours, B_i its boundary part (mirror: the weight of the
+    boundary's pressure force, see apply_kappa). Boundary particles read rho0."""
+    dim = gw.shape[2]
+    n = kind.size
+    for i in nb.prange(n):
+        if kind[i] != 0:
+            if akinci:
+                s = w0
+                for k in range(cnt[i]):
+                    if kind[nl[i, k]] != 0:
+                        s += w[i, k]
+                psi[i] = rho0 / s
+            else:
+                psi[i] = mass
+    for i in nb.prange(n):
+        if kind[i] != 0:
+            rho[i] = rho0
+            inv_d[i] = 0.0
+            continue
+        r = mass * w0
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        bx = 0.0
+        by = 0.0
+        bz = 0.0
+        sq = 0.0
+        for k in range(cnt[i]):
+            j = nl[i, k]
+            mj = mass if kind[j] == 0 else psi[j]
+            r += mj * w[i, k]
+            gx = mj * gw[i, k, 0]
+            gy = mj * gw[i, k, 1]
+            gz = mj * gw[i, k, dim - 1] if dim == 3 else 0.0
+            sx += gx
+            sy += gy
+            sz += gz
+            if kind[j] == 0:
+                sq += gx * gx + gy * gy + gz * gz
+            else:
+                bx += gx
+                by += gy
+                bz += gz
+        rho[i] = r
+        e = mirror - 1.0
+        dd = sx * (sx + e * bx) + sy * (sy + e * by) + sz * (sz + e * bz) + sq
+        inv_d[i] = 1.0 / dd if dd > d_floor else 0.0
+
+
+@_par
+def divergence(vel, kind, nl, cnt, gw, mass, psi, out):
+    """D rho_i / Dt = sum_j m_j (v_i - v_j) . grad W_ij (m_j = psi_j for boundary
+    particles, which move with their prescribed velocity) for the fluid; 0 elsewhere."""
+    dim = vel.shape[0]
+    for i in nb.prange(kind.size):
+        if kind[i] != 0:
+            out[i] = 0.0
+            continue
+        s = 0.0
+        for k in range(cnt[i]):
+            j = nl[i, k]
+            mj = mass if kind[j] == 0 else psi[j]
+            dot = 0.0
+            for a in range(dim):
+                dot += (vel[a, i] - vel[a, j]) * gw[i, k, a]
+            s += mj * dot
+        out[i] = s
+
+
+@_par
+def kappa_update(kind, rho, rate, inv_d, kappa, dk, err, comp, dt, rho0, scale, density):
+    """One Jacobi update of kappa >= 0 from the predicted state: density solve (density
+    true): s_i = rho_i + dt rate_i - rho0, kappa_i += s_i / (dt^2 D_i); divergence solve:
+    s_i = dt rate_i, kappa_i += s_i / (dt^2 D_i) (the same units: kappa v is the
+    divergence's pressure over this step). Clamped at 0 (no tension: a warm start that
+    pushes too hard relaxes, a free surface stays free). dk: the change; comp: the
+    particle's compression max(s_i, 0) / rho0 before the update; err: its residual of the
+    complementarity problem kappa >= 0, s <= 0, kappa s = 0: |s_i| / rho0 where kappa_i > 0
+    (a pressed particle must sit at rho0: an over-pressure, from a warm start, counts),
+    else the compression. scale: the relaxation of the update (1: plain Jacobi)."""
+    inv_dt2 = 1.0 / (dt * dt)
+    for i in nb.prange(kind.size):
+        if kind[i] != 0:
+            dk[i] = 0.0
+            err[i] = 0.0
+            comp[i] = 0.0
+            continue
+        s = dt * rate[i]
+        if density:
+            s += rho[i] - rho0
+        comp[i] = s / rho0 if s > 0.0 else 0.0
+        err[i] = abs(s) / rho0 if kappa[i] > 0.0 else comp[i]
+        k_new = kappa[i] + scale * s * inv_d[i] * inv_dt2
+        if k_new < 0.0:
+            k_new = 0.0
+        dk[i] = k_new - kappa[i]
+        kappa[i] = k_new
+
+
+@_par
+def apply_kappa(vel, kind, nl, cnt, gw, mass, psi, dk, dt, dvp):
+    """v_i -= dt sum_j m_j (dk_i + dk_j) grad W_ij for the fluid, m_j = psi_j for a
+    boundary neighbour (whose dk is 0 with Akinci's mirrored pressure, else the change of
+    its extrapolated kappa: boundary_kappa); dvp += the change. The pair terms are
+    antisymmetric: momentum is kept to round-off. A boundary particle b gathers the
+    reaction on it, dt m psi_b sum_i (dk_i + dk_b) grad_i W_ib, divided by m (what a free
+    body's load sums; its velocity is left as prescribed)."""
+    dim = vel.shape[0]
+    for i in nb.prange(kind.size):
+        dv = np.zeros(3)
+        if kind[i] == 0:
+            ki = dk[i]
+            for k in range(cnt[i]):
+                j = nl[i, k]
+                f = (mass if kind[j] == 0 else psi[j]) * (ki + dk[j])
+                for a in range(dim):
+                    dv[a] -= f * gw[i, k, a]
+            for a in range(dim):
+                vel[a, i] += dt * dv[a]
+                dvp[a, i] += dt * dv[a]
+        else:
+            for k in range(cnt[i]):
+                j = nl[i, k]
+                if kind[j] == 0:
+                    # grad_j W_jb = -grad_b W_bj = -gw[i, k]
+                    for a in range(dim):
+                        dv[a] -= psi[i] * (dk[j] + dk[i]) * gw[i, k, a]
+            for a in range(dim):
+                dvp[a, i] += dt * dv[a]
+
+
+@_par
+def boundary_kappa(pos, kind, nl, cnt, w, kappa, dk, gravity, rho0, per, box):
+    """Each boundary particle's kappa extrapolated from its fluid neighbours (Adami, Hu &
+    Adams 2012): sum_f (kappa_f + g . (x_b - x_f) / rho0) W_bf / sum_f W_bf (gravity: the
+    density solve's hydrostatic part; 0 for the divergence solve), at least 0, 0 without
+    fluid neighbours; dk_b its change."""
+    dim = pos.shape[0]
+    for b in nb.prange(kind.size):
+        if kind[b] == 0:
+            continue
+        num = 0.0
+        den = 0.0
+        for k in range(cnt[b]):
+            f = nl[b, k]
+            if kind[f] != 0:
+                continue
+            gx = 0.0
+            for a in range(dim):
+                gx += gravity[a] * min_image(pos[a, b] - pos[a, f], per[a], box[a],
+                                             box[3 + a])
+            num += (kappa[f] + gx / rho0) * w[b, k]
+            den += w[b, k]
+        kb = num / den if den > 0.0 else 0.0
+        if kb < 0.0:
+            kb = 0.0
+        dk[b] = kb - kappa[b]
+        kappa[b] = kb
+
+
+@_par
+def viscous_forces(pos, vel, rho, kind, nl, cnt, gw, mass, psi, rho0, gravity, nu, ac0h,
+                   eta2, per, box, acc):
+    """The non-pressure accelerations of the fluid: gravity, laminar viscosity (Morris,
+    Fox & Zhu 1997: sum_j m_j nu (rho_i + rho_j) / (rho_i rho_j) x_ij . grad W_ij /
+    (r^2 + eta^2) v_ij) and Monaghan's (1992) artificial viscosity (approaching pairs:
+    -sum_j m_j Pi_ij grad W_ij, Pi = -alpha c0 h mu_ij / rho_bar, mu = v_ij . x_ij /
+    (r^2 + eta^2)). Boundary particles take part with mass psi_b, density rho0 and their
+    prescribed velocity (no slip). 0 for boundary particles."""
+    dim = pos.shape[0]
+    for i in nb.prange(kind.size):
+        a = np.zeros(3)
+        if kind[i] == 0:
+            for k in range(cnt[i]):
+                j = nl[i, k]
+                fl = kind[j] == 0
+                mj = mass if fl else psi[j]
+                rj = rho[j] if fl else rho0
+                xv = 0.0
+                r2 = 0.0
+                for c in range(dim):
+                    d = min_image(pos[c, i] - pos[c, j], per[c], box[c], box[3 + c])
+                    xv += d * (vel[c, i] - vel[c, j])
+                    r2 += d * d
+                if nu > 0.0:
+                    xg = 0.0
+                    for c in range(dim):
+                        d = min_image(pos[c, i] - pos[c, j], per[c], box[c], box[3 + c])
+                        xg += d * gw[i, k, c]
+                    lap = mj * nu * (rho[i] + rj) / (rho[i] * rj) * xg / (r2 + eta2)
+                    for c in range(dim):
+                        a[c] += lap * (vel[c, i] - vel[c, j])
+                if ac0h > 0.0 and xv < 0.0:
+                    coef = mj * ac0h * xv / (0.5 * (rho[i] + rj) * (r2 + eta2))
+                    for c in range(dim):
+                        a[c] += coef * gw[i, k, c]
+            for c in range(dim):
+                acc[c, i] = a[c] + gravity[c]
+        else:
+            for c in range(dim):
+                acc[c, i] = 0.0
+
+
+@_par
+def kick_fluid(vel, acc, kind, dt):
+    dim = vel.shape[0]
+    for i in nb.prange(kind.size):
+        if kind[i] == 0:
+            for a in range(dim):
+                vel[a, i] += dt * acc[a, i]
+
+
+@_par
+def total_acc(acc, dvp, kind, dt, gravity):
+    """acc <- a_nonpressure + dvp / dt for the fluid; g + dvp / dt for the boundary
+    particles (their load m (a - g) is the pressure reaction)."""
+    dim = acc.shape[0]
+    inv = 1.0 / dt
+    for i in nb.prange(kind.size):
+        for a in range(dim):
+            if kind[i] == 0:
+                acc[a, i] += dvp[a, i] * inv
+            else:
+                acc[a, i] = gravity[a] + dvp[a, i] * inv
+
+
+@_jit
+def fluid_stats(err, kind):
+    """(mean over the fluid, max) of err, summed in fixed chunks in order (the same on
+    any number of threads)."""
+    n = err.size
+    total = 0.0
+    big = 0.0
+    count = 0
+    for c in range((n + 4095) // 4096):
+        part = 0.0
+        for i in range(c * 4096, min(n, (c + 1) * 4096)):
+            if kind[i] == 0:
+                part += err[i]
+                count += 1
+                if err[i] > big:
+                    big = err[i]
+        total += part
+    return (total / count if count else 0.0), big
+
+
+@_par
+def pressure_of(impulse, inv_t, rho, kind, out):
+    """p = rho^2 impulse / t: the mean over a time t of both solves' kappa (the
+    divergence solve holds part of a fluid at rest up, and the pressure of one step
+    swings by the solves' tolerance). Boundary particles: their extrapolated pressure."""
+    for i in nb.prange(kind.size):
+        out[i] = impulse[i] * inv_t * rho[i] * rho[i]
+
+
+@_par
+def speed_max_fluid(vel, kind):
+    """max |v| over the fluid (a max reduction: exact whatever the order)."""
+    dim = vel.shape[0]
+    n = kind.size
+    pieces = (n + 4095) // 4096
+    part = np.zeros(pieces)
+    for c in nb.prange(pieces):
+        m = 0.0
+        for i in range(c * 4096, min(n, (c + 1) * 4096)):
+            if kind[i] == 0:
+                v2 = 0.0
+                for a in range(dim):
+                    v2 += vel[a, i] * vel[a, i]
+                if v2 > m:
+                    m = v2
+        part[c] = m
+    return math.sqrt(part.max()) if pieces else 0.0

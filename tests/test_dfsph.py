@@ -1,0 +1,248 @@
+"""Divergence-free SPH (sphcli.schemes.dfsph; docs/dfsph.md): the hydrostatic tank at rest,
+momentum kept by the pressure solves to round-off, the 2D dam break against Martin & Moyce,
+the keys DFSPH refuses, its diagnostics.csv columns, and WCSPH left as it was."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sphcli.case.load import CaseError, load_case, load_case_text
+from sphcli.io import read_diagnostics, read_vtkhdf
+from sphcli.kernels import KERNELS
+from sphcli.model import derive
+from sphcli.schemes import DFSPH_COLUMNS, SCHEMES
+from sphcli.schemes import dfsph_kernels as dk
+from sphcli.state import initial_state
+from timeouts import scaled
+
+REPO = Path(__file__).resolve().parents[1]
+TANK = REPO / "cases" / "hydrostatic_dfsph_2d.toml"
+RHO0, G, DEPTH = 1000.0, 9.81, 0.6  # cases/hydrostatic_dfsph_2d.toml
+
+
+def _run(case: Path, out: Path, *sets: str, end: float | None = None):
+    cmd = [sys.executable, "-m", "sphcli.cli", "run", str(case), "-o", str(out), "--threads",
+           "1", "-q"]
+    for s in sets:
+        cmd += ["--set", s]
+    if end is not None:
+        cmd += ["--end-time", str(end)]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(600))
+
+
+# -- the hydrostatic tank ---------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def tank(tmp_path_factory):
+    """cases/hydrostatic_dfsph_2d.toml at dx = 0.04 (375 fluid particles), to t = 2 s."""
+    out = tmp_path_factory.mktemp("dfsph") / "tank"
+    proc = _run(TANK, out, "particles.dx=0.04")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_tank_pressure_band_means_within_1_percent(tank):
+    """At t = 2 s the pressure (the solves' mean over the last frame interval) in depth bands
+    below the top layer of particles: mean error within 1 % of rho0 g H (measured: 0.3 %)."""
+    r = read_vtkhdf(tank / "particles.vtkhdf")
+    pts, f = r.frame(r.n_frames - 1)
+    fluid = f["kind"] == 0
+    y, p = pts[fluid, 1], f["pressure"][fluid]
+    dx = 0.04
+    below = y < y.max() - 1.01 * dx
+    err = (p - RHO0 * G * (DEPTH - y)) / (RHO0 * G * DEPTH)
+    for a, b in ((0.0, 0.1), (0.1, 0.2), (0.2, 0.3), (0.3, 0.4), (0.4, 0.5)):
+        sel = below & (y >= a) & (y < b)
+        assert sel.sum() > 40
+        assert abs(err[sel].mean()) < 0.01, (a, b, err[sel].mean())
+    # the water's top stays where it was (incompressible: within half a particle spacing)
+    assert abs(y.max() - (DEPTH - dx / 2)) < dx / 2
+
+
+def test_tank_at_rest_and_density_error_held_every_step(tank):
+    """Max speed of any frame under 10 % of sqrt(g H) (measured: 4.8 %, at the free surface);
+    every step's density solve ended at a mean compression <= the tolerance 0.1 % (it never
+    stopped at max_iterations); nothing left the tank."""
+    d = read_diagnostics(tank / "diagnostics.csv")
+    assert np.nanmax(d["max_speed"]) < 0.1 * math.sqrt(G * DEPTH)
+    assert np.nanmax(d["density_error_mean_max"]) <= 0.001
+    assert np.nanmax(d["density_iterations_max"]) < 100
+    assert np.nanmax(d["density_error_max"]) < 0.01  # no particle compressed by 1 %
+    assert (d["penetrations"] == 0).all()
+    assert np.isnan(d["density_iterations_mean"][0])  # t = 0: no step yet
+    assert (d["density_iterations_mean"][1:] >= 2).all()  # min_iterations
+
+
+# -- momentum -----------------------------------------------------------------------------------
+
+PERIODIC = """
+[domain]
+dimension = 2
+lower = [0.0, 0.0]
+upper = [0.48, 0.48]
+periodic = [true, true]
+[particles]
+dx = 0.02
+jitter = 0.2
+[solver]
+scheme = "dfsph"
+[fluid]
+v_ref = 0.3
+[forces]
+gravity = [0.0, 0.0]
+[container]
+enabled = false
+[time]
+end = 0.1
+[[blocks]]
+lower = [0.0, 0.0]
+upper = [0.48, 0.48]
+velocity = ["0.3*sin(13*x + 7*y)", "0.3*cos(11*x - 5*y)"]
+"""
+
+
+def _solver(case, threads=1):
+    model = derive(case)
+    init = initial_state(case, model.bodies, model.hydrostatics)
+    return model, SCHEMES[case.solver.scheme].build(case, model, init, threads)
+
+
+@pytest.mark.parametrize("text,sets", [(PERIODIC, ()), (None, ("particles.dx=0.04",))],
+                         ids=["periodic", "tank"])
+def test_pressure_solves_keep_momentum_to_round_off(text, sets):
+    """The solves' velocity changes (fluid) and the reactions the boundary particles gather
+    sum to zero: sum m dv over all particles ~ 1e-13 of sum m |dv|."""
+    case = load_case_text(text) if text else load_case(TANK, sets)
+    model, s = _solver(case)
+    for _ in range(3):
+        s.step()
+        total = s._dvp.sum(axis=1) * model.mass
+        scale = np.abs(s._dvp).sum() * model.mass
+        assert scale > 0.0
+        assert np.all(np.abs(total) <= 1e-12 * scale), (total, scale)
+    if text:  # no boundary: the fluid's momentum itself is kept (no gravity, no walls)
+        p0 = None
+        for _ in range(3):
+            p = s.vel.sum(axis=1) * model.mass
+            p0 = p if p0 is None else p0
+            s.step()
+        assert np.allclose(p, p0, atol=1e-12 * np.abs(s.vel).sum() * model.mass)
+
+
+def test_results_do_not_depend_on_threads():
+    case = load_case_text(PERIODIC)
+    runs = []
+    for threads in (1, 2):
+        _, s = _solver(case, threads)
+        for _ in range(3):
+            s.step()
+        runs.append((s.by_id(s.pos), s.by_id(s.vel), s.by_id(s.p)))
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b)
+
+
+def test_kernel_table_covers_every_kernel():
+    assert set(dk.KERNEL_IDS) == set(KERNELS)
+    for name, kid in dk.KERNEL_IDS.items():
+        k = KERNELS[name]
+        for q in (0.1, 0.45, 0.8):
+            f, dfq = dk.kernel_values(kid, q)
+            assert f == k.f(q) and dfq == k.dfq(q)
+
+
+def test_gradient_calibration_reads_a_linear_pressure_exactly():
+    """The calibrated gradient (sphcli.schemes.dfsph.gradient_calibration) turns the
+    hydrostatic kappa of the tank into exactly g on its inner lattice."""
+    model, s = _solver(load_case(TANK, ["particles.dx=0.04"]))
+    s.compute()
+    fluid = s.kind == 0
+    y = s.pos[1]
+    kappa = np.where(fluid, RHO0 * G * (1.0 - y), 0.0) / RHO0**2
+    dvp = np.zeros_like(s.vel)
+    dk.apply_kappa(s.vel.copy(), s.kind, s._nl, s._cnt, s._gw, model.mass, s._psi, kappa, 1.0,
+                   dvp)
+    inner = fluid & (y > 0.1) & (y < 0.45) & (s.pos[0] > 0.1) & (s.pos[0] < 0.9)
+    assert np.allclose(dvp[1, inner], G, rtol=1e-9)
+    assert np.allclose(dvp[0, inner], 0.0, atol=1e-9)
+
+
+# -- the keys ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("key,value,words", [
+    ("particles.density", '"continuity"', "continuity density"),
+    ("density_diffusion.enabled", "true", "density diffusion"),
+    ("near_pressure.enabled", "true", "near pressure"),
+    ("transport.enabled", "true", "transport velocity"),
+    ("shifting.enabled", "true", "not supported"),
+    ("viscosity.pse.nu_d", "1.0", "laminar"),
+    ("viscosity.radial_averaging.gain", "0.5", "monaghan"),
+    ("viscosity.dissipation.rate", "1.0", "not supported"),
+    ("forces.ambient_density", "1.0", "buoyancy"),
+    ("time.integrator", '"velocity_verlet"', "its own step"),
+    ("time.cfl", "0.1", "solver.dfsph.cfl"),
+    ("particles.gradient", '"difference"', "symmetric"),
+])
+def test_options_without_meaning_refused_naming_the_key(tmp_path, key, value, words):
+    text = TANK.read_text() + ""
+    f = tmp_path / "c.toml"
+    f.write_text(text)
+    with pytest.raises(CaseError) as e:
+        load_case(f, [f"{key}={value}"])
+    msg = str(e.value)
+    assert msg.startswith(f"--set: {key}: ") and 'solver.scheme = "dfsph"' in msg, msg
+    assert words in msg and "allowed:" in msg, msg
+
+
+def test_refusal_names_file_and_line_and_exits_2(tmp_path):
+    text = TANK.read_text().replace('scheme = "dfsph"', 'scheme = "dfsph"\n\n[transport]\n'
+                                    'enabled = true')
+    f = tmp_path / "c.toml"
+    f.write_text(text)
+    line = text.splitlines().index("enabled = true") + 1
+    proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "run", str(f), "-o",
+                           str(tmp_path / "out"), "-q"], capture_output=True, text=True,
+                          timeout=scaled(120))
+    assert proc.returncode == 2
+    assert f"{f}:{line}: transport.enabled: true with solver.scheme" in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("key,value,words", [
+    ("solver.scheme", '"isph"', "allowed: dfsph, wcsph"),
+    ("solver.dfsph.density_tolerance", "0", "out of range (allowed: 0 < value <= 0.1)"),
+    ("solver.dfsph.max_iterations", "0", "out of range"),
+    ("solver.dfsph.cfl", "1.5", "out of range"),
+    ("solver.dfsph.boundary", '"mirror"', "allowed: akinci, extrapolated"),
+    ("solver.dfsph.min_iterations", "200", "more than solver.dfsph.max_iterations"),
+    ("solver.dfsph.tolerance", "0.1", "unknown key"),
+    ("blocks.0.pressure", '"hydrostatic"', "rest density"),
+])
+def test_bad_dfsph_values_refused(tmp_path, key, value, words):
+    with pytest.raises(CaseError) as e:
+        load_case(TANK, [f"{key}={value}"])
+    msg = str(e.value)
+    assert msg.startswith(f"--set: {key}: ") and words in msg, msg
+
+
+def test_wcsph_is_the_default_and_keeps_its_columns(tmp_path):
+    case = load_case(REPO / "cases" / "dam_break_2d.toml")
+    assert case.solver.scheme == "wcsph"
+    out = tmp_path / "w"
+    proc = _run(REPO / "cases" / "dam_break_2d.toml", out, "particles.dx=0.1",
+                "output.every=0.05", end=0.05)
+    assert proc.returncode == 0, proc.stderr
+    header = (out / "diagnostics.csv").read_text().splitlines()[0].split(",")
+    assert header == ["time", "step", "dt", "kinetic_energy", "potential_energy",
+                      "momentum_x", "momentum_y", "max_speed", "max_density_error",
+                      "max_compression", "penetrations", "wall_time"]
+
+
+def test_dfsph_diagnostics_columns(tank):
+    header = (tank / "diagnostics.csv").read_text().splitlines()[0].split(",")
+    assert header[-len(DFSPH_COLUMNS):] == list(DFSPH_COLUMNS)
+    assert header[:-len(DFSPH_COLUMNS)][-1] == "wall_time"
