@@ -90,14 +90,17 @@ class DamBreakSeries:
 def dam_break_series(frames, dx: float, wall_x: float = 0.0, axis: int = 0,
                      up: int = 1) -> DamBreakSeries:
     """Front and height over a run: `frames` is a VTKHDFRun (sphcli.io.read_vtkhdf) or a run
-    directory holding particles.vtkhdf."""
+    directory holding particles.vtkhdf. Over the fluid particles only (a frame's boundary
+    particles, e.g. a container's layers, are walls, not water)."""
     if isinstance(frames, (str, Path)):
         from sphcli.io import read_vtkhdf
 
         frames = read_vtkhdf(Path(frames) / "particles.vtkhdf")
     front, height = [], []
     for k in range(frames.n_frames):
-        pts, _ = frames.frame(k)
+        pts, fields = frames.frame(k)
+        if "kind" in fields:
+            pts = pts[fields["kind"] == 0]
         front.append(surge_front(pts, dx, wall_x=wall_x, axis=axis))
         height.append(column_height(pts, dx, wall_x=wall_x, axis=axis, up=up))
     return DamBreakSeries(np.asarray(frames.times, dtype=np.float64), np.asarray(front),

@@ -246,3 +246,73 @@ def test_dfsph_diagnostics_columns(tank):
     header = (tank / "diagnostics.csv").read_text().splitlines()[0].split(",")
     assert header[-len(DFSPH_COLUMNS):] == list(DFSPH_COLUMNS)
     assert header[:-len(DFSPH_COLUMNS)][-1] == "wall_time"
+
+
+# -- the 2D dam break ---------------------------------------------------------------------------
+
+DAM = REPO / "cases" / "dam_break_2d.toml"
+
+
+@pytest.fixture(scope="module", params=[pytest.param(0.04, id="dx0.04"),
+                                        pytest.param(0.02, id="dx0.02", marks=pytest.mark.slow)])
+def dam(tmp_path_factory, request):
+    """cases/dam_break_2d.toml with DFSPH, the container's walls two layers of boundary
+    particles (DFSPH needs them: collision planes alone give the fluid at a wall no
+    pressure), to t = 0.66 s as tests/test_dam_break.py runs WCSPH. Measured: dx = 0.04 in
+    264 steps (2-5 s on one thread), dx = 0.02 in 523 steps (9 s)."""
+    out = tmp_path_factory.mktemp("dfsph_dam") / "dam"
+    proc = _run(DAM, out, f"particles.dx={request.param}", "output.every=0.02",
+                "solver.scheme=dfsph", "container.boundary_layers=2", end=0.66)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_dam_break_front_and_height_against_martin_moyce(dam):
+    """The bands of tests/test_dam_break.py: the front within 20 % of the experiment and
+    never more than 5 % behind it, under Ritter's bound; the column height within 10 %
+    (measured: front 6-12 % ahead at dx = 0.04, 7-18 % at dx = 0.02; height within 5 %)."""
+    from sphcli.analysis import dam_break_series, read_csv_columns, run_dx
+    from sphcli.validation import analytic
+
+    series = dam_break_series(dam, run_dx(dam))
+    ref = analytic.reference_dir()
+    exp = read_csv_columns(ref / analytic.FRONT_CSV)
+    T = series.times * math.sqrt(2.0 * G)
+    Z = series.front
+    checked = 0
+    for T_e, Z_e in zip(exp["T"], exp["Z"]):
+        if not 0.5 <= T_e <= 2.5:
+            continue
+        z = float(np.interp(T_e, T, Z))
+        assert z >= 0.95 * Z_e, f"T = {T_e}: front Z = {z:.3f} lags the experiment {Z_e}"
+        assert abs(z - Z_e) <= 0.20 * Z_e, f"T = {T_e}: Z = {z:.3f} vs experiment {Z_e}"
+        checked += 1
+    assert checked == 8
+    assert np.all(Z < 1.0 + 2.0 * T + 1e-12)
+    exp = read_csv_columns(ref / analytic.HEIGHT_CSV)
+    tau = series.times * math.sqrt(G)
+    Hs = series.height / 2.0
+    checked = 0
+    for tau_e, H_e in zip(exp["tau"], exp["H"]):
+        if tau_e > 2.0:
+            continue
+        h = float(np.interp(tau_e, tau, Hs))
+        assert abs(h - H_e) <= 0.10 * H_e, f"tau = {tau_e}: H = {h:.3f} vs experiment {H_e}"
+        checked += 1
+    assert checked == 9
+
+
+def test_dam_break_diagnostics(dam):
+    """Far fewer steps than WCSPH (dt from the flow speed: WCSPH's c0 = 63 m/s here), no
+    particle through a wall, and every step's density solve within its tolerance from
+    t = 0.1 s. Before, the column's pressure builds from nothing and the Jacobi sweeps need
+    more than max_iterations = 100 (the smooth modes converge slowest): measured, the mean
+    compression of those steps stays under 0.22 % (and no particle's over 2 %)."""
+    d = read_diagnostics(dam / "diagnostics.csv")
+    assert d["step"][-1] < 1000
+    assert (d["penetrations"] == 0).all()
+    late = d["time"] >= 0.1
+    assert np.nanmax(d["density_error_mean_max"][late]) <= 0.001
+    assert np.nanmax(d["density_iterations_max"][late]) < 100
+    assert np.nanmax(d["density_error_mean_max"]) <= 0.003
+    assert np.nanmax(d["density_error_max"]) <= 0.03

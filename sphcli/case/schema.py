@@ -492,7 +492,7 @@ class DFSPHSettings:
     max_iterations: int = _f(100, "Most Jacobi iterations of either solve (the step goes on "
                              "with the error reached; diagnostics.csv shows it).", "-",
                              min=1, max=10000)
-    cfl: float = _f(0.4, "CFL number C on the flow speed: dt <= C h / |v|max (no speed of "
+    cfl: float = _f(0.3, "CFL number C on the flow speed: dt <= C h / |v|max (no speed of "
                     "sound; time.force and time.viscous limits apply too).", "-", gt=0.0,
                     max=1.0)
     boundary: str = _f("extrapolated", "How boundary particles take part. extrapolated: "
