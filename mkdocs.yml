@@ -44,6 +44,7 @@ nav:
   - Reliability of the run directory: reliability-rundir.md
   - Opening results in ParaView: paraview.md
   - Physics and models: physics.md
+  - "Incompressible: DFSPH": dfsph.md
   - Bodies and probes: bodies.md
   - Validation:
       - Results: validation.md

@@ -316,3 +316,24 @@ def test_dam_break_diagnostics(dam):
     assert np.nanmax(d["density_iterations_max"][late]) < 100
     assert np.nanmax(d["density_error_mean_max"]) <= 0.003
     assert np.nanmax(d["density_error_max"]) <= 0.03
+
+
+def test_bench_times_the_dfsph_step():
+    """`sphcli bench` runs the case's scheme and gives DFSPH's iterations per step and ms
+    per iteration."""
+    import json
+
+    proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "bench", str(TANK), "--threads",
+                           "1", "--steps", "3", "--set", "particles.dx=0.04", "--json"],
+                          capture_output=True, text=True, timeout=scaled(300))
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout)
+    assert res["scheme"] == "dfsph"
+    r = res["results"][0]
+    assert r["iterations_per_step"] >= 4  # two solves, min_iterations = 2 each
+    assert r["ms_per_iteration"] > 0.0
+    proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "bench", str(TANK), "--threads",
+                           "1", "--steps", "3", "--set", "particles.dx=0.04"],
+                          capture_output=True, text=True, timeout=scaled(300))
+    assert proc.returncode == 0, proc.stderr
+    assert "dfsph, wendland_c2" in proc.stdout and "ms per iteration" in proc.stdout
