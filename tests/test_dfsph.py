@@ -337,3 +337,23 @@ def test_bench_times_the_dfsph_step():
                           capture_output=True, text=True, timeout=scaled(300))
     assert proc.returncode == 0, proc.stderr
     assert "dfsph, wendland_c2" in proc.stdout and "ms per iteration" in proc.stdout
+
+
+def test_akinci_volumes():
+    """boundary = "akinci": psi_b = rho0 / sum_k W_bk over the boundary; inside a wall of
+    lattice layers (the floor's middle layer, its support all wall) that is the fluid's
+    particle mass; at the wall's face, where half the support is fluid, more. The tank runs
+    a few steps with it."""
+    case = load_case(TANK, ["particles.dx=0.04", "solver.dfsph.boundary=\"akinci\""])
+    model, s = _solver(case)
+    s.compute()
+    x, y = s.pos
+    middle = (s.kind != 0) & (np.abs(y + 0.06) < 1e-9) & (np.abs(x - 0.5) < 0.3)
+    face = (s.kind != 0) & (np.abs(y + 0.02) < 1e-9) & (np.abs(x - 0.5) < 0.3)
+    assert middle.sum() > 10 and face.sum() > 10
+    assert np.allclose(s._psi[middle], model.mass, rtol=1e-12)
+    assert (s._psi[face] > 1.1 * model.mass).all()  # 1.15 m at H = 2 dx
+    assert (s.cnt[middle] == 0).all()  # no fluid within H: an empty row
+    for _ in range(3):
+        s.step()
+    assert np.isfinite(s.vel).all()

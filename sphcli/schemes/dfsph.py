@@ -115,6 +115,7 @@ class DFSPHSolver(Solver):
         # a particle has no neighbours and no pressure.
         self._d_floor = 1e-12 * (model.mass * self._g_norm * model.H) ** 2
         self._psi = np.zeros(n)
+        self._bsum = np.zeros(n)
         self._inv_d = np.zeros(n)
         self._rate = np.zeros(n)
         self._err = np.zeros(n)
@@ -183,9 +184,9 @@ class DFSPHSolver(Solver):
         nb = self.neighbours
         m = self.model
         while True:
-            dk.build_pairs(self.state.pos, self._cells, nb.cell_start, nb.dims, nb.per,
-                           nb.box, m.H, self._dkid, self._gkid, self._w_norm, self._g_norm,
-                           self._nl, self._cnt, self._w, self._gw)
+            dk.build_pairs(self.state.pos, self.kind, self._cells, nb.cell_start, nb.dims,
+                           nb.per, nb.box, m.H, self._dkid, self._gkid, self._w_norm,
+                           self._g_norm, self._nl, self._cnt, self._w, self._gw, self._bsum)
             longest = int(self._cnt.max()) if self.n else 0
             if longest <= self._nl.shape[1]:
                 break
@@ -194,8 +195,8 @@ class DFSPHSolver(Solver):
             self._w = np.zeros((self.n, cap))
             self._gw = np.zeros((self.n, cap, m.dim))
         t1 = time.perf_counter()
-        dk.densities(self.kind, self._nl, self._cnt, self._w, self._gw, m.mass, self._w0,
-                     m.rho0, self._akinci, 1.0, self._psi, self.state.rho,
+        dk.densities(self.kind, self._bsum, self._nl, self._cnt, self._w, self._gw, m.mass,
+                     self._w0, m.rho0, self._akinci, 1.0, self._psi, self.state.rho,
                      self._inv_d, self._d_floor)
         if self._impulse_t > 0.0:
             dk.pressure_of(self._impulse, 1.0 / self._impulse_t, self.rho, self.kind,

@@ -78,11 +78,14 @@ CHUNK = 256  # particles per piece of work (the span buffer is allocated once pe
 
 
 @_par
-def build_pairs(pos, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g_norm,
-                nl, cnt, w, gw):
+def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g_norm,
+                nl, cnt, w, gw, bsum):
     """Full neighbour lists (j != i, r < H) in cell order, with W_ij (density kernel) and
-    grad_i W_ij (gradient kernel). cells: each sorted particle's cell. Rows longer than the
-    lists hold are counted in cnt but not stored: the caller grows the lists and repeats."""
+    grad_i W_ij (gradient kernel). cells: each sorted particle's cell. A boundary particle's
+    row holds its fluid neighbours only (nothing else reads the others: a wall particle away
+    from the fluid has an empty row and costs the sweeps nothing), and bsum the sum of W over
+    its boundary neighbours (Akinci's volume). Rows longer than the lists hold are counted
+    in cnt but not stored: the caller grows the lists and repeats."""
     dim = pos.shape[0]
     n = pos.shape[1]
     cap = nl.shape[1]
@@ -96,6 +99,8 @@ def build_pairs(pos, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g
             ix, iy, iz = _cell_coords(cells[i], dims)
             ns = full_spans(cell_start, ix, iy, iz, dims, per, spans)
             k = 0
+            boundary = kind[i] != 0
+            bs = 0.0
             for s in range(ns):
                 for j in range(spans[s, 0], spans[s, 1]):
                     if j == i:
@@ -106,6 +111,9 @@ def build_pairs(pos, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g
                         r2 += d[a] * d[a]
                     if r2 >= H2:
                         continue
+                    if boundary and kind[j] != 0:
+                        bs += w_norm * _f(dkid, math.sqrt(r2) * inv_h)
+                        continue
                     if k < cap:
                         q = math.sqrt(r2) * inv_h
                         nl[i, k] = j
@@ -115,10 +123,11 @@ def build_pairs(pos, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g
                             gw[i, k, a] = gs * d[a]
                     k += 1
             cnt[i] = k
+            bsum[i] = bs
 
 
 @_par
-def densities(kind, nl, cnt, w, gw, mass, w0, rho0, akinci, mirror, psi, rho, inv_d,
+def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, akinci, mirror, psi, rho, inv_d,
               d_floor):
     """Boundary volumes psi_b (Akinci et al. 2012: rho0 / sum_k W_bk over the boundary
     neighbours and itself; else the fluid's mass, a boundary particle standing in for fluid
@@ -132,11 +141,7 @@ def densities(kind, nl, cnt, w, gw, mass, w0, rho0, akinci, mirror, psi, rho, in
     for i in nb.prange(n):
         if kind[i] != 0:
             if akinci:
-                s = w0
-                for k in range(cnt[i]):
-                    if kind[nl[i, k]] != 0:
-                        s += w[i, k]
-                psi[i] = rho0 / s
+                psi[i] = rho0 / (w0 + bsum[i])
             else:
                 psi[i] = mass
     for i in nb.prange(n):
