@@ -503,6 +503,13 @@ class DFSPHSettings:
                        "particles and the fluid particle's own pressure mirrored (Akinci "
                        "et al. 2012, as SPlisHSPlasH: for walls of one layer).",
                        choices=lambda: ["akinci", "extrapolated"])
+    initial_pressure: str = _f("hydrostatic", "The first density solve's start: "
+                               "hydrostatic, kappa = |g| depth / rho0, the depth below the "
+                               "highest fluid particle of each column of cells along gravity "
+                               "less dx / 2 (gravity along an axis; the "
+                               "solve corrects it; without it a column at rest needs "
+                               "hundreds of Jacobi sweeps to build its pressure); none: 0.",
+                               choices=lambda: ["hydrostatic", "none"])
     warm_start: bool = _f(True, "Start each solve from the last step's pressures (density: "
                           "all of it; divergence: half).")
 

@@ -91,6 +91,7 @@ class DFSPHSolver(Solver):
         dim = model.dim
         self.neighbours = Neighbours(model.grid, "full", n, threads, dim,
                                      model.lattice_neighbours)
+        self.neighbours.nl = np.zeros((n, 0), dtype=np.uint32)  # the sort only: own lists
         cap = list_capacity(model.lattice_neighbours)
         self._nl = np.zeros((n, cap), dtype=np.int64)
         self._cnt = np.zeros(n, dtype=np.int64)
@@ -127,6 +128,8 @@ class DFSPHSolver(Solver):
         self._dvp = np.zeros((dim, n))
         self._swap = np.zeros(n)
         self.passes = _Work(np.zeros((dim, n)))
+        # The Jacobi relaxation (as IISPH's): unrelaxed, the divergence sweeps of the first
+        # tank tried diverged within two steps.
         self._omega = 0.5
         self._nu = float(nu)
         self._ac0h = float(monaghan_alpha) * model.c0 * model.h
@@ -196,7 +199,7 @@ class DFSPHSolver(Solver):
             self._gw = np.zeros((self.n, cap, m.dim))
         t1 = time.perf_counter()
         dk.densities(self.kind, self._bsum, self._nl, self._cnt, self._w, self._gw, m.mass,
-                     self._w0, m.rho0, self._akinci, 1.0, self._psi, self.state.rho,
+                     self._w0, m.rho0, self._akinci, self._psi, self.state.rho,
                      self._inv_d, self._d_floor)
         if self._impulse_t > 0.0:
             dk.pressure_of(self._impulse, 1.0 / self._impulse_t, self.rho, self.kind,
@@ -208,15 +211,15 @@ class DFSPHSolver(Solver):
 
     # -- the solves ------------------------------------------------------------------------
     def _solve(self, kappa: np.ndarray, dt: float, density: bool, tol: float,
-               warm: float) -> tuple[int, float, float]:
+               warm: float, share: float = 1.0) -> tuple[int, float, float]:
         """Jacobi iterations of one pressure solve on the current velocities, from the warm
         start warm * kappa: (iterations, mean error, max error) where the error is the
         compression rho*/rho0 - 1 (density) or dt D rho/Dt / rho0 (divergence) the final
         velocities give."""
         m = self.model
         s = self.settings
-        args = (self.kind, self._nl, self._cnt, self._gw, m.mass, self._psi)
-
+        args = (self.kind, self._nl, self._cnt, self._gw)
+        vel = self.vel
         if warm > 0.0:
             np.multiply(kappa, warm, out=self._dk)
             kappa[:] = self._dk
@@ -224,14 +227,15 @@ class DFSPHSolver(Solver):
                 # the boundary's kappa from the warm fluid's (its dk: all of it)
                 kappa[self.kind != 0] = 0.0
                 self._extrapolate(kappa, density)
-            dk.apply_kappa(self.vel, *args, self._dk, dt, self._dvp)
+            dk.apply_kappa(vel, *args, self._dk, dt, self._dvp)
         else:
             kappa[:] = 0.0
         it = 0
         while True:
-            dk.divergence(self.vel, *args, self._rate)
+            dk.divergence(vel, *args, self._rate)
             dk.kappa_update(self.kind, self.rho, self._rate, self._inv_d, kappa, self._dk,
-                            self._err, self._comp, dt, m.rho0, self._omega, density)
+                            self._err, self._comp, dt, m.rho0, self._omega,
+                            share if density else 0.0)
             if not self._akinci:
                 self._extrapolate(kappa, density)
             residual, _ = dk.fluid_stats(self._err, self.kind)
@@ -240,8 +244,39 @@ class DFSPHSolver(Solver):
                 kappa -= self._dk
                 mean, big = dk.fluid_stats(self._comp, self.kind)
                 return it, mean, big
-            dk.apply_kappa(self.vel, *args, self._dk, dt, self._dvp)
+            dk.apply_kappa(vel, *args, self._dk, dt, self._dvp)
             it += 1
+
+    def _hydrostatic_guess(self) -> bool:
+        """The first density solve's start (solver.dfsph.initial_pressure = "hydrostatic"):
+        kappa = |g| d / rho0, d the depth of each fluid particle below the highest fluid
+        particle of its column of cells along gravity, less dx / 2 (a free surface's
+        particles read a low density and hold no pressure), at least 0. Only a start: the
+        solve corrects it where the fluid has an overhang or a pocket. False (and nothing
+        set) unless gravity is along an axis."""
+        m = self.model
+        g = np.asarray(m.gravity, dtype=np.float64)
+        gn = float(np.abs(g).max()) if g.size else 0.0
+        if gn == 0.0 or np.count_nonzero(g) != 1:
+            return False
+        a = int(np.argmax(np.abs(g)))
+        up = -np.sign(g[a])
+        fluid = np.nonzero(self.kind == 0)[0]
+        if fluid.size == 0:
+            return False
+        others = [k for k in range(m.dim) if k != a]
+        lower = np.asarray(m.grid.lower, dtype=np.float64)
+        key = np.zeros(fluid.size, dtype=np.int64)
+        for k in others:
+            ik = np.floor((self.pos[k, fluid] - lower[k]) / m.H).astype(np.int64)
+            key = key * (int(ik.max()) + 2) + (ik - int(ik.min()))
+        height = up * self.pos[a, fluid]
+        _, col = np.unique(key, return_inverse=True)
+        top = np.full(col.max() + 1, -np.inf)
+        np.maximum.at(top, col, height)
+        self._kappa[:] = 0.0
+        self._kappa[fluid] = gn * np.maximum(top[col] - height - 0.5 * m.dx, 0.0) / m.rho0
+        return True
 
     def _impulse_add(self, kappa: np.ndarray, dt: float) -> None:
         self._impulse += dt * kappa
@@ -292,7 +327,7 @@ class DFSPHSolver(Solver):
             self._impulse_add(self._kappa_v, dt_div)
         # Non-pressure accelerations, then the time step.
         dk.viscous_forces(self.pos, self.vel, self.rho, self.kind, self._nl, self._cnt,
-                          self._gw, m.mass, self._psi, m.rho0, m.gravity, self._nu,
+                          self._gw, m.rho0, m.gravity, self._nu,
                           self._ac0h, self._eta2, self.neighbours.per, self.neighbours.box,
                           self.acc)
         dt_free = self.next_dt()
@@ -302,9 +337,13 @@ class DFSPHSolver(Solver):
             # kappa of a short step holds its compression over dt^2: not the warm start
             # of the next
             np.copyto(self._swap_k, self._kappa)
+        warm = WARM_D if s.warm_start else 0.0
+        if self._dt_full == 0.0 and s.initial_pressure == "hydrostatic":
+            warm = 1.0 if self._hydrostatic_guess() else warm
         dk.kick_fluid(self.vel, self.acc, self.kind, dt)
-        it_d, err_d, err_max = self._solve(self._kappa, dt, True, s.density_tolerance,
-                                           WARM_D if s.warm_start else 0.0)
+        # A step cut short removes the share of the density error a full step would.
+        it_d, err_d, err_max = self._solve(self._kappa, dt, True, s.density_tolerance, warm,
+                                           min(1.0, dt / dt_free))
         self._impulse_add(self._kappa, dt)
         self._impulse_t += dt
         if cut:

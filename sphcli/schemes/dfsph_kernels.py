@@ -127,15 +127,17 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
 
 
 @_par
-def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, akinci, mirror, psi, rho, inv_d,
-              d_floor):
+def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, akinci, psi, rho, inv_d, d_floor):
     """Boundary volumes psi_b (Akinci et al. 2012: rho0 / sum_k W_bk over the boundary
     neighbours and itself; else the fluid's mass, a boundary particle standing in for fluid
     at rest density), then each fluid particle's density rho_i = m W_0 + sum_j m W_ij +
     sum_b psi_b W_ib and its 1 / D_i (0 where D_i <= d_floor: a particle without
-    neighbours), D_i = S_i . (S_i + (mirror - 1) B_i) + sum_j |m grad W_ij|^2, S_i the sum
-    of m_j grad W_ij over all neighbours, B_i its boundary part (mirror: the weight of the
-    boundary's pressure force, see apply_kappa). Boundary particles read rho0."""
+    neighbours), D_i = |sum_j m_j grad W_ij|^2 + sum_j |m grad W_ij|^2 (fluid j in the
+    second sum). Boundary particles read rho0.
+
+    gw is scaled in place to the mass-weighted gradients the sweeps read: m_j grad W_ij
+    in a fluid row (m_j = psi_j for a boundary neighbour), psi_b grad W_bj in a boundary
+    row (whose neighbours are fluid); no sweep then looks up a neighbour's kind or mass."""
     dim = gw.shape[2]
     n = kind.size
     for i in nb.prange(n):
@@ -148,64 +150,71 @@ def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, akinci, mirror, psi, r
         if kind[i] != 0:
             rho[i] = rho0
             inv_d[i] = 0.0
+            for k in range(cnt[i]):
+                for a in range(dim):
+                    gw[i, k, a] *= psi[i]
             continue
         r = mass * w0
         sx = 0.0
         sy = 0.0
         sz = 0.0
-        bx = 0.0
-        by = 0.0
-        bz = 0.0
         sq = 0.0
         for k in range(cnt[i]):
             j = nl[i, k]
             mj = mass if kind[j] == 0 else psi[j]
             r += mj * w[i, k]
-            gx = mj * gw[i, k, 0]
-            gy = mj * gw[i, k, 1]
-            gz = mj * gw[i, k, dim - 1] if dim == 3 else 0.0
+            for a in range(dim):
+                gw[i, k, a] *= mj
+            gx = gw[i, k, 0]
+            gy = gw[i, k, 1]
+            gz = gw[i, k, dim - 1] if dim == 3 else 0.0
             sx += gx
             sy += gy
             sz += gz
             if kind[j] == 0:
                 sq += gx * gx + gy * gy + gz * gz
-            else:
-                bx += gx
-                by += gy
-                bz += gz
         rho[i] = r
-        e = mirror - 1.0
-        dd = sx * (sx + e * bx) + sy * (sy + e * by) + sz * (sz + e * bz) + sq
+        dd = sx * sx + sy * sy + sz * sz + sq
         inv_d[i] = 1.0 / dd if dd > d_floor else 0.0
 
 
 @_par
-def divergence(vel, kind, nl, cnt, gw, mass, psi, out):
-    """D rho_i / Dt = sum_j m_j (v_i - v_j) . grad W_ij (m_j = psi_j for boundary
-    particles, which move with their prescribed velocity) for the fluid; 0 elsewhere."""
+def divergence(vel, kind, nl, cnt, mgw, out):
+    """D rho_i / Dt = sum_j m_j (v_i - v_j) . grad W_ij (mgw: the mass-weighted gradients;
+    boundary particles move with their prescribed velocity) for the fluid; 0 elsewhere."""
     dim = vel.shape[0]
     for i in nb.prange(kind.size):
         if kind[i] != 0:
             out[i] = 0.0
             continue
         s = 0.0
-        for k in range(cnt[i]):
-            j = nl[i, k]
-            mj = mass if kind[j] == 0 else psi[j]
-            dot = 0.0
-            for a in range(dim):
-                dot += (vel[a, i] - vel[a, j]) * gw[i, k, a]
-            s += mj * dot
+        if dim == 3:
+            vx = vel[0, i]
+            vy = vel[1, i]
+            vz = vel[2, i]
+            for k in range(cnt[i]):
+                j = nl[i, k]
+                s += ((vx - vel[0, j]) * mgw[i, k, 0] + (vy - vel[1, j]) * mgw[i, k, 1]
+                      + (vz - vel[2, j]) * mgw[i, k, 2])
+        else:
+            vx = vel[0, i]
+            vy = vel[1, i]
+            for k in range(cnt[i]):
+                j = nl[i, k]
+                s += (vx - vel[0, j]) * mgw[i, k, 0] + (vy - vel[1, j]) * mgw[i, k, 1]
         out[i] = s
 
 
 @_par
-def kappa_update(kind, rho, rate, inv_d, kappa, dk, err, comp, dt, rho0, scale, density):
-    """One Jacobi update of kappa >= 0 from the predicted state: density solve (density
-    true): s_i = rho_i + dt rate_i - rho0, kappa_i += s_i / (dt^2 D_i); divergence solve:
-    s_i = dt rate_i, kappa_i += s_i / (dt^2 D_i) (the same units: kappa v is the
-    divergence's pressure over this step). Clamped at 0 (no tension: a warm start that
-    pushes too hard relaxes, a free surface stays free). dk: the change; comp: the
+def kappa_update(kind, rho, rate, inv_d, kappa, dk, err, comp, dt, rho0, scale, share):
+    """One Jacobi update of kappa >= 0 from the predicted state: density solve (share > 0):
+    s_i = share (rho_i - rho0) + dt rate_i, kappa_i += s_i / (dt^2 D_i), share the part of
+    the present density error this step removes (1; less for a step cut short to hit an
+    output time: removing all of it within a tiny dt would kick the particles at
+    (rho - rho0) / dt); divergence solve (share = 0): s_i = dt rate_i, kappa_i += s_i /
+    (dt^2 D_i) (the same units: kappa v is the divergence's pressure over this step).
+    Clamped at 0 (no tension: a warm start that pushes too hard relaxes, a free surface
+    stays free). dk: the change; comp: the
     particle's compression max(s_i, 0) / rho0 before the update; err: its residual of the
     complementarity problem kappa >= 0, s <= 0, kappa s = 0: |s_i| / rho0 where kappa_i > 0
     (a pressed particle must sit at rho0: an over-pressure, from a warm start, counts),
@@ -217,9 +226,7 @@ def kappa_update(kind, rho, rate, inv_d, kappa, dk, err, comp, dt, rho0, scale, 
             err[i] = 0.0
             comp[i] = 0.0
             continue
-        s = dt * rate[i]
-        if density:
-            s += rho[i] - rho0
+        s = dt * rate[i] + share * (rho[i] - rho0)
         comp[i] = s / rho0 if s > 0.0 else 0.0
         err[i] = abs(s) / rho0 if kappa[i] > 0.0 else comp[i]
         k_new = kappa[i] + scale * s * inv_d[i] * inv_dt2
@@ -230,35 +237,35 @@ def kappa_update(kind, rho, rate, inv_d, kappa, dk, err, comp, dt, rho0, scale, 
 
 
 @_par
-def apply_kappa(vel, kind, nl, cnt, gw, mass, psi, dk, dt, dvp):
-    """v_i -= dt sum_j m_j (dk_i + dk_j) grad W_ij for the fluid, m_j = psi_j for a
-    boundary neighbour (whose dk is 0 with Akinci's mirrored pressure, else the change of
-    its extrapolated kappa: boundary_kappa); dvp += the change. The pair terms are
-    antisymmetric: momentum is kept to round-off. A boundary particle b gathers the
-    reaction on it, dt m psi_b sum_i (dk_i + dk_b) grad_i W_ib, divided by m (what a free
-    body's load sums; its velocity is left as prescribed)."""
+def apply_kappa(vel, kind, nl, cnt, mgw, dk, dt, dvp):
+    """v_i -= dt sum_j m_j (dk_i + dk_j) grad W_ij for the fluid (mgw: the mass-weighted
+    gradients, m_j = psi_j for a boundary neighbour, whose dk is 0 with Akinci's mirrored
+    pressure, else the change of its extrapolated kappa: boundary_kappa); dvp += the
+    change. The pair terms are antisymmetric: momentum is kept to round-off. A boundary
+    particle b gathers the reaction on it, dt m psi_b sum_i (dk_i + dk_b) grad_i W_ib,
+    divided by m (what a free body's load sums; its velocity is left as prescribed): its
+    row's mgw is psi_b grad_b W_bi = -psi_b grad_i W_ib."""
     dim = vel.shape[0]
     for i in nb.prange(kind.size):
-        dv = np.zeros(3)
+        ki = dk[i]
+        dx = 0.0
+        dy = 0.0
+        dz = 0.0
+        for k in range(cnt[i]):
+            f = ki + dk[nl[i, k]]
+            dx -= f * mgw[i, k, 0]
+            dy -= f * mgw[i, k, 1]
+            if dim == 3:
+                dz -= f * mgw[i, k, 2]
+        dvp[0, i] += dt * dx
+        dvp[1, i] += dt * dy
+        if dim == 3:
+            dvp[2, i] += dt * dz
         if kind[i] == 0:
-            ki = dk[i]
-            for k in range(cnt[i]):
-                j = nl[i, k]
-                f = (mass if kind[j] == 0 else psi[j]) * (ki + dk[j])
-                for a in range(dim):
-                    dv[a] -= f * gw[i, k, a]
-            for a in range(dim):
-                vel[a, i] += dt * dv[a]
-                dvp[a, i] += dt * dv[a]
-        else:
-            for k in range(cnt[i]):
-                j = nl[i, k]
-                if kind[j] == 0:
-                    # grad_j W_jb = -grad_b W_bj = -gw[i, k]
-                    for a in range(dim):
-                        dv[a] -= psi[i] * (dk[j] + dk[i]) * gw[i, k, a]
-            for a in range(dim):
-                dvp[a, i] += dt * dv[a]
+            vel[0, i] += dt * dx
+            vel[1, i] += dt * dy
+            if dim == 3:
+                vel[2, i] += dt * dz
 
 
 @_par
@@ -291,8 +298,8 @@ def boundary_kappa(pos, kind, nl, cnt, w, kappa, dk, gravity, rho0, per, box):
 
 
 @_par
-def viscous_forces(pos, vel, rho, kind, nl, cnt, gw, mass, psi, rho0, gravity, nu, ac0h,
-                   eta2, per, box, acc):
+def viscous_forces(pos, vel, rho, kind, nl, cnt, mgw, rho0, gravity, nu, ac0h, eta2, per,
+                   box, acc):
     """The non-pressure accelerations of the fluid: gravity, laminar viscosity (Morris,
     Fox & Zhu 1997: sum_j m_j nu (rho_i + rho_j) / (rho_i rho_j) x_ij . grad W_ij /
     (r^2 + eta^2) v_ij) and Monaghan's (1992) artificial viscosity (approaching pairs:
@@ -305,9 +312,7 @@ def viscous_forces(pos, vel, rho, kind, nl, cnt, gw, mass, psi, rho0, gravity, n
         if kind[i] == 0:
             for k in range(cnt[i]):
                 j = nl[i, k]
-                fl = kind[j] == 0
-                mj = mass if fl else psi[j]
-                rj = rho[j] if fl else rho0
+                rj = rho[j] if kind[j] == 0 else rho0
                 xv = 0.0
                 r2 = 0.0
                 for c in range(dim):
@@ -318,14 +323,14 @@ def viscous_forces(pos, vel, rho, kind, nl, cnt, gw, mass, psi, rho0, gravity, n
                     xg = 0.0
                     for c in range(dim):
                         d = min_image(pos[c, i] - pos[c, j], per[c], box[c], box[3 + c])
-                        xg += d * gw[i, k, c]
-                    lap = mj * nu * (rho[i] + rj) / (rho[i] * rj) * xg / (r2 + eta2)
+                        xg += d * mgw[i, k, c]  # m_j x_ij . grad W_ij
+                    lap = nu * (rho[i] + rj) / (rho[i] * rj) * xg / (r2 + eta2)
                     for c in range(dim):
                         a[c] += lap * (vel[c, i] - vel[c, j])
                 if ac0h > 0.0 and xv < 0.0:
-                    coef = mj * ac0h * xv / (0.5 * (rho[i] + rj) * (r2 + eta2))
+                    coef = ac0h * xv / (0.5 * (rho[i] + rj) * (r2 + eta2))
                     for c in range(dim):
-                        a[c] += coef * gw[i, k, c]
+                        a[c] += coef * mgw[i, k, c]
             for c in range(dim):
                 acc[c, i] = a[c] + gravity[c]
         else:
