@@ -48,7 +48,7 @@ def tank(tmp_path_factory):
 
 def test_tank_pressure_band_means_within_1_percent(tank):
     """At t = 2 s the pressure (the solves' mean over the last frame interval) in depth bands
-    below the top layer of particles: mean error within 1 % of rho0 g H (measured: 0.3 %)."""
+    below the top layer of particles: mean error within 1 % of rho0 g H (measured: 0.34 %)."""
     r = read_vtkhdf(tank / "particles.vtkhdf")
     pts, f = r.frame(r.n_frames - 1)
     fluid = f["kind"] == 0
@@ -65,7 +65,7 @@ def test_tank_pressure_band_means_within_1_percent(tank):
 
 
 def test_tank_at_rest_and_density_error_held_every_step(tank):
-    """Max speed of any frame under 10 % of sqrt(g H) (measured: 4.8 %, at the free surface);
+    """Max speed of any frame under 10 % of sqrt(g H) (measured: 4.3 %, at the free surface);
     every step's density solve ended at a mean compression <= the tolerance 0.1 % (it never
     stopped at max_iterations); nothing left the tank."""
     d = read_diagnostics(tank / "diagnostics.csv")
@@ -258,7 +258,7 @@ def dam(tmp_path_factory, request):
     """cases/dam_break_2d.toml with DFSPH, the container's walls two layers of boundary
     particles (DFSPH needs them: collision planes alone give the fluid at a wall no
     pressure), to t = 0.66 s as tests/test_dam_break.py runs WCSPH. Measured: dx = 0.04 in
-    264 steps (2-5 s on one thread), dx = 0.02 in 523 steps (9 s)."""
+    266 steps (2 s on one thread), dx = 0.02 in 521 steps (6 s)."""
     out = tmp_path_factory.mktemp("dfsph_dam") / "dam"
     proc = _run(DAM, out, f"particles.dx={request.param}", "output.every=0.02",
                 "solver.scheme=dfsph", "container.boundary_layers=2", end=0.66)
@@ -269,7 +269,8 @@ def dam(tmp_path_factory, request):
 def test_dam_break_front_and_height_against_martin_moyce(dam):
     """The bands of tests/test_dam_break.py: the front within 20 % of the experiment and
     never more than 5 % behind it, under Ritter's bound; the column height within 10 %
-    (measured: front 6-12 % ahead at dx = 0.04, 7-18 % at dx = 0.02; height within 5 %)."""
+    (measured: front 6-14 % ahead at dx = 0.04, 7-17 % at dx = 0.02; height within 2 and
+    4 %)."""
     from sphcli.analysis import dam_break_series, read_csv_columns, run_dx
     from sphcli.validation import analytic
 
@@ -304,9 +305,10 @@ def test_dam_break_front_and_height_against_martin_moyce(dam):
 def test_dam_break_diagnostics(dam):
     """Far fewer steps than WCSPH (dt from the flow speed: WCSPH's c0 = 63 m/s here), no
     particle through a wall, and every step's density solve within its tolerance from
-    t = 0.1 s. Before, the column's pressure builds from nothing and the Jacobi sweeps need
-    more than max_iterations = 100 (the smooth modes converge slowest): measured, the mean
-    compression of those steps stays under 0.22 % (and no particle's over 2 %)."""
+    t = 0.1 s. Before, the column's pressure builds (the hydrostatic start is wrong at its
+    free face) and the Jacobi sweeps need up to max_iterations = 100 (smooth errors converge
+    slowest): the mean compression of those steps stays within the tolerance too (measured),
+    bounded here at 0.3 % (and no particle over 3 %)."""
     d = read_diagnostics(dam / "diagnostics.csv")
     assert d["step"][-1] < 1000
     assert (d["penetrations"] == 0).all()
