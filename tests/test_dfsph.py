@@ -166,8 +166,8 @@ def test_gradient_calibration_reads_a_linear_pressure_exactly():
     dvp = np.zeros_like(s.vel)
     dk.apply_kappa(s.vel.copy(), s.kind, s._nl, s._cnt, s._gw, kappa, 1.0, dvp)
     inner = fluid & (y > 0.1) & (y < 0.45) & (s.pos[0] > 0.1) & (s.pos[0] < 0.9)
-    assert np.allclose(dvp[1, inner], G, rtol=1e-9)
-    assert np.allclose(dvp[0, inner], 0.0, atol=1e-9)
+    assert np.allclose(dvp[1, inner], G, rtol=1e-6)  # float32 gradients
+    assert np.allclose(dvp[0, inner], 0.0, atol=1e-5)
 
 
 # -- the keys ---------------------------------------------------------------------------------

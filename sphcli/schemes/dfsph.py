@@ -40,6 +40,14 @@ from sphcli.solver import PHASES, Solver
 # amplifies); half of it holds the pressure band means within 0.3 % of rho0 g H and the
 # particles under 5 % of sqrt(g H), at about 30 density iterations per step instead of 15.
 WARM_D = 0.5
+# The pair table the sweeps stream through every iteration: neighbour indices as int32 and
+# the mass-weighted gradients as float32 (the state, the sums and the densities stay
+# float64). The sweeps are memory bound: measured in the 3D dam break at dx = 0.04 (82 000
+# particles, one thread), a divergence sweep takes 5.3 ms instead of 11-13 ms with int64 and
+# float64. A pair's two gradients round to the same float32 magnitude, so the pressure
+# forces stay antisymmetric and momentum is still kept to round-off.
+NL_DTYPE = np.int32
+GW_DTYPE = np.float32
 WARM_V = 0.5
 COLUMNS = DFSPH_COLUMNS  # the diagnostics.csv columns DFSPH adds (sphcli.schemes)
 
@@ -93,10 +101,10 @@ class DFSPHSolver(Solver):
                                      model.lattice_neighbours)
         self.neighbours.nl = np.zeros((n, 0), dtype=np.uint32)  # the sort only: own lists
         cap = list_capacity(model.lattice_neighbours)
-        self._nl = np.zeros((n, cap), dtype=np.int64)
+        self._nl = np.zeros((n, cap), dtype=NL_DTYPE)
         self._cnt = np.zeros(n, dtype=np.int64)
         self._w = np.zeros((n, cap))
-        self._gw = np.zeros((n, cap, dim))
+        self._gw = np.zeros((n, cap, dim), dtype=GW_DTYPE)
         self._cells = np.zeros(n, dtype=np.int64)
         dens = get_kernel(density_kernel or kernel)
         grad = get_kernel(gradient_kernel or kernel)
@@ -194,9 +202,9 @@ class DFSPHSolver(Solver):
             if longest <= self._nl.shape[1]:
                 break
             cap = int(longest * 1.25) + 8
-            self._nl = np.zeros((self.n, cap), dtype=np.int64)
+            self._nl = np.zeros((self.n, cap), dtype=NL_DTYPE)
             self._w = np.zeros((self.n, cap))
-            self._gw = np.zeros((self.n, cap, m.dim))
+            self._gw = np.zeros((self.n, cap, m.dim), dtype=GW_DTYPE)
         t1 = time.perf_counter()
         dk.densities(self.kind, self._bsum, self._nl, self._cnt, self._w, self._gw, m.mass,
                      self._w0, m.rho0, self._akinci, self._psi, self.state.rho,
