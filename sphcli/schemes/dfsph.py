@@ -189,7 +189,8 @@ class DFSPHSolver(Solver):
 
     def compute(self) -> None:
         """Neighbours (lists, W, grad W), boundary volumes, densities and factors at the
-        current positions; the pressure field p = kappa rho^2 of the last density solve."""
+        current positions; the pressure field written: both solves' kappa rho^2, averaged
+        over the steps since the last frame."""
         t0 = time.perf_counter()
         self._sort()
         nb = self.neighbours
