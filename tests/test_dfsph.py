@@ -358,3 +358,23 @@ def test_akinci_volumes():
     for _ in range(3):
         s.step()
     assert np.isfinite(s.vel).all()
+
+
+@pytest.mark.parametrize("text,sets", [(PERIODIC, ()), (None, ("particles.dx=0.04",))],
+                         ids=["periodic", "tank"])
+def test_lists_match_the_grid_full_stencil(text, sets):
+    """DFSPH's own lists (with its copy of the grid's full stencil) hold every pair
+    sphcli.grid.pairs_full finds: a fluid row all of them, a boundary row its fluid ones."""
+    from sphcli.grid import pairs_full
+
+    case = load_case_text(text) if text else load_case(TANK, sets)
+    model, s = _solver(case)
+    s.compute()
+    nb = s.neighbours
+    ref: dict[int, set] = {}
+    for i, j in pairs_full(s.pos, nb.cell_start, nb.dims, nb.per, nb.box, model.H):
+        if s.kind[i] == 0 or s.kind[j] == 0:
+            ref.setdefault(i, set()).add(j)
+    for i in range(s.n):
+        got = set(s.nl[i, :s.cnt[i]].tolist())
+        assert got == ref.get(i, set()), i

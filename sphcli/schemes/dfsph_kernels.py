@@ -21,12 +21,208 @@ import math
 import numba as nb
 import numpy as np
 
-from sphcli import kernels as K
-from sphcli.grid import MAX_FULL_SPANS, _cell_coords, full_spans, min_image
-
 _par = nb.njit(cache=True, parallel=True)
 _jit = nb.njit(cache=True)
 _inline = nb.njit(cache=True, inline="always")
+
+# --- copies of sphcli.kernels' shapes and sphcli.grid's full stencil -------------------------
+# numba's cache of a cache=True function tracks its own file only: a jitted module calling
+# another sphcli module's jitted functions would keep stale code after an edit there
+# (tests/test_compile.py). The copies are checked against the originals by
+# tests/test_dfsph.py (the kernel values, and the lists against grid.pairs_full).
+
+@_inline
+def gaussian_f(q):
+    return math.exp(-9.0 * q * q) if q < 1.0 else 0.0
+
+
+@_inline
+def gaussian_dfq(q):
+    return -18.0 * math.exp(-9.0 * q * q) if q < 1.0 else 0.0
+
+
+@_inline
+def lucy_f(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    return (1.0 + 3.0 * q) * u * u * u
+
+
+@_inline
+def lucy_dfq(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    return -12.0 * u * u
+
+
+@_inline
+def spiky_f(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    return u * u * u
+
+
+@_inline
+def spiky_dfq(q):
+    # The gradient does not vanish at q -> 0 (that is the point of spiky); coincident
+    # particles (x_ij = 0) get zero force instead of 0 * inf.
+    if q >= 1.0 or q <= 0.0:
+        return 0.0
+    u = 1.0 - q
+    return -3.0 * u * u / q
+
+
+@_inline
+def poly6_f(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q * q
+    return u * u * u
+
+
+@_inline
+def poly6_dfq(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q * q
+    return -6.0 * u * u
+
+
+@_inline
+def cubic_spline_f(q):
+    s = 2.0 * q
+    if s >= 2.0:
+        return 0.0
+    a = 2.0 - s
+    w = 0.25 * a * a * a
+    if s < 1.0:
+        b = 1.0 - s
+        w -= b * b * b
+    return w
+
+
+@_inline
+def cubic_spline_dfq(q):
+    # f'(q)/q = 2 d/ds / q = 4 (d/ds) / s; for s < 1, d/ds = -3 s + 9/4 s^2.
+    s = 2.0 * q
+    if s >= 2.0:
+        return 0.0
+    if s < 1.0:
+        return 4.0 * (-3.0 + 2.25 * s)
+    a = 2.0 - s
+    return 4.0 * (-0.75 * a * a) / s
+
+
+@_inline
+def wendland_c2_f(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    u2 = u * u
+    return u2 * u2 * (1.0 + 4.0 * q)
+
+
+@_inline
+def wendland_c2_dfq(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    return -20.0 * u * u * u
+
+
+@_inline
+def wendland_c4_f(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    u2 = u * u
+    return u2 * u2 * u2 * (1.0 + 6.0 * q + 35.0 / 3.0 * q * q)
+
+
+@_inline
+def wendland_c4_dfq(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    u2 = u * u
+    return -56.0 / 3.0 * (1.0 + 5.0 * q) * u2 * u2 * u
+
+
+@_inline
+def min_image(d, periodic, L, invL):
+    """Minimum-image separation along one axis (identity when not periodic)."""
+    if periodic:
+        return d - L * np.floor(d * invL + 0.5)
+    return d
+
+
+@_inline
+def _row(cell_start, ix, row_base, nx, px, spans, k):
+    """Add the spans of cells ix-1 .. ix+1 of the row starting at cell row_base to
+    spans[k:]: one span, or two when the row wraps around a periodic x axis."""
+    lo = ix - 1
+    hi = ix + 1
+    if px:
+        if lo < 0:
+            spans[k, 0] = cell_start[row_base + nx - 1]
+            spans[k, 1] = cell_start[row_base + nx]
+            k += 1
+            lo = 0
+        if hi >= nx:
+            spans[k, 0] = cell_start[row_base]
+            spans[k, 1] = cell_start[row_base + 1]
+            k += 1
+            hi = nx - 1
+    else:
+        lo = max(lo, 0)
+        hi = min(hi, nx - 1)
+    spans[k, 0] = cell_start[row_base + lo]
+    spans[k, 1] = cell_start[row_base + hi + 1]
+    return k + 1
+
+
+@_inline
+def _wrap(j, n, p):
+    """Neighbour row/slab index j along an axis of n cells: wrapped if periodic, -1 if it
+    falls outside a closed axis."""
+    if j < 0:
+        return n - 1 if p else -1
+    if j >= n:
+        return 0 if p else -1
+    return j
+
+
+@_inline
+def full_spans(cell_start, ix, iy, iz, dims, per, spans):
+    """All rows of the 3 x 3 (x 3) stencil around a cell, as spans."""
+    nx = dims[0]
+    ny = dims[1]
+    nz = dims[2]
+    k = 0
+    for dz in range(-1, 2):
+        jz = _wrap(iz + dz, nz, per[2]) if nz > 1 else (0 if dz == 0 else -1)
+        if jz < 0:
+            continue
+        for dy in range(-1, 2):
+            jy = _wrap(iy + dy, ny, per[1]) if ny > 1 else (0 if dy == 0 else -1)
+            if jy < 0:
+                continue
+            k = _row(cell_start, ix, (jy + ny * jz) * nx, nx, per[0] and nx > 1, spans, k)
+    return k
+
+
+@_inline
+def _cell_coords(c, dims):
+    ix = c % dims[0]
+    t = c // dims[0]
+    return ix, t % dims[1], t // dims[1]
+
+
+MAX_FULL_SPANS = 18
+
 
 # Kernel ids of the pair table builder (numba cannot cache a function taking another as an
 # argument, so the kernel is picked by number here; tests check the table covers KERNELS).
@@ -37,35 +233,35 @@ KERNEL_IDS = {name: i for i, name in enumerate(
 @_inline
 def _f(kid, q):
     if kid == 0:
-        return K.gaussian_f(q)
+        return gaussian_f(q)
     if kid == 1:
-        return K.lucy_f(q)
+        return lucy_f(q)
     if kid == 2:
-        return K.spiky_f(q)
+        return spiky_f(q)
     if kid == 3:
-        return K.poly6_f(q)
+        return poly6_f(q)
     if kid == 4:
-        return K.cubic_spline_f(q)
+        return cubic_spline_f(q)
     if kid == 5:
-        return K.wendland_c2_f(q)
-    return K.wendland_c4_f(q)
+        return wendland_c2_f(q)
+    return wendland_c4_f(q)
 
 
 @_inline
 def _dfq(kid, q):
     if kid == 0:
-        return K.gaussian_dfq(q)
+        return gaussian_dfq(q)
     if kid == 1:
-        return K.lucy_dfq(q)
+        return lucy_dfq(q)
     if kid == 2:
-        return K.spiky_dfq(q)
+        return spiky_dfq(q)
     if kid == 3:
-        return K.poly6_dfq(q)
+        return poly6_dfq(q)
     if kid == 4:
-        return K.cubic_spline_dfq(q)
+        return cubic_spline_dfq(q)
     if kid == 5:
-        return K.wendland_c2_dfq(q)
-    return K.wendland_c4_dfq(q)
+        return wendland_c2_dfq(q)
+    return wendland_c4_dfq(q)
 
 
 @_jit
