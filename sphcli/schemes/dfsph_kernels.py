@@ -1,0 +1,606 @@
+"""The numba passes of divergence-free SPH (sphcli.schemes.dfsph): full neighbour lists
+with the kernel values and gradients of each pair stored once per step, the densities and
+the DFSPH factor, and the Jacobi sweeps of the two pressure solves.
+
+Every pass is a gather: each particle writes only its own entries (the lists hold both
+directions of every pair), so the results do not depend on the number of threads; the
+sums over particles (the solves' mean errors) are taken in fixed chunks, in order, for the
+same reason.
+
+Notation (Bender & Koschier 2017, with kappa = p / rho^2 instead of their p / rho):
+  a fluid particle's pressure acceleration   a_i = -sum_j m (k_i + k_j) grad W_ij
+                                                   - sum_b psi_b k_i grad W_ib,
+  D_i = |sum_j m grad W_ij + sum_b psi_b grad W_ib|^2 + sum_j |m grad W_ij|^2
+  (fluid j only in the second sum), so that a change dk_i of particle i's own kappa
+  changes its predicted density by -dt^2 dk_i D_i (the Jacobi approximation).
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_par = nb.njit(cache=True, parallel=True)
+_jit = nb.njit(cache=True)
+_inline = nb.njit(cache=True, inline="always")
+
+# --- copies of sphcli.kernels' shapes and sphcli.grid's full stencil -------------------------
+# numba's cache of a cache=True function tracks its own file only: a jitted module calling
+# another sphcli module's jitted functions would keep stale code after an edit there
+# (tests/test_compile.py). The copies are checked against the originals by
+# tests/test_dfsph.py (the kernel values, and the lists against grid.pairs_full).
+
+@_inline
+def gaussian_f(q):
+    return math.exp(-9.0 * q * q) if q < 1.0 else 0.0
+
+
+@_inline
+def gaussian_dfq(q):
+    return -18.0 * math.exp(-9.0 * q * q) if q < 1.0 else 0.0
+
+
+@_inline
+def lucy_f(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    return (1.0 + 3.0 * q) * u * u * u
+
+
+@_inline
+def lucy_dfq(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    return -12.0 * u * u
+
+
+@_inline
+def spiky_f(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    return u * u * u
+
+
+@_inline
+def spiky_dfq(q):
+    # The gradient does not vanish at q -> 0 (that is the point of spiky); coincident
+    # particles (x_ij = 0) get zero force instead of 0 * inf.
+    if q >= 1.0 or q <= 0.0:
+        return 0.0
+    u = 1.0 - q
+    return -3.0 * u * u / q
+
+
+@_inline
+def poly6_f(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q * q
+    return u * u * u
+
+
+@_inline
+def poly6_dfq(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q * q
+    return -6.0 * u * u
+
+
+@_inline
+def cubic_spline_f(q):
+    s = 2.0 * q
+    if s >= 2.0:
+        return 0.0
+    a = 2.0 - s
+    w = 0.25 * a * a * a
+    if s < 1.0:
+        b = 1.0 - s
+        w -= b * b * b
+    return w
+
+
+@_inline
+def cubic_spline_dfq(q):
+    # f'(q)/q = 2 d/ds / q = 4 (d/ds) / s; for s < 1, d/ds = -3 s + 9/4 s^2.
+    s = 2.0 * q
+    if s >= 2.0:
+        return 0.0
+    if s < 1.0:
+        return 4.0 * (-3.0 + 2.25 * s)
+    a = 2.0 - s
+    return 4.0 * (-0.75 * a * a) / s
+
+
+@_inline
+def wendland_c2_f(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    u2 = u * u
+    return u2 * u2 * (1.0 + 4.0 * q)
+
+
+@_inline
+def wendland_c2_dfq(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    return -20.0 * u * u * u
+
+
+@_inline
+def wendland_c4_f(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    u2 = u * u
+    return u2 * u2 * u2 * (1.0 + 6.0 * q + 35.0 / 3.0 * q * q)
+
+
+@_inline
+def wendland_c4_dfq(q):
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    u2 = u * u
+    return -56.0 / 3.0 * (1.0 + 5.0 * q) * u2 * u2 * u
+
+
+@_inline
+def min_image(d, periodic, L, invL):
+    """Minimum-image separation along one axis (identity when not periodic)."""
+    if periodic:
+        return d - L * np.floor(d * invL + 0.5)
+    return d
+
+
+@_inline
+def _row(cell_start, ix, row_base, nx, px, spans, k):
+    """Add the spans of cells ix-1 .. ix+1 of the row starting at cell row_base to
+    spans[k:]: one span, or two when the row wraps around a periodic x axis."""
+    lo = ix - 1
+    hi = ix + 1
+    if px:
+        if lo < 0:
+            spans[k, 0] = cell_start[row_base + nx - 1]
+            spans[k, 1] = cell_start[row_base + nx]
+            k += 1
+            lo = 0
+        if hi >= nx:
+            spans[k, 0] = cell_start[row_base]
+            spans[k, 1] = cell_start[row_base + 1]
+            k += 1
+            hi = nx - 1
+    else:
+        lo = max(lo, 0)
+        hi = min(hi, nx - 1)
+    spans[k, 0] = cell_start[row_base + lo]
+    spans[k, 1] = cell_start[row_base + hi + 1]
+    return k + 1
+
+
+@_inline
+def _wrap(j, n, p):
+    """Neighbour row/slab index j along an axis of n cells: wrapped if periodic, -1 if it
+    falls outside a closed axis."""
+    if j < 0:
+        return n - 1 if p else -1
+    if j >= n:
+        return 0 if p else -1
+    return j
+
+
+@_inline
+def full_spans(cell_start, ix, iy, iz, dims, per, spans):
+    """All rows of the 3 x 3 (x 3) stencil around a cell, as spans."""
+    nx = dims[0]
+    ny = dims[1]
+    nz = dims[2]
+    k = 0
+    for dz in range(-1, 2):
+        jz = _wrap(iz + dz, nz, per[2]) if nz > 1 else (0 if dz == 0 else -1)
+        if jz < 0:
+            continue
+        for dy in range(-1, 2):
+            jy = _wrap(iy + dy, ny, per[1]) if ny > 1 else (0 if dy == 0 else -1)
+            if jy < 0:
+                continue
+            k = _row(cell_start, ix, (jy + ny * jz) * nx, nx, per[0] and nx > 1, spans, k)
+    return k
+
+
+@_inline
+def _cell_coords(c, dims):
+    ix = c % dims[0]
+    t = c // dims[0]
+    return ix, t % dims[1], t // dims[1]
+
+
+MAX_FULL_SPANS = 18
+
+
+# Kernel ids of the pair table builder (numba cannot cache a function taking another as an
+# argument, so the kernel is picked by number here; tests check the table covers KERNELS).
+KERNEL_IDS = {name: i for i, name in enumerate(
+    ("gaussian", "lucy", "spiky", "poly6", "cubic_spline", "wendland_c2", "wendland_c4"))}
+
+
+@_inline
+def _f(kid, q):
+    if kid == 0:
+        return gaussian_f(q)
+    if kid == 1:
+        return lucy_f(q)
+    if kid == 2:
+        return spiky_f(q)
+    if kid == 3:
+        return poly6_f(q)
+    if kid == 4:
+        return cubic_spline_f(q)
+    if kid == 5:
+        return wendland_c2_f(q)
+    return wendland_c4_f(q)
+
+
+@_inline
+def _dfq(kid, q):
+    if kid == 0:
+        return gaussian_dfq(q)
+    if kid == 1:
+        return lucy_dfq(q)
+    if kid == 2:
+        return spiky_dfq(q)
+    if kid == 3:
+        return poly6_dfq(q)
+    if kid == 4:
+        return cubic_spline_dfq(q)
+    if kid == 5:
+        return wendland_c2_dfq(q)
+    return wendland_c4_dfq(q)
+
+
+@_jit
+def kernel_values(kid, q):
+    """f(q) and f'(q)/q of kernel kid (tests)."""
+    return _f(kid, q), _dfq(kid, q)
+
+
+CHUNK = 256  # particles per piece of work (the span buffer is allocated once per piece)
+
+
+@_par
+def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g_norm,
+                nl, cnt, w, gw, bsum):
+    """Full neighbour lists (j != i, r < H) in cell order, with W_ij (density kernel) and
+    grad_i W_ij (gradient kernel). cells: each sorted particle's cell. A boundary particle's
+    row holds its fluid neighbours only (nothing else reads the others: a wall particle away
+    from the fluid has an empty row and costs the sweeps nothing), and bsum the sum of W over
+    its boundary neighbours (Akinci's volume). Rows longer than the lists hold are counted
+    in cnt but not stored: the caller grows the lists and repeats."""
+    dim = pos.shape[0]
+    n = pos.shape[1]
+    cap = nl.shape[1]
+    H2 = H * H
+    inv_h = 1.0 / H
+    pieces = (n + CHUNK - 1) // CHUNK
+    for piece in nb.prange(pieces):
+        spans = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
+        d = np.empty(3)
+        for i in range(piece * CHUNK, min(n, (piece + 1) * CHUNK)):
+            ix, iy, iz = _cell_coords(cells[i], dims)
+            ns = full_spans(cell_start, ix, iy, iz, dims, per, spans)
+            k = 0
+            boundary = kind[i] != 0
+            bs = 0.0
+            for s in range(ns):
+                for j in range(spans[s, 0], spans[s, 1]):
+                    if j == i:
+                        continue
+                    r2 = 0.0
+                    for a in range(dim):
+                        d[a] = min_image(pos[a, i] - pos[a, j], per[a], box[a], box[3 + a])
+                        r2 += d[a] * d[a]
+                    if r2 >= H2:
+                        continue
+                    if boundary and kind[j] != 0:
+                        bs += w_norm * _f(dkid, math.sqrt(r2) * inv_h)
+                        continue
+                    if k < cap:
+                        q = math.sqrt(r2) * inv_h
+                        nl[i, k] = j
+                        w[i, k] = w_norm * _f(dkid, q)
+                        gs = g_norm * _dfq(gkid, q)
+                        for a in range(dim):
+                            gw[i, k, a] = gs * d[a]
+                    k += 1
+            cnt[i] = k
+            bsum[i] = bs
+
+
+@_par
+def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, akinci, psi, rho, inv_d, d_floor):
+    """Boundary volumes psi_b (Akinci et al. 2012: rho0 / sum_k W_bk over the boundary
+    neighbours and itself; else the fluid's mass, a boundary particle standing in for fluid
+    at rest density), then each fluid particle's density rho_i = m W_0 + sum_j m W_ij +
+    sum_b psi_b W_ib and its 1 / D_i (0 where D_i <= d_floor: a particle without
+    neighbours), D_i = |sum_j m_j grad W_ij|^2 + sum_j |m grad W_ij|^2 (fluid j in the
+    second sum). Boundary particles read rho0.
+
+    gw is scaled in place to the mass-weighted gradients the sweeps read: m_j grad W_ij
+    in a fluid row (m_j = psi_j for a boundary neighbour), psi_b grad W_bj in a boundary
+    row (whose neighbours are fluid); no sweep then looks up a neighbour's kind or mass."""
+    dim = gw.shape[2]
+    n = kind.size
+    for i in nb.prange(n):
+        if kind[i] != 0:
+            if akinci:
+                psi[i] = rho0 / (w0 + bsum[i])
+            else:
+                psi[i] = mass
+    for i in nb.prange(n):
+        if kind[i] != 0:
+            rho[i] = rho0
+            inv_d[i] = 0.0
+            for k in range(cnt[i]):
+                for a in range(dim):
+                    gw[i, k, a] *= psi[i]
+            continue
+        r = mass * w0
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        sq = 0.0
+        for k in range(cnt[i]):
+            j = nl[i, k]
+            mj = mass if kind[j] == 0 else psi[j]
+            r += mj * w[i, k]
+            for a in range(dim):
+                gw[i, k, a] *= mj
+            gx = gw[i, k, 0]
+            gy = gw[i, k, 1]
+            gz = gw[i, k, dim - 1] if dim == 3 else 0.0
+            sx += gx
+            sy += gy
+            sz += gz
+            if kind[j] == 0:
+                sq += gx * gx + gy * gy + gz * gz
+        rho[i] = r
+        dd = sx * sx + sy * sy + sz * sz + sq
+        inv_d[i] = 1.0 / dd if dd > d_floor else 0.0
+
+
+@_par
+def divergence(vel, kind, nl, cnt, mgw, out):
+    """D rho_i / Dt = sum_j m_j (v_i - v_j) . grad W_ij (mgw: the mass-weighted gradients;
+    boundary particles move with their prescribed velocity) for the fluid; 0 elsewhere."""
+    dim = vel.shape[0]
+    for i in nb.prange(kind.size):
+        if kind[i] != 0:
+            out[i] = 0.0
+            continue
+        s = 0.0
+        if dim == 3:
+            vx = vel[0, i]
+            vy = vel[1, i]
+            vz = vel[2, i]
+            for k in range(cnt[i]):
+                j = nl[i, k]
+                s += ((vx - vel[0, j]) * mgw[i, k, 0] + (vy - vel[1, j]) * mgw[i, k, 1]
+                      + (vz - vel[2, j]) * mgw[i, k, 2])
+        else:
+            vx = vel[0, i]
+            vy = vel[1, i]
+            for k in range(cnt[i]):
+                j = nl[i, k]
+                s += (vx - vel[0, j]) * mgw[i, k, 0] + (vy - vel[1, j]) * mgw[i, k, 1]
+        out[i] = s
+
+
+@_par
+def kappa_update(kind, rho, rate, inv_d, kappa, dk, err, comp, dt, rho0, scale, share):
+    """One Jacobi update of kappa >= 0 from the predicted state: density solve (share > 0):
+    s_i = share (rho_i - rho0) + dt rate_i, kappa_i += s_i / (dt^2 D_i), share the part of
+    the present density error this step removes (1; less for a step cut short to hit an
+    output time: removing all of it within a tiny dt would kick the particles at
+    (rho - rho0) / dt); divergence solve (share = 0): s_i = dt rate_i, kappa_i += s_i /
+    (dt^2 D_i) (the same units: kappa v is the divergence's pressure over this step).
+    Clamped at 0 (no tension: a warm start that pushes too hard relaxes, a free surface
+    stays free). dk: the change; comp: the
+    particle's compression max(s_i, 0) / rho0 before the update; err: its residual of the
+    complementarity problem kappa >= 0, s <= 0, kappa s = 0: |s_i| / rho0 where kappa_i > 0
+    (a pressed particle must sit at rho0: an over-pressure, from a warm start, counts),
+    else the compression. scale: the relaxation of the update (1: plain Jacobi)."""
+    inv_dt2 = 1.0 / (dt * dt)
+    for i in nb.prange(kind.size):
+        if kind[i] != 0:
+            dk[i] = 0.0
+            err[i] = 0.0
+            comp[i] = 0.0
+            continue
+        s = dt * rate[i] + share * (rho[i] - rho0)
+        comp[i] = s / rho0 if s > 0.0 else 0.0
+        err[i] = abs(s) / rho0 if kappa[i] > 0.0 else comp[i]
+        k_new = kappa[i] + scale * s * inv_d[i] * inv_dt2
+        if k_new < 0.0:
+            k_new = 0.0
+        dk[i] = k_new - kappa[i]
+        kappa[i] = k_new
+
+
+@_par
+def apply_kappa(vel, kind, nl, cnt, mgw, dk, dt, dvp):
+    """v_i -= dt sum_j m_j (dk_i + dk_j) grad W_ij for the fluid (mgw: the mass-weighted
+    gradients, m_j = psi_j for a boundary neighbour, whose dk is 0 with Akinci's mirrored
+    pressure, else the change of its extrapolated kappa: boundary_kappa); dvp += the
+    change. The pair terms are antisymmetric: momentum is kept to round-off. A boundary
+    particle b gathers the reaction on it, dt m psi_b sum_i (dk_i + dk_b) grad_i W_ib,
+    divided by m (what a free body's load sums; its velocity is left as prescribed): its
+    row's mgw is psi_b grad_b W_bi = -psi_b grad_i W_ib."""
+    dim = vel.shape[0]
+    for i in nb.prange(kind.size):
+        ki = dk[i]
+        dx = 0.0
+        dy = 0.0
+        dz = 0.0
+        for k in range(cnt[i]):
+            f = ki + dk[nl[i, k]]
+            dx -= f * mgw[i, k, 0]
+            dy -= f * mgw[i, k, 1]
+            if dim == 3:
+                dz -= f * mgw[i, k, 2]
+        dvp[0, i] += dt * dx
+        dvp[1, i] += dt * dy
+        if dim == 3:
+            dvp[2, i] += dt * dz
+        if kind[i] == 0:
+            vel[0, i] += dt * dx
+            vel[1, i] += dt * dy
+            if dim == 3:
+                vel[2, i] += dt * dz
+
+
+@_par
+def boundary_kappa(pos, kind, nl, cnt, w, kappa, dk, gravity, rho0, per, box):
+    """Each boundary particle's kappa extrapolated from its fluid neighbours (Adami, Hu &
+    Adams 2012): sum_f (kappa_f + g . (x_b - x_f) / rho0) W_bf / sum_f W_bf (gravity: the
+    density solve's hydrostatic part; 0 for the divergence solve), at least 0, 0 without
+    fluid neighbours; dk_b its change."""
+    dim = pos.shape[0]
+    for b in nb.prange(kind.size):
+        if kind[b] == 0:
+            continue
+        num = 0.0
+        den = 0.0
+        for k in range(cnt[b]):
+            f = nl[b, k]
+            if kind[f] != 0:
+                continue
+            gx = 0.0
+            for a in range(dim):
+                gx += gravity[a] * min_image(pos[a, b] - pos[a, f], per[a], box[a],
+                                             box[3 + a])
+            num += (kappa[f] + gx / rho0) * w[b, k]
+            den += w[b, k]
+        kb = num / den if den > 0.0 else 0.0
+        if kb < 0.0:
+            kb = 0.0
+        dk[b] = kb - kappa[b]
+        kappa[b] = kb
+
+
+@_par
+def viscous_forces(pos, vel, rho, kind, nl, cnt, mgw, rho0, gravity, nu, ac0h, eta2, per,
+                   box, acc):
+    """The non-pressure accelerations of the fluid: gravity, laminar viscosity (Morris,
+    Fox & Zhu 1997: sum_j m_j nu (rho_i + rho_j) / (rho_i rho_j) x_ij . grad W_ij /
+    (r^2 + eta^2) v_ij) and Monaghan's (1992) artificial viscosity (approaching pairs:
+    -sum_j m_j Pi_ij grad W_ij, Pi = -alpha c0 h mu_ij / rho_bar, mu = v_ij . x_ij /
+    (r^2 + eta^2)). Boundary particles take part with mass psi_b, density rho0 and their
+    prescribed velocity (no slip). 0 for boundary particles."""
+    dim = pos.shape[0]
+    for i in nb.prange(kind.size):
+        a = np.zeros(3)
+        if kind[i] == 0:
+            for k in range(cnt[i]):
+                j = nl[i, k]
+                rj = rho[j] if kind[j] == 0 else rho0
+                xv = 0.0
+                r2 = 0.0
+                for c in range(dim):
+                    d = min_image(pos[c, i] - pos[c, j], per[c], box[c], box[3 + c])
+                    xv += d * (vel[c, i] - vel[c, j])
+                    r2 += d * d
+                if nu > 0.0:
+                    xg = 0.0
+                    for c in range(dim):
+                        d = min_image(pos[c, i] - pos[c, j], per[c], box[c], box[3 + c])
+                        xg += d * mgw[i, k, c]  # m_j x_ij . grad W_ij
+                    lap = nu * (rho[i] + rj) / (rho[i] * rj) * xg / (r2 + eta2)
+                    for c in range(dim):
+                        a[c] += lap * (vel[c, i] - vel[c, j])
+                if ac0h > 0.0 and xv < 0.0:
+                    coef = ac0h * xv / (0.5 * (rho[i] + rj) * (r2 + eta2))
+                    for c in range(dim):
+                        a[c] += coef * mgw[i, k, c]
+            for c in range(dim):
+                acc[c, i] = a[c] + gravity[c]
+        else:
+            for c in range(dim):
+                acc[c, i] = 0.0
+
+
+@_par
+def kick_fluid(vel, acc, kind, dt):
+    dim = vel.shape[0]
+    for i in nb.prange(kind.size):
+        if kind[i] == 0:
+            for a in range(dim):
+                vel[a, i] += dt * acc[a, i]
+
+
+@_par
+def total_acc(acc, dvp, kind, dt, gravity):
+    """acc <- a_nonpressure + dvp / dt for the fluid; g + dvp / dt for the boundary
+    particles (their load m (a - g) is the pressure reaction)."""
+    dim = acc.shape[0]
+    inv = 1.0 / dt
+    for i in nb.prange(kind.size):
+        for a in range(dim):
+            if kind[i] == 0:
+                acc[a, i] += dvp[a, i] * inv
+            else:
+                acc[a, i] = gravity[a] + dvp[a, i] * inv
+
+
+@_jit
+def fluid_stats(err, kind):
+    """(mean over the fluid, max) of err, summed in fixed chunks in order (the same on
+    any number of threads)."""
+    n = err.size
+    total = 0.0
+    big = 0.0
+    count = 0
+    for c in range((n + 4095) // 4096):
+        part = 0.0
+        for i in range(c * 4096, min(n, (c + 1) * 4096)):
+            if kind[i] == 0:
+                part += err[i]
+                count += 1
+                if err[i] > big:
+                    big = err[i]
+        total += part
+    return (total / count if count else 0.0), big
+
+
+@_par
+def pressure_of(impulse, inv_t, rho, kind, out):
+    """p = rho^2 impulse / t: the mean over a time t of both solves' kappa (the
+    divergence solve holds part of a fluid at rest up, and the pressure of one step
+    swings by the solves' tolerance). Boundary particles: their extrapolated pressure."""
+    for i in nb.prange(kind.size):
+        out[i] = impulse[i] * inv_t * rho[i] * rho[i]
+
+
+@_par
+def speed_max_fluid(vel, kind):
+    """max |v| over the fluid (a max reduction: exact whatever the order)."""
+    dim = vel.shape[0]
+    n = kind.size
+    pieces = (n + 4095) // 4096
+    part = np.zeros(pieces)
+    for c in nb.prange(pieces):
+        m = 0.0
+        for i in range(c * 4096, min(n, (c + 1) * 4096)):
+            if kind[i] == 0:
+                v2 = 0.0
+                for a in range(dim):
+                    v2 += vel[a, i] * vel[a, i]
+                if v2 > m:
+                    m = v2
+        part[c] = m
+    return math.sqrt(part.max()) if pieces else 0.0
