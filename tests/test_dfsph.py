@@ -378,3 +378,25 @@ def test_lists_match_the_grid_full_stencil(text, sets):
     for i in range(s.n):
         got = set(s.nl[i, :s.cnt[i]].tolist())
         assert got == ref.get(i, set()), i
+
+
+# -- Poiseuille start-up ------------------------------------------------------------------------
+
+def test_poiseuille_start_up_within_5_percent(tmp_path):
+    """cases/poiseuille_2d.toml (Morris, Fox & Zhu 1997: 40 particles across, laminar
+    viscosity, walls of boundary particles) with DFSPH, to nu t / L^2 = 0.5: the centre-line
+    speed within the issue's 5 % of the series solution at nu t / L^2 = 0.1125, 0.25 and 0.5.
+    Measured +2.7 %, +4.9 %, +4.1 % (L2 error of the profile 2.7-4.8 % of the steady
+    centre-line speed); WCSPH's run reads +0.1 % (tests/test_validation_viscous.py). DFSPH's
+    viscous term sees the walls' particles at the wall's own velocity, without WCSPH's
+    ghost velocity 2 v_w - <v_f>: the likely reason it runs fast near the walls."""
+    from sphcli.validation.analytic import poiseuille
+    from sphcli.validation.viscous import L, mid_gap, profile
+
+    out = tmp_path / "pois"
+    proc = _run(REPO / "cases" / "poiseuille_2d.toml", out, "solver.scheme=dfsph",
+                "output.every=0.0125")
+    assert proc.returncode == 0, proc.stderr
+    for t_star in (0.1125, 0.25, 0.5):
+        y, u, t = profile(out, t_star)
+        assert mid_gap(y, u) / poiseuille(L / 2, t) == pytest.approx(1.0, abs=0.05)
