@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from sphcli.bodies import boundary_layer_sites, resolve_bodies, slip_normals
-from sphcli.bodies.walls import _mesh_moments, _polygon_moments
+from sphcli.bodies.geometry import polygon_moments
+from sphcli.bodies.walls import _mesh_moments
 from sphcli.case import CaseError, load_case_text
 from sphcli.geometry.mesh import inside_mesh, load_mesh
 from sphcli.geometry.polygon import inside_polygon
@@ -138,7 +139,7 @@ def test_polygon_and_mesh_moments_of_an_l_shape():
     # The L of tests/test_shapes (unit squares: [0,2]x[0,1] and [0,1]x[1,2]) by composite
     # rectangles: area 3, centroid (5/6, 5/6), polar moment about it.
     v = np.asarray(L_POLYGON, dtype=float)
-    area, cen, j = _polygon_moments(v if _signed(v) > 0 else v[::-1])
+    area, cen, j = polygon_moments(v if _signed(v) > 0 else v[::-1])
     rects = [((0, 2), (0, 1)), ((0, 1), (1, 2))]
     a = sum((x1 - x0) * (y1 - y0) for (x0, x1), (y0, y1) in rects)
     c = sum(np.array([(x0 + x1) / 2, (y0 + y1) / 2]) * (x1 - x0) * (y1 - y0)

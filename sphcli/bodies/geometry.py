@@ -81,14 +81,24 @@ def polygon(vertices) -> Polytope:
     # Counter-clockwise loop: the inward normal of edge e is (-e_y, e_x) / |e|.
     n = np.stack([-e[:, 1], e[:, 0]], axis=1) / length[:, None]
     planes = np.concatenate([n, (n * v).sum(axis=1, keepdims=True)], axis=1)
-    area = 0.5 * area2
+    area, centroid, inertia = polygon_moments(v)
+    return Polytope(np.ascontiguousarray(planes), v, (tuple(range(len(v))),), area,
+                    centroid, inertia)
+
+
+def polygon_moments(v: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Area, centroid and polar second moment about the centroid (unit density, (1, 1)) of
+    a simple polygon, counter-clockwise: the shoelace sums, which hold for non-convex
+    polygons too (the walls of sphcli.bodies.walls)."""
+    x, y = v[:, 0], v[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    area = 0.5 * cross.sum()
     cx = ((x + xn) * cross).sum() / (6 * area)
     cy = ((y + yn) * cross).sum() / (6 * area)
     # Polar second moment about the origin, then shifted to the centroid.
     jo = ((x * x + x * xn + xn * xn + y * y + y * yn + yn * yn) * cross).sum() / 12.0
-    j = jo - area * (cx * cx + cy * cy)
-    return Polytope(np.ascontiguousarray(planes), v, (tuple(range(len(v))),), area,
-                    np.array([cx, cy]), np.array([[j]]))
+    return float(area), np.array([cx, cy]), np.array([[jo - area * (cx * cx + cy * cy)]])
 
 
 def polyhedron(vertices) -> Polytope:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sphcli.bodies.geometry import Polytope
+from sphcli.bodies.geometry import Polytope, polygon_moments
 
 # Shapes of walls: the region shapes of sphcli.geometry that are not convex polytopes, and
 # the open ones.
@@ -167,19 +167,6 @@ def _ccw(v: np.ndarray) -> np.ndarray:
     return v if signed_area(v) > 0 else v[::-1].copy()
 
 
-def _polygon_moments(v: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Area, centroid and polar second moment about the centroid (unit density) of a
-    simple polygon, counter-clockwise (the shoelace sums hold for non-convex ones)."""
-    x, y = v[:, 0], v[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cross = x * yn - xn * y
-    area = 0.5 * cross.sum()
-    cx = ((x + xn) * cross).sum() / (6 * area)
-    cy = ((y + yn) * cross).sum() / (6 * area)
-    jo = ((x * x + x * xn + xn * xn + y * y + y * yn + yn * yn) * cross).sum() / 12.0
-    return float(area), np.array([cx, cy]), np.array([[jo - area * (cx * cx + cy * cy)]])
-
-
 def _mesh_moments(p: np.ndarray, tri: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """Volume, centroid and inertia tensor about it (unit density) of a closed mesh
     oriented outwards: signed tetrahedra from the origin (any closed shape, convex or
@@ -253,7 +240,7 @@ def build_wall(b, dim: int) -> tuple[Wall, Polytope]:
         dist = _cylinder_distance(solid.start, solid.end, solid.radius)
     elif b.shape == "polygon":
         v = _ccw(solid.vertices)
-        area, cen, inertia = _polygon_moments(v)
+        area, cen, inertia = polygon_moments(v)
         outline = _outline(v, [range(v.shape[0])], area, cen, inertia, 2)
         dist = _polyline_distance(v, True)
     else:  # mesh, oriented outwards: its surface distance is positive outside
