@@ -9,7 +9,6 @@ import numpy as np
 
 from sphcli.case import Case
 from sphcli.geometry import format_region_volume, region_volumes
-from sphcli.integrate import dt_limits
 from sphcli.model import derive, fluid_height
 from sphcli.resources import (
     ResourceError,
@@ -20,6 +19,7 @@ from sphcli.resources import (
     output_estimate,
     output_warning,
 )
+from sphcli.schemes import SCHEMES
 from sphcli.state import block_rounding, format_block_rounding
 from sphcli.velocity_fields import VELOCITY_FIELDS
 
@@ -200,7 +200,7 @@ def check_report(case: Case, run_dir: Path | None = None) -> dict:
     t = case.time
     # Before the run, |v|max and |a|max are estimated by the Mach estimate's speed and |g|.
     speed, source = mach_speed(case, m)
-    lim = dt_limits(m.h, m.c0, speed, g, m.nu_eff, t.cfl, t.force, t.viscous)
+    lim = SCHEMES[case.solver.scheme].dt_limits(case, m, speed, g)  # the scheme's limits
     dt = t.dt if t.dt is not None else min(lim.values())
     steps = math.ceil(t.end / dt)
     if t.max_steps:
@@ -214,7 +214,8 @@ def check_report(case: Case, run_dir: Path | None = None) -> dict:
     return {
         "case": case.meta.name, "dimension": m.dim, "particles": n, "dx": m.dx, "H": m.H,
         "h": m.h, "h_over_dx": case.particles.h_over_dx, "kernel": case.particles.kernel,
-        "search": m.search,
+        "search": m.search if case.solver.scheme == "wcsph" else "full",  # DFSPH: its own
+        "scheme": case.solver.scheme,
         "neighbours_per_particle_lattice": m.lattice_neighbours,
         "neighbours_r_lt_H": nb_lt, "neighbours_r_le_H": nb_le,
         "mass": m.mass, "rho0": m.rho0, "c0": m.c0, "v_ref": m.v_ref,
@@ -251,6 +252,7 @@ def format_check(r: dict) -> str:
         f"  particles            {r['particles']} ({r['dimension']}D)",
         f"  dx, H, h             {r['dx']:g} m, {r['H']:g} m ({r['h_over_dx']:g} dx), "
         f"{r['h']:g} m",
+        f"  scheme               {r['scheme']}",
         f"  kernel, search       {r['kernel']}, {r['search']} stencil",
         f"  neighbours/particle  {r['neighbours_r_lt_H']} with r < H, "
         f"{r['neighbours_r_le_H']} with r <= H (initial lattice, itself excluded)",

@@ -86,7 +86,7 @@ def count_particles(case, model) -> ParticleCount:
 
 
 def per_particle_bytes(model, walls: bool, formats: tuple[str, ...],
-                       probes: bool) -> dict[str, int]:
+                       probes: bool, scheme: str = "wcsph") -> dict[str, int]:
     """Bytes per particle of what a run allocates, by owner (read off the code):
       initial   sphcli.state.InitialState: pos, vel (dim doubles each, shared with the
                 solver's state), kind, body_of (kept for the run);
@@ -104,18 +104,30 @@ def per_particle_bytes(model, walls: bool, formats: tuple[str, ...],
                 its connectivity ids) and sampling the probes (sphcli.probes.ProbeSampler:
                 (N, 3) points and velocities of the fluid and of all particles, rho, p, the
                 fluid mask, and the interpolation's weighted columns).
-    The passes' other scratch is per cell or per thread, not per particle."""
+    The passes' other scratch is per cell or per thread, not per particle.
+    With scheme = "dfsph" (sphcli.schemes.dfsph) neighbours and passes are DFSPH's own: its
+    grid's cells and order, the pair table (int32 index, float64 W, float32 gradient per
+    column, list_capacity columns), counts, cells, the fluid prefix and the sparse flags;
+    13 scalars and 2 vectors per particle for the solves."""
     d = model.dim
     tv = model.transport
     frame = (2 * 8 * d + 8 + 8 + 8 + 1) + 2 * 24 + 8
     sample = (3 * 24 + 2 * 8 + 1 + 8 * 8) if probes else 0
+    cap = list_capacity(model.lattice_neighbours)
+    if scheme == "dfsph":
+        neighbours = 8 + 8 + 8 + 8 + 8 + 1 + (4 + 8 + 4 * d) * cap
+        passes = 13 * 8 + 2 * 8 * d
+    else:
+        neighbours = 8 + 8 + 8 + 4 * cap
+        passes = (8 * (2 * d + 2 + layout.N_AUX) + (8 * d if tv else 0)
+                  + ((3 * d + 2) * 8 if walls else 0)
+                  + (8 * d if any(b.slip == "free" and b.layers > 0 for b in model.bodies)
+                     else 0))
     return {
         "initial": 2 * 8 * d + 1 + 8,
         "state": 8 + 8 + (2 * 8 * d + 1 + 8 + 8) + (2 * 8 * d if tv else 0),
-        "neighbours": 8 + 8 + 8 + 4 * list_capacity(model.lattice_neighbours),
-        "passes": 8 * (2 * d + 2 + layout.N_AUX) + (8 * d if tv else 0)
-        + ((3 * d + 2) * 8 if walls else 0)
-        + (8 * d if any(b.slip == "free" and b.layers > 0 for b in model.bodies) else 0),
+        "neighbours": neighbours,
+        "passes": passes,
         "guard": 2 * 8 * d + 8 + 1 + 8 + (8 * d if tv else 0),
         "writers": 9 if "vtu" in formats else 0,
         "transient": max(frame, sample),
@@ -152,9 +164,10 @@ def _cold(model) -> bool:
 
 
 def memory_estimate(model, n: int, *, walls: bool, formats: tuple[str, ...],
-                    probes: bool = False, cold: bool | None = None) -> MemoryEstimate:
+                    probes: bool = False, cold: bool | None = None,
+                    scheme: str = "wcsph") -> MemoryEstimate:
     """Peak resident memory of `sphcli run` for n particles (see the module docstring)."""
-    parts = per_particle_bytes(model, walls, formats, probes)
+    parts = per_particle_bytes(model, walls, formats, probes, scheme)
     per = sum(parts.values())
     grid = 8 * (model.grid.ncells + 1)
     cold = _cold(model) if cold is None else cold
@@ -271,7 +284,8 @@ def check_resources(case, model, run_dir: Path, *, force: bool = False,
 def case_memory(case, model, n: int) -> MemoryEstimate:
     """memory_estimate with the case's walls, formats and probes."""
     return memory_estimate(model, n, walls=_has_boundary_particles(case, model),
-                           formats=tuple(case.output.formats), probes=bool(case.probes))
+                           formats=tuple(case.output.formats), probes=bool(case.probes),
+                           scheme=case.solver.scheme)
 
 
 def _has_boundary_particles(case, model) -> bool:

@@ -360,8 +360,42 @@ def test_akinci_volumes():
     assert np.isfinite(s.vel).all()
 
 
-@pytest.mark.parametrize("text,sets", [(PERIODIC, ()), (None, ("particles.dx=0.04",))],
-                         ids=["periodic", "tank"])
+BOX3D = """
+[domain]
+dimension = 3
+lower = [-0.08, 0.0, -0.08]
+upper = [0.5, 0.36, 0.4]
+periodic = [{px}, {py}, false]
+[particles]
+dx = 0.04
+jitter = 0.3
+[solver]
+scheme = "dfsph"
+[forces]
+gravity = [0.0, 0.0, -9.81]
+[container]
+enabled = false
+[time]
+end = 0.1
+[[blocks]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.3, 0.36, 0.2]
+[[blocks]]
+kind = "boundary"
+lower = [-0.08, 0.0, -0.08]
+upper = [0.5, 0.36, 0.0]
+[[blocks]]
+kind = "boundary"
+lower = [-0.08, 0.0, 0.0]
+upper = [0.0, 0.36, 0.3]
+"""
+
+
+@pytest.mark.parametrize("text,sets", [
+    (PERIODIC, ()), (None, ("particles.dx=0.04",)),
+    (BOX3D.format(px="false", py="true"), ()),
+    (BOX3D.format(px="true", py="false"), ())],
+    ids=["periodic", "tank", "3d-walls-periodic-y", "3d-periodic-x"])
 def test_lists_match_the_grid_full_stencil(text, sets):
     """DFSPH's own lists (with its copy of the grid's full stencil) hold every pair
     sphcli.grid.pairs_full finds: a fluid row all of them, a boundary row its fluid ones."""
@@ -378,6 +412,50 @@ def test_lists_match_the_grid_full_stencil(text, sets):
     for i in range(s.n):
         got = set(s.nl[i, :s.cnt[i]].tolist())
         assert got == ref.get(i, set()), i
+    # the rows' kernel values and gradients are those of their pairs
+    for i in range(0, s.n, 7):
+        for k in range(s.cnt[i]):
+            j = s.nl[i, k]
+            d = s.pos[:, i] - s.pos[:, j]
+            L = nb.box[:model.dim]
+            d = np.where(np.asarray(nb.per[:model.dim]) != 0, d - L * np.round(d / L), d)
+            q = np.sqrt(d @ d) / model.H
+            f, dfq = dk.kernel_values(dk.KERNEL_IDS[case.particles.kernel], q)
+            assert np.allclose(s._gw[i, k], s._g_norm * dfq * d * model.mass, rtol=1e-6,
+                               atol=1e-7 * np.abs(s._gw[i, :s.cnt[i]]).max())
+
+
+def test_sparse_particles_start_their_solves_cold():
+    """A particle with fewer than half a lattice's neighbours (spray) starts its solves
+    from kappa = 0, the others from half their last kappa (the warm start): a spray
+    particle's last pressure, solved with neighbours near the kernel's edge, would kick it
+    as they come closer (the 3D dam break's spray blew up at t = 0.95 s)."""
+    case = load_case(TANK, ["particles.dx=0.04", "time.force=0.02"])
+    model, s = _solver(case)
+    for _ in range(3):
+        s.step()
+    fluid = np.flatnonzero(s.kind == 0)
+    s.pos[:, fluid[:2]] = [[0.5, 0.53], [0.9, 0.9]]  # two drops of spray above the water
+    s.compute()
+    fluid = s.kind == 0
+    sparse = s._sparse & fluid
+    full = ~s._sparse & fluid
+    assert sparse.sum() == 2 and full.sum() > 300
+    s._kappa[fluid] = 1.0
+    seen = {}
+    real = dk.apply_kappa
+
+    def spy(vel, kind, nl, cnt, mgw, dkk, dt, dvp):
+        seen.setdefault("dk", dkk.copy())
+        return real(vel, kind, nl, cnt, mgw, dkk, dt, dvp)
+
+    dk.apply_kappa = spy
+    try:
+        s._solve(s._kappa, 1e-3, True, 1e-3, 0.5)
+    finally:
+        dk.apply_kappa = real
+    assert np.all(seen["dk"][sparse] == 0.0)
+    assert np.all(seen["dk"][full] == 0.5)
 
 
 # -- Poiseuille start-up ------------------------------------------------------------------------
@@ -400,3 +478,24 @@ def test_poiseuille_start_up_within_5_percent(tmp_path):
     for t_star in (0.1125, 0.25, 0.5):
         y, u, t = profile(out, t_star)
         assert mid_gap(y, u) / poiseuille(L / 2, t) == pytest.approx(1.0, abs=0.05)
+
+
+def test_check_estimates_the_steps_of_the_scheme():
+    """`sphcli check` estimates DFSPH's steps with its own limits: CFL on the flow speed
+    (no c0), the force and viscous limits; WCSPH's with c0. The 3D dam break: 774 steps
+    estimated for DFSPH to t = 1 s (measured: 900), about 13 times fewer than WCSPH's."""
+    from sphcli.report import check_report
+
+    sets = ["container.boundary_layers=2"]
+    w = check_report(load_case(REPO / "cases" / "dam_break_3d.toml", sets))
+    d = check_report(load_case(REPO / "cases" / "dam_break_3d.toml",
+                               sets + ['solver.scheme="dfsph"']))
+    assert d["scheme"] == "dfsph" and w["scheme"] == "wcsph"
+    speed = d["mach_speed"]  # sqrt(2 g h_fluid)
+    assert d["dt_limits"]["cfl"] == pytest.approx(0.3 * d["h"] / speed, rel=1e-12)
+    assert w["dt_limits"]["cfl"] == pytest.approx(0.25 * w["h"] / (w["c0"] + speed),
+                                                  rel=1e-12)
+    assert d["estimated_steps"] == math.ceil(1.0 / d["dt"])
+    assert w["estimated_steps"] > 10 * d["estimated_steps"]
+    # DFSPH's pair table counts in the memory estimate
+    assert d["memory"]["per_particle_bytes"] > w["memory"]["per_particle_bytes"] + 1000

@@ -30,6 +30,9 @@ class Scheme:
     build: Callable  # (case, model, init, threads) -> a solver
     rules: tuple[Rule, ...] = ()
     columns: tuple[str, ...] = ()  # diagnostics.csv columns added after WCSPH's
+    # (case, model, |v|max, |a|max) -> the named time-step limits (s) at those values:
+    # what `sphcli check` estimates the steps with
+    dt_limits: Callable | None = None
 
 
 # The diagnostics.csv columns DFSPH adds after WCSPH's (sphcli.schemes.dfsph computes them).
@@ -45,6 +48,26 @@ def _wcsph(case, model, init, threads):
     return Solver(model, init.pos, init.vel, init.kind, threads=threads,
                   integrator=t.integrator, cfl=t.cfl, force=t.force, viscous=t.viscous,
                   dt_fixed=t.dt, body_of=init.body_of, rho=init.rho)
+
+
+def _wcsph_dt(case, m, vmax, amax):
+    from sphcli.integrate import dt_limits
+
+    t = case.time
+    return dt_limits(m.h, m.c0, vmax, amax, m.nu_eff, t.cfl, t.force, t.viscous)
+
+
+def _dfsph_dt(case, m, vmax, amax):
+    """DFSPHSolver.next_dt's limits: CFL on the flow speed (no c0), the force limit and the
+    viscous limit of the larger of the laminar nu and Monaghan's alpha c0 h / (2 (d + 2))."""
+    import math
+
+    t, v = case.time, case.viscosity
+    lim = {"cfl": case.solver.dfsph.cfl * m.h / vmax if vmax > 0.0 else math.inf}
+    lim["force"] = t.force * math.sqrt(m.h / amax) if amax > 0.0 else math.inf
+    nu = max(v.laminar.nu, v.monaghan.alpha * m.c0 * m.h / (2.0 * (m.dim + 2)))
+    lim["viscous"] = t.viscous * m.h * m.h / nu if nu > 0.0 else math.inf
+    return lim
 
 
 def _dfsph(case, model, init, threads):
@@ -153,9 +176,10 @@ def check(case, error) -> None:
 SCHEMES: dict[str, Scheme] = {
     s.name: s
     for s in (
-        Scheme("wcsph", "weakly compressible SPH: an equation of state, dt from c0", _wcsph),
+        Scheme("wcsph", "weakly compressible SPH: an equation of state, dt from c0", _wcsph,
+               dt_limits=_wcsph_dt),
         Scheme("dfsph", "divergence-free SPH (Bender & Koschier 2015, 2017): a density and "
                "a divergence solve per step, dt from the flow speed", _dfsph, _dfsph_rules(),
-               DFSPH_COLUMNS),
+               DFSPH_COLUMNS, _dfsph_dt),
     )
 }

@@ -106,6 +106,11 @@ class DFSPHSolver(Solver):
         self._w = np.zeros((n, cap))
         self._gw = np.zeros((n, cap, dim), dtype=GW_DTYPE)
         self._cells = np.zeros(n, dtype=np.int64)
+        self._sparse = np.zeros(n, dtype=np.bool_)
+        self._fluid_before = np.zeros(n + 1, dtype=np.int64)
+        self._lower = np.zeros(3)
+        self._lower[:dim] = model.grid.lower
+        self._cell = np.asarray(model.grid.cell, dtype=np.float64)
         dens = get_kernel(density_kernel or kernel)
         grad = get_kernel(gradient_kernel or kernel)
         self._dkid = dk.KERNEL_IDS[dens.name]
@@ -134,6 +139,7 @@ class DFSPHSolver(Solver):
         self._kappa_v = np.zeros(n)  # the divergence solve's
         self._p = np.zeros(n)
         self._dvp = np.zeros((dim, n))
+        self._part = np.zeros(((n + dk.STAT_CHUNK - 1) // dk.STAT_CHUNK, 4))
         self._swap = np.zeros(n)
         self.passes = _Work(np.zeros((dim, n)))
         # The Jacobi relaxation (as IISPH's): unrelaxed, the divergence sweeps of the first
@@ -179,6 +185,7 @@ class DFSPHSolver(Solver):
         """Cell order for the state and for the warm starts."""
         g = self.neighbours.grid
         order = g.sort(self.state.pos)
+        dk.sort_cells_by_x(self.state.pos, order, g.cell_start)
         self.state.reorder(order)
         for name in ("_kappa", "_kappa_v", "_impulse"):
             a = getattr(self, name)
@@ -195,10 +202,14 @@ class DFSPHSolver(Solver):
         self._sort()
         nb = self.neighbours
         m = self.model
+        np.cumsum(self.kind == 0, out=self._fluid_before[1:])
         while True:
             dk.build_pairs(self.state.pos, self.kind, self._cells, nb.cell_start, nb.dims,
                            nb.per, nb.box, m.H, self._dkid, self._gkid, self._w_norm,
-                           self._g_norm, self._nl, self._cnt, self._w, self._gw, self._bsum)
+                           self._g_norm, self._nl, self._cnt, self._w, self._gw, self._bsum,
+                           self._fluid_before, self._akinci, self._lower, self._cell,
+                           m.mass, self._w0, m.rho0, self.state.rho, self._inv_d,
+                           self._d_floor)
             longest = int(self._cnt.max()) if self.n else 0
             if longest <= self._nl.shape[1]:
                 break
@@ -207,9 +218,23 @@ class DFSPHSolver(Solver):
             self._w = np.zeros((self.n, cap))
             self._gw = np.zeros((self.n, cap, m.dim), dtype=GW_DTYPE)
         t1 = time.perf_counter()
-        dk.densities(self.kind, self._bsum, self._nl, self._cnt, self._w, self._gw, m.mass,
-                     self._w0, m.rho0, self._akinci, self._psi, self.state.rho,
-                     self._inv_d, self._d_floor)
+        if self._akinci:  # (else build_pairs summed the densities and factors)
+            dk.densities(self.kind, self._bsum, self._nl, self._cnt, self._w, self._gw,
+                         m.mass, self._w0, m.rho0, self._akinci, self._psi, self.state.rho,
+                         self._inv_d, self._d_floor)
+        # Particles with fewer than half a lattice's neighbours (spray, a free surface's
+        # corners) start their solves cold: the pressure of their last step, solved with a
+        # small D_i (neighbours near the kernel's edge), kicks them as their neighbours come
+        # closer (the 3D dam break's spray blew up at t = 0.95 s with warm starts there).
+        self._sparse = self._cnt < 0.5 * m.lattice_neighbours
+        # the boundary particles with fluid neighbours, and their extrapolation's factors
+        self._bact = np.flatnonzero((self.kind != 0) & (self._cnt > 0))
+        if not self._akinci:
+            self._inv_den = np.empty(self._bact.size)
+            self._hydro = np.empty(self._bact.size)
+            dk.boundary_weights(self.pos, self.kind, self._nl, self._cnt, self._w, self._bact,
+                                np.asarray(m.gravity, dtype=np.float64), m.rho0, nb.per,
+                                nb.box, self._inv_den, self._hydro)
         if self._impulse_t > 0.0:
             dk.pressure_of(self._impulse, 1.0 / self._impulse_t, self.rho, self.kind,
                            self._p)
@@ -231,6 +256,7 @@ class DFSPHSolver(Solver):
         vel = self.vel
         if warm > 0.0:
             np.multiply(kappa, warm, out=self._dk)
+            self._dk[self._sparse] = 0.0
             kappa[:] = self._dk
             if not self._akinci:
                 # the boundary's kappa from the warm fluid's (its dk: all of it)
@@ -240,18 +266,16 @@ class DFSPHSolver(Solver):
         else:
             kappa[:] = 0.0
         it = 0
+        part = self._part
         while True:
-            dk.divergence(vel, *args, self._rate)
-            dk.kappa_update(self.kind, self.rho, self._rate, self._inv_d, kappa, self._dk,
-                            self._err, self._comp, dt, m.rho0, self._omega,
-                            share if density else 0.0)
+            dk.rate_update(vel, *args, self.rho, self._inv_d, kappa, self._dk, dt, m.rho0,
+                           self._omega, share if density else 0.0, part)
             if not self._akinci:
                 self._extrapolate(kappa, density)
-            residual, _ = dk.fluid_stats(self._err, self.kind)
+            residual, mean, big = dk.reduce_parts(part)
             if (it >= s.min_iterations and residual <= tol) or it >= s.max_iterations:
-                # kappa_update's last change was not applied: take it back.
+                # the last update was not applied: take it back.
                 kappa -= self._dk
-                mean, big = dk.fluid_stats(self._comp, self.kind)
                 return it, mean, big
             dk.apply_kappa(vel, *args, self._dk, dt, self._dvp)
             it += 1
@@ -292,10 +316,8 @@ class DFSPHSolver(Solver):
 
     def _extrapolate(self, kappa: np.ndarray, density: bool) -> None:
         """The boundary particles' kappa from the fluid's (boundary = "extrapolated")."""
-        nb = self.neighbours
-        g = self.model.gravity if density else self._zero_g
-        dk.boundary_kappa(self.pos, self.kind, self._nl, self._cnt, self._w, kappa, self._dk,
-                          g, self.model.rho0, nb.per, nb.box)
+        dk.boundary_kappa(self._bact, self._nl, self._cnt, self._w, kappa, self._dk,
+                               self._inv_den, self._hydro, density)
 
     def next_dt(self) -> float:
         """CFL on the flow speed, the force limit of the non-pressure accelerations and the

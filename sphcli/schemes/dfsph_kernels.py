@@ -273,39 +273,173 @@ def kernel_values(kid, q):
 CHUNK = 256  # particles per piece of work (the span buffer is allocated once per piece)
 
 
+@_inline
+def _store(i, j, k, cap, r2, dxv, dyv, dzv, dim, inv_h, dkid, gkid, w_norm, g_norm,
+           nl, w, gw):
+    if k < cap:
+        q = math.sqrt(r2) * inv_h
+        nl[i, k] = j
+        w[i, k] = w_norm * _f(dkid, q)
+        gs = g_norm * _dfq(gkid, q)
+        gw[i, k, 0] = gs * dxv
+        gw[i, k, 1] = gs * dyv
+        if dim == 3:
+            gw[i, k, 2] = gs * dzv
+
+
+@_par
+def sort_cells_by_x(pos, order, cell_start):
+    """Order each cell's particles by x (an insertion sort of its stretch of order, stable:
+    the same on any number of threads). The cells of a row of the grid are contiguous and
+    in x order, so a row's particles are then sorted by x, and build_pairs reads only the
+    stretch within H of a particle along x."""
+    for c in nb.prange(cell_start.size - 1):
+        a = cell_start[c]
+        b = cell_start[c + 1]
+        for k in range(a + 1, b):
+            o = order[k]
+            x = pos[0, o]
+            m = k - 1
+            while m >= a and pos[0, order[m]] > x:
+                order[m + 1] = order[m]
+                m -= 1
+            order[m + 1] = o
+
+
+@_inline
+def _face_gap(d, v, lo, size, i):
+    """Distance along one axis from coordinate v to the cells d = -1 / +1 away from its
+    cell i (whose lower face is lo + i size); 0 for its own cell (d = 0)."""
+    if d < 0:
+        g = v - (lo + i * size)
+    elif d > 0:
+        g = lo + (i + 1) * size - v
+    else:
+        g = 0.0
+    return g if g > 0.0 else 0.0
+
+
+@_inline
+def _first_above(pos, a, b, x):
+    """The first index in [a, b) whose pos[0] > x (pos[0, a:b] sorted ascending)."""
+    while a < b:
+        m = (a + b) >> 1
+        if pos[0, m] > x:
+            b = m
+        else:
+            a = m + 1
+    return a
+
+
 @_par
 def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g_norm,
-                nl, cnt, w, gw, bsum):
+                nl, cnt, w, gw, bsum, fluid_before, akinci, lower, cell, mass, w0, rho0, rho,
+                inv_d, d_floor):
     """Full neighbour lists (j != i, r < H) in cell order, with W_ij (density kernel) and
-    grad_i W_ij (gradient kernel). cells: each sorted particle's cell. A boundary particle's
-    row holds its fluid neighbours only (nothing else reads the others: a wall particle away
-    from the fluid has an empty row and costs the sweeps nothing), and bsum the sum of W over
-    its boundary neighbours (Akinci's volume). Rows longer than the lists hold are counted
-    in cnt but not stored: the caller grows the lists and repeats."""
+    grad_i W_ij (gradient kernel). cells: each sorted particle's cell; each cell's particles
+    sorted by x (sort_cells_by_x); fluid_before[j]: the number of fluid particles before
+    sorted index j. A boundary particle's row holds its fluid neighbours only (nothing else
+    reads the others), and, with Akinci's volumes (akinci), bsum the sum of W over its
+    boundary neighbours. A boundary particle with no fluid in its stencil is no fluid
+    particle's neighbour: its row is left empty without a search (the walls away from the
+    fluid cost nothing). Rows longer than the lists hold are counted in cnt but not stored:
+    the caller grows the lists and repeats.
+
+    Without Akinci's volumes every particle has the fluid's mass: the rows then take the
+    mass-weighted gradients m grad W_ij at once, W_ij is kept in the boundary rows only
+    (their extrapolation's weights), and each fluid particle's density and 1 / D_i are
+    summed here (what densities does with Akinci's volumes, as it does).
+
+    The candidates: of each row of 3 cells along x (lower, cell: the grid's origin and cell
+    sizes), a row whose cells are farther than H from the particle across y and z is
+    skipped; in the others, only the stretch within sqrt(H^2 - gap^2) of it along x is read
+    (a bisection on the row's x order), unless x is periodic (the row then wraps: read
+    whole). About half the candidates of the whole 3 x 3 x 3 cells."""
     dim = pos.shape[0]
     n = pos.shape[1]
     cap = nl.shape[1]
     H2 = H * H
     inv_h = 1.0 / H
+    nx = dims[0]
+    ny = dims[1]
+    nz = dims[2]
+    px = per[0] != 0 and nx > 1
+    py = per[1]
+    pz = per[2] if dim == 3 else False
+    fold = not akinci
+    gm = g_norm * mass if fold else g_norm
     pieces = (n + CHUNK - 1) // CHUNK
     for piece in nb.prange(pieces):
         spans = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
-        d = np.empty(3)
+        lim = np.empty(MAX_FULL_SPANS)
         for i in range(piece * CHUNK, min(n, (piece + 1) * CHUNK)):
             ix, iy, iz = _cell_coords(cells[i], dims)
-            ns = full_spans(cell_start, ix, iy, iz, dims, per, spans)
-            k = 0
             boundary = kind[i] != 0
-            bs = 0.0
-            for s in range(ns):
-                for j in range(spans[s, 0], spans[s, 1]):
-                    if j == i:
+            xi = pos[0, i]
+            yi = pos[1, i]
+            zi = pos[2, i] if dim == 3 else 0.0
+            cnt[i] = 0
+            bsum[i] = 0.0
+            ns = 0
+            fluid_near = False
+            for dz in range(-1, 2):
+                if nz > 1:
+                    jz = _wrap(iz + dz, nz, per[2])
+                    gz = _face_gap(dz, zi, lower[2], cell[2], iz)
+                else:
+                    jz = 0 if dz == 0 else -1
+                    gz = 0.0
+                if jz < 0:
+                    continue
+                for dy in range(-1, 2):
+                    jy = _wrap(iy + dy, ny, per[1]) if ny > 1 else (0 if dy == 0 else -1)
+                    if jy < 0:
                         continue
-                    r2 = 0.0
-                    for a in range(dim):
-                        d[a] = min_image(pos[a, i] - pos[a, j], per[a], box[a], box[3 + a])
-                        r2 += d[a] * d[a]
-                    if r2 >= H2:
+                    gy = _face_gap(dy, yi, lower[1], cell[1], iy) if ny > 1 else 0.0
+                    # (margins of 1e-9 H: a pair at r = H on the lattice, rounded to just
+                    # inside, is a neighbour as grid.pairs_full finds it)
+                    e2 = gy * gy + gz * gz
+                    if e2 >= H2 * (1.0 - 1e-9):
+                        continue
+                    k0 = ns
+                    ns = _row(cell_start, ix, (jy + ny * jz) * nx, nx, px, spans, ns)
+                    for s in range(k0, ns):
+                        lim[s] = math.sqrt(H2 - e2) + 1e-9 * H
+                        if fluid_before[spans[s, 1]] > fluid_before[spans[s, 0]]:
+                            fluid_near = True
+            if boundary:
+                rho[i] = rho0
+                inv_d[i] = 0.0
+                if not fluid_near:
+                    continue
+            k = 0
+            bs = 0.0
+            ws = 0.0  # fold: sum W, sum m grad W, sum over fluid j of |m grad W|^2
+            sx = 0.0
+            sy = 0.0
+            sz = 0.0
+            sq = 0.0
+            for s in range(ns):
+                a = spans[s, 0]
+                b = spans[s, 1]
+                if boundary and not akinci and fluid_before[b] == fluid_before[a]:
+                    continue
+                if not px:  # the row's stretch within the reach along x
+                    a = _first_above(pos, a, b, xi - lim[s])
+                    hi = xi + lim[s]
+                else:
+                    hi = math.inf
+                for j in range(a, b):
+                    if pos[0, j] >= hi:
+                        break
+                    dxv = min_image(xi - pos[0, j], px, box[0], box[3])
+                    dyv = min_image(yi - pos[1, j], py, box[1], box[4])
+                    r2 = dxv * dxv + dyv * dyv
+                    dzv = 0.0
+                    if dim == 3:
+                        dzv = min_image(zi - pos[2, j], pz, box[2], box[5])
+                        r2 += dzv * dzv
+                    if r2 >= H2 or j == i:
                         continue
                     if boundary and kind[j] != 0:
                         bs += w_norm * _f(dkid, math.sqrt(r2) * inv_h)
@@ -313,13 +447,33 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
                     if k < cap:
                         q = math.sqrt(r2) * inv_h
                         nl[i, k] = j
-                        w[i, k] = w_norm * _f(dkid, q)
-                        gs = g_norm * _dfq(gkid, q)
-                        for a in range(dim):
-                            gw[i, k, a] = gs * d[a]
+                        wk = w_norm * _f(dkid, q)
+                        if boundary or not fold:
+                            w[i, k] = wk
+                        gs = gm * _dfq(gkid, q)
+                        gx = np.float32(gs * dxv)
+                        gy = np.float32(gs * dyv)
+                        gw[i, k, 0] = gx
+                        gw[i, k, 1] = gy
+                        gz = np.float32(0.0)
+                        if dim == 3:
+                            gz = np.float32(gs * dzv)
+                            gw[i, k, 2] = gz
+                        if fold and not boundary:
+                            ws += wk
+                            sx += gx
+                            sy += gy
+                            sz += gz
+                            if kind[j] == 0:
+                                sq += (np.float64(gx) * gx + np.float64(gy) * gy
+                                       + np.float64(gz) * gz)
                     k += 1
             cnt[i] = k
             bsum[i] = bs
+            if fold and not boundary and k <= cap:
+                rho[i] = mass * (w0 + ws)
+                dd = sx * sx + sy * sy + sz * sz + sq
+                inv_d[i] = 1.0 / dd if dd > d_floor else 0.0
 
 
 @_par
@@ -374,62 +528,128 @@ def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, akinci, psi, rho, inv_
         inv_d[i] = 1.0 / dd if dd > d_floor else 0.0
 
 
+STAT_CHUNK = 4096  # particles per partial sum of the solves' statistics (fixed: thread-independent)
+
+
 @_par
-def divergence(vel, kind, nl, cnt, mgw, out):
-    """D rho_i / Dt = sum_j m_j (v_i - v_j) . grad W_ij (mgw: the mass-weighted gradients;
-    boundary particles move with their prescribed velocity) for the fluid; 0 elsewhere."""
+def rate_update(vel, kind, nl, cnt, mgw, rho, inv_d, kappa, dk, dt, rho0, scale, share,
+                part):
+    """One Jacobi iteration's pass over the fluid. Each fluid particle's density rate
+    D rho_i / Dt = sum_j m_j (v_i - v_j) . grad W_ij from the current velocities (mgw: the
+    mass-weighted gradients; boundary particles move with their prescribed velocity), and
+    its update of kappa >= 0: density solve (share > 0): s_i = share (rho_i - rho0) + dt
+    rate_i, share the part of the present density error this step removes (1; less for a
+    step cut short to hit an output time: removing all of it within a tiny dt would kick
+    the particles at (rho - rho0) / dt); divergence solve (share = 0): s_i = dt rate_i;
+    kappa_i += scale s_i / (dt^2 D_i), scale the relaxation, clamped at 0 (no tension: a
+    warm start that pushes too hard relaxes, a free surface stays free). dk: the change
+    (0 for boundary particles). The residual of the complementarity problem kappa >= 0,
+    s <= 0, kappa s = 0 is |s_i| / rho0 where kappa_i > 0 (a pressed particle must sit at
+    rho0: an over-pressure, from a warm start, counts), else the compression max(s_i, 0) /
+    rho0. Per chunk of STAT_CHUNK particles c, part[c] = (sum of the residuals, fluid
+    particles, sum of the compressions, largest compression), before the update
+    (reduce_parts adds them in order: the same on any number of threads)."""
     dim = vel.shape[0]
-    for i in nb.prange(kind.size):
-        if kind[i] != 0:
-            out[i] = 0.0
-            continue
-        s = 0.0
-        if dim == 3:
+    n = kind.size
+    inv_dt2 = 1.0 / (dt * dt)
+    for c in nb.prange(part.shape[0]):
+        es = 0.0
+        cs = 0.0
+        cm = 0.0
+        nf = 0
+        for i in range(c * STAT_CHUNK, min(n, (c + 1) * STAT_CHUNK)):
+            if kind[i] != 0:
+                dk[i] = 0.0
+                continue
+            r = 0.0
             vx = vel[0, i]
             vy = vel[1, i]
-            vz = vel[2, i]
-            for k in range(cnt[i]):
-                j = nl[i, k]
-                s += ((vx - vel[0, j]) * mgw[i, k, 0] + (vy - vel[1, j]) * mgw[i, k, 1]
-                      + (vz - vel[2, j]) * mgw[i, k, 2])
-        else:
-            vx = vel[0, i]
-            vy = vel[1, i]
-            for k in range(cnt[i]):
-                j = nl[i, k]
-                s += (vx - vel[0, j]) * mgw[i, k, 0] + (vy - vel[1, j]) * mgw[i, k, 1]
-        out[i] = s
+            if dim == 3:
+                vz = vel[2, i]
+                for k in range(cnt[i]):
+                    j = nl[i, k]
+                    r += ((vx - vel[0, j]) * mgw[i, k, 0] + (vy - vel[1, j]) * mgw[i, k, 1]
+                          + (vz - vel[2, j]) * mgw[i, k, 2])
+            else:
+                for k in range(cnt[i]):
+                    j = nl[i, k]
+                    r += (vx - vel[0, j]) * mgw[i, k, 0] + (vy - vel[1, j]) * mgw[i, k, 1]
+            s = dt * r + share * (rho[i] - rho0)
+            comp = s / rho0 if s > 0.0 else 0.0
+            err = abs(s) / rho0 if kappa[i] > 0.0 else comp
+            k_new = kappa[i] + scale * s * inv_d[i] * inv_dt2
+            if k_new < 0.0:
+                k_new = 0.0
+            dk[i] = k_new - kappa[i]
+            kappa[i] = k_new
+            es += err
+            cs += comp
+            if comp > cm:
+                cm = comp
+            nf += 1
+        part[c, 0] = es
+        part[c, 1] = nf
+        part[c, 2] = cs
+        part[c, 3] = cm
+
+
+@_jit
+def reduce_parts(part):
+    """(mean residual, mean compression, largest compression) over the fluid from
+    rate_update's partial sums, added in chunk order."""
+    es = 0.0
+    cs = 0.0
+    cm = 0.0
+    nf = 0.0
+    for c in range(part.shape[0]):
+        es += part[c, 0]
+        nf += part[c, 1]
+        cs += part[c, 2]
+        if part[c, 3] > cm:
+            cm = part[c, 3]
+    if nf == 0.0:
+        return 0.0, 0.0, 0.0
+    return es / nf, cs / nf, cm
 
 
 @_par
-def kappa_update(kind, rho, rate, inv_d, kappa, dk, err, comp, dt, rho0, scale, share):
-    """One Jacobi update of kappa >= 0 from the predicted state: density solve (share > 0):
-    s_i = share (rho_i - rho0) + dt rate_i, kappa_i += s_i / (dt^2 D_i), share the part of
-    the present density error this step removes (1; less for a step cut short to hit an
-    output time: removing all of it within a tiny dt would kick the particles at
-    (rho - rho0) / dt); divergence solve (share = 0): s_i = dt rate_i, kappa_i += s_i /
-    (dt^2 D_i) (the same units: kappa v is the divergence's pressure over this step).
-    Clamped at 0 (no tension: a warm start that pushes too hard relaxes, a free surface
-    stays free). dk: the change; comp: the
-    particle's compression max(s_i, 0) / rho0 before the update; err: its residual of the
-    complementarity problem kappa >= 0, s <= 0, kappa s = 0: |s_i| / rho0 where kappa_i > 0
-    (a pressed particle must sit at rho0: an over-pressure, from a warm start, counts),
-    else the compression. scale: the relaxation of the update (1: plain Jacobi)."""
-    inv_dt2 = 1.0 / (dt * dt)
-    for i in nb.prange(kind.size):
-        if kind[i] != 0:
-            dk[i] = 0.0
-            err[i] = 0.0
-            comp[i] = 0.0
-            continue
-        s = dt * rate[i] + share * (rho[i] - rho0)
-        comp[i] = s / rho0 if s > 0.0 else 0.0
-        err[i] = abs(s) / rho0 if kappa[i] > 0.0 else comp[i]
-        k_new = kappa[i] + scale * s * inv_d[i] * inv_dt2
-        if k_new < 0.0:
-            k_new = 0.0
-        dk[i] = k_new - kappa[i]
-        kappa[i] = k_new
+def boundary_weights(pos, kind, nl, cnt, w, active, gravity, rho0, per, box, inv_den, hydro):
+    """Once per step, for the boundary particles with fluid neighbours (active): 1 / sum_f
+    W_bf and the hydrostatic part of their extrapolated kappa, sum_f g . (x_b - x_f) W_bf /
+    (rho0 sum_f W_bf) (boundary_kappa)."""
+    dim = pos.shape[0]
+    for m in nb.prange(active.size):
+        b = active[m]
+        den = 0.0
+        gs = 0.0
+        for k in range(cnt[b]):
+            f = nl[b, k]
+            gx = 0.0
+            for a in range(dim):
+                gx += gravity[a] * min_image(pos[a, b] - pos[a, f], per[a], box[a],
+                                             box[3 + a])
+            gs += gx * w[b, k]
+            den += w[b, k]
+        inv_den[m] = 1.0 / den if den > 0.0 else 0.0
+        hydro[m] = gs * inv_den[m] / rho0
+
+
+@_par
+def boundary_kappa(active, nl, cnt, w, kappa, dk, inv_den, hydro, with_hydro):
+    """boundary_kappa over the active boundary particles with boundary_weights' factors:
+    kappa_b = max(sum_f kappa_f W_bf / sum_f W_bf (+ the hydrostatic part), 0)."""
+    for m in nb.prange(active.size):
+        b = active[m]
+        num = 0.0
+        for k in range(cnt[b]):
+            num += kappa[nl[b, k]] * w[b, k]
+        kb = num * inv_den[m]
+        if with_hydro:
+            kb += hydro[m]
+        if kb < 0.0:
+            kb = 0.0
+        dk[b] = kb - kappa[b]
+        kappa[b] = kb
 
 
 @_par
@@ -443,6 +663,8 @@ def apply_kappa(vel, kind, nl, cnt, mgw, dk, dt, dvp):
     row's mgw is psi_b grad_b W_bi = -psi_b grad_i W_ib."""
     dim = vel.shape[0]
     for i in nb.prange(kind.size):
+        if cnt[i] == 0:
+            continue
         ki = dk[i]
         dx = 0.0
         dy = 0.0
@@ -465,35 +687,6 @@ def apply_kappa(vel, kind, nl, cnt, mgw, dk, dt, dvp):
 
 
 @_par
-def boundary_kappa(pos, kind, nl, cnt, w, kappa, dk, gravity, rho0, per, box):
-    """Each boundary particle's kappa extrapolated from its fluid neighbours (Adami, Hu &
-    Adams 2012): sum_f (kappa_f + g . (x_b - x_f) / rho0) W_bf / sum_f W_bf (gravity: the
-    density solve's hydrostatic part; 0 for the divergence solve), at least 0, 0 without
-    fluid neighbours; dk_b its change."""
-    dim = pos.shape[0]
-    for b in nb.prange(kind.size):
-        if kind[b] == 0:
-            continue
-        num = 0.0
-        den = 0.0
-        for k in range(cnt[b]):
-            f = nl[b, k]
-            if kind[f] != 0:
-                continue
-            gx = 0.0
-            for a in range(dim):
-                gx += gravity[a] * min_image(pos[a, b] - pos[a, f], per[a], box[a],
-                                             box[3 + a])
-            num += (kappa[f] + gx / rho0) * w[b, k]
-            den += w[b, k]
-        kb = num / den if den > 0.0 else 0.0
-        if kb < 0.0:
-            kb = 0.0
-        dk[b] = kb - kappa[b]
-        kappa[b] = kb
-
-
-@_par
 def viscous_forces(pos, vel, rho, kind, nl, cnt, mgw, rho0, gravity, nu, ac0h, eta2, per,
                    box, acc):
     """The non-pressure accelerations of the fluid: gravity, laminar viscosity (Morris,
@@ -503,35 +696,56 @@ def viscous_forces(pos, vel, rho, kind, nl, cnt, mgw, rho0, gravity, nu, ac0h, e
     (r^2 + eta^2)). Boundary particles take part with mass psi_b, density rho0 and their
     prescribed velocity (no slip). 0 for boundary particles."""
     dim = pos.shape[0]
+    three = dim == 3
     for i in nb.prange(kind.size):
-        a = np.zeros(3)
-        if kind[i] == 0:
-            for k in range(cnt[i]):
-                j = nl[i, k]
-                rj = rho[j] if kind[j] == 0 else rho0
-                xv = 0.0
-                r2 = 0.0
-                for c in range(dim):
-                    d = min_image(pos[c, i] - pos[c, j], per[c], box[c], box[3 + c])
-                    xv += d * (vel[c, i] - vel[c, j])
-                    r2 += d * d
-                if nu > 0.0:
-                    xg = 0.0
-                    for c in range(dim):
-                        d = min_image(pos[c, i] - pos[c, j], per[c], box[c], box[3 + c])
-                        xg += d * mgw[i, k, c]  # m_j x_ij . grad W_ij
-                    lap = nu * (rho[i] + rj) / (rho[i] * rj) * xg / (r2 + eta2)
-                    for c in range(dim):
-                        a[c] += lap * (vel[c, i] - vel[c, j])
-                if ac0h > 0.0 and xv < 0.0:
-                    coef = ac0h * xv / (0.5 * (rho[i] + rj) * (r2 + eta2))
-                    for c in range(dim):
-                        a[c] += coef * mgw[i, k, c]
-            for c in range(dim):
-                acc[c, i] = a[c] + gravity[c]
-        else:
+        if kind[i] != 0:
             for c in range(dim):
                 acc[c, i] = 0.0
+            continue
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        xi = pos[0, i]
+        yi = pos[1, i]
+        zi = pos[2, i] if three else 0.0
+        ui = vel[0, i]
+        vi = vel[1, i]
+        wi = vel[2, i] if three else 0.0
+        ri = rho[i]
+        for k in range(cnt[i]):
+            j = nl[i, k]
+            rj = rho[j] if kind[j] == 0 else rho0
+            dxv = min_image(xi - pos[0, j], per[0], box[0], box[3])
+            dyv = min_image(yi - pos[1, j], per[1], box[1], box[4])
+            du = ui - vel[0, j]
+            dv = vi - vel[1, j]
+            gx = mgw[i, k, 0]
+            gy = mgw[i, k, 1]
+            if three:
+                dzv = min_image(zi - pos[2, j], per[2], box[2], box[5])
+                dw = wi - vel[2, j]
+                gz = mgw[i, k, 2]
+            else:
+                dzv = 0.0
+                dw = 0.0
+                gz = 0.0
+            xv = dxv * du + dyv * dv + dzv * dw
+            r2 = dxv * dxv + dyv * dyv + dzv * dzv
+            if nu > 0.0:
+                xg = dxv * gx + dyv * gy + dzv * gz  # m_j x_ij . grad W_ij
+                lap = nu * (ri + rj) / (ri * rj) * xg / (r2 + eta2)
+                ax += lap * du
+                ay += lap * dv
+                az += lap * dw
+            if ac0h > 0.0 and xv < 0.0:
+                coef = ac0h * xv / (0.5 * (ri + rj) * (r2 + eta2))
+                ax += coef * gx
+                ay += coef * gy
+                az += coef * gz
+        acc[0, i] = ax + gravity[0]
+        acc[1, i] = ay + gravity[1]
+        if three:
+            acc[2, i] = az + gravity[2]
 
 
 @_par
@@ -555,26 +769,6 @@ def total_acc(acc, dvp, kind, dt, gravity):
                 acc[a, i] += dvp[a, i] * inv
             else:
                 acc[a, i] = gravity[a] + dvp[a, i] * inv
-
-
-@_jit
-def fluid_stats(err, kind):
-    """(mean over the fluid, max) of err, summed in fixed chunks in order (the same on
-    any number of threads)."""
-    n = err.size
-    total = 0.0
-    big = 0.0
-    count = 0
-    for c in range((n + 4095) // 4096):
-        part = 0.0
-        for i in range(c * 4096, min(n, (c + 1) * 4096)):
-            if kind[i] == 0:
-                part += err[i]
-                count += 1
-                if err[i] > big:
-                    big = err[i]
-        total += part
-    return (total / count if count else 0.0), big
 
 
 @_par
