@@ -13,6 +13,8 @@ What a checkpoint holds (RUN_DIR/checkpoint.h5, an HDF5 file):
 - the bodies' poses (X, R, V, omega, angle), free 3D bodies' angular momentum L, the loads
   accumulated since the last frame (impulse, angular impulse, elapsed time, the last mean
   force and torque) and the penetration counts;
+- a scheme's own state between steps (Solver.scheme_state: none for WCSPH; DFSPH's warm
+  starts, pressure impulses and solver statistics since the last frame);
 - the clock (t, steps, the last dt) and the run loop's counters (frames, probe samples, the
   next frame, sample and checkpoint indices, the frame times for the VTU indexes);
 - the case's identity: a hash of the resolved case with time.end left out (the one key a
@@ -121,6 +123,11 @@ def capture(sim) -> tuple[dict, dict[str, np.ndarray]]:
         "k_sample": sim._k_sample, "k_checkpoint": sim.k_checkpoint,
         "last_frame_t": sim.last_frame_t, "frame_times": list(sim.frame_times),
     }
+    # a scheme's own state between steps (DFSPH: the warm starts; sphcli.schemes)
+    scheme_arrays, scheme_meta = s.scheme_state()
+    for name, a in scheme_arrays.items():
+        arrays[f"scheme/{name}"] = a
+    meta["scheme"] = scheme_meta
     b = s.bodies
     if b is not None:
         B = len(b.specs)
@@ -186,6 +193,8 @@ def restore(sim, ck: Checkpoint) -> None:
         if not st.continuity:  # summation density: recomputed, saved: the same numbers
             _into(st.rho, a["state/rho"], ck.path, "state/rho")
     s._have_forces = bool(m["have_forces"])
+    s.restore_scheme_state({k[7:]: v for k, v in a.items() if k.startswith("scheme/")},
+                           m.get("scheme", {}), ck.path)
     sim.frames, sim.samples = int(m["frames"]), int(m["samples"])
     sim.k_out, sim._k_sample = int(m["k_out"]), int(m["k_sample"])
     sim.k_checkpoint = int(m["k_checkpoint"])

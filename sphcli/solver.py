@@ -268,6 +268,14 @@ class Solver:
         self.state.steps += 1
         return dt
 
+    def scheme_state(self) -> tuple[dict, dict]:
+        """What a checkpoint saves of the scheme beyond the state and work arrays: (arrays
+        in slot order, JSON-able values). WCSPH has none."""
+        return {}, {}
+
+    def restore_scheme_state(self, arrays: dict, meta: dict, path) -> None:
+        """Take back scheme_state's arrays and values from a checkpoint (path: for errors)."""
+
     def scheme_diagnostics(self) -> dict:
         """The scheme's own diagnostics.csv columns since the last frame (none for WCSPH;
         sphcli.schemes)."""

@@ -3,6 +3,7 @@ momentum kept by the pressure solves to round-off, the 2D dam break against Mart
 the keys DFSPH refuses, its diagnostics.csv columns, and WCSPH left as it was."""
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -11,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from runcompare import differences
 from sphcli.case.load import CaseError, load_case, load_case_text
 from sphcli.io import read_diagnostics, read_vtkhdf
 from sphcli.kernels import KERNELS
@@ -499,3 +501,42 @@ def test_check_estimates_the_steps_of_the_scheme():
     assert w["estimated_steps"] > 10 * d["estimated_steps"]
     # DFSPH's pair table counts in the memory estimate
     assert d["memory"]["per_particle_bytes"] > w["memory"]["per_particle_bytes"] + 1000
+
+
+def test_resume_is_bit_identical(tmp_path, monkeypatch):
+    """A DFSPH run crashed after two thirds of its steps and resumed from its last
+    checkpoint (sphcli run --resume) is bit-identical to the run never stopped: the
+    checkpoint holds the warm starts, the pressure impulses and the statistics since the
+    last frame (DFSPHSolver.scheme_state). Without them the resumed solves start cold and
+    the pressures, then the positions, differ (checked: not identical)."""
+    from sphcli import checkpoint as ckpt
+    from sphcli import simulation
+    from sphcli.simulation import run_case
+
+    sets = ("particles.dx=0.04", "time.end=0.25", "output.every=0.0625",
+            "output.checkpoint_every=0.1")
+    ref = tmp_path / "ref"
+    run_case(load_case(TANK, sets), ref, threads=1)
+    steps = json.loads((ref / "run.json").read_text())["steps"]
+
+    class Crash(BaseException):
+        pass
+
+    orig = simulation.ProgressOutput.on_step
+
+    def on_step(self, sim):
+        orig(self, sim)
+        if sim.steps == steps * 2 // 3:
+            raise Crash
+
+    out = tmp_path / "crashed"
+    monkeypatch.setattr(simulation.ProgressOutput, "on_step", on_step)
+    with pytest.raises(Crash):
+        run_case(load_case(TANK, sets), out, threads=1)
+    monkeypatch.undo()
+    ck = ckpt.load(out)
+    assert 0.0 < ck.t < 0.25 and "scheme/kappa" in ck.arrays
+    assert np.abs(ck.arrays["scheme/kappa"]).max() > 0.0
+    res = simulation.resume_run(out)
+    assert res.status == "completed"
+    assert differences(ref, out) == []

@@ -69,8 +69,8 @@ def gradient_calibration(grad_kernel: str, density_kernel: str, dim: int,
 
 
 class _Work:
-    """What sphcli.checkpoint reads of a solver's work arrays (acc only: the warm starts are
-    not saved, a resumed run starts its solves cold)."""
+    """What sphcli.checkpoint reads of a solver's work arrays (acc; the warm starts are the
+    scheme's state: DFSPHSolver.scheme_state)."""
 
     def __init__(self, acc):
         self.acc = acc
@@ -411,6 +411,36 @@ class DFSPHSolver(Solver):
         from sphcli.integrate import drift
 
         drift(self.pos, self.vel, dt)
+
+    # -- checkpoints -----------------------------------------------------------------------
+    _STATE_ARRAYS = ("_kappa", "_kappa_v", "_impulse")
+
+    def scheme_state(self) -> tuple[dict, dict]:
+        """The warm starts (both solves' kappa), the pressure impulses since the last frame,
+        the last full step's dt and the statistics since the last frame: with them a
+        resumed run is bit-identical to one never stopped."""
+        arrays = {name[1:]: getattr(self, name) for name in self._STATE_ARRAYS}
+        meta = {"dt_full": self._dt_full, "impulse_t": self._impulse_t,
+                "stats": dict(self._stats), "iterations_total": list(self.iterations_total),
+                "last": dict(self.last)}
+        return arrays, meta
+
+    def restore_scheme_state(self, arrays: dict, meta: dict, path) -> None:
+        from sphcli.checkpoint import CheckpointError
+
+        for name in self._STATE_ARRAYS:
+            a = arrays.get(name[1:])
+            dst = getattr(self, name)
+            if a is None or a.shape != dst.shape or a.dtype != dst.dtype:
+                raise CheckpointError(f"{path}: scheme/{name[1:]}: missing or not the case's "
+                                      f"(shape {dst.shape} {dst.dtype}): a checkpoint of "
+                                      "another scheme or sphcli version")
+            dst[...] = a
+        self._dt_full = float(meta["dt_full"])
+        self._impulse_t = float(meta["impulse_t"])
+        self._stats = dict(meta["stats"])
+        self.iterations_total = [int(x) for x in meta["iterations_total"]]
+        self.last = dict(meta["last"])
 
     # -- diagnostics -----------------------------------------------------------------------
     def _reset_stats(self) -> None:
