@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numba as nb
 
+from sphcli.physics.capillary import capillary_dt
+
 _par = nb.njit(cache=True, parallel=True, fastmath=True)
 
 
@@ -122,9 +124,14 @@ INTEGRATORS = {
 
 
 def dt_limits(h: float, c0: float, vmax: float, amax: float, nu: float,
-              cfl: float, force: float, viscous: float) -> dict[str, float]:
-    """The three stability limits (Monaghan 1992; Morris et al. 1997), h = H / 2."""
+              cfl: float, force: float, viscous: float, *, sigma: float = 0.0,
+              rho0: float = 0.0) -> dict[str, float]:
+    """The three stability limits (Monaghan 1992; Morris et al. 1997), h = H / 2, and with
+    surface tension (sigma > 0) a fourth, "capillary": sqrt(rho0 h^3 / (2 pi sigma))
+    (Brackbill et al. 1992)."""
     lim = {"cfl": cfl * h / (c0 + vmax)}
     lim["force"] = force * math.sqrt(h / amax) if amax > 0.0 else math.inf
     lim["viscous"] = viscous * h * h / nu if nu > 0.0 else math.inf
+    if sigma > 0.0:
+        lim["capillary"] = capillary_dt(rho0, h, sigma)
     return lim

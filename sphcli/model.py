@@ -14,6 +14,7 @@ from sphcli.geometry import region_box
 from sphcli.grid import GridSpec, make_grid
 from sphcli.initial_pressure import Hydrostatics
 from sphcli.kernels import get_kernel
+from sphcli.physics.capillary import capillary_dt, css_normalisation
 from sphcli.physics.density import DENSITY_FORMS
 from sphcli.physics.eos import eos_function, eos_inverse, eos_params
 from sphcli.physics.layout import EOSParams, PassParams
@@ -54,6 +55,10 @@ class Model:
     combination: Combination
     lattice_neighbours: float  # neighbours per particle (r < H) in the initial lattice
     dt_max: float  # the largest step the run can take (fixed dt, or the CFL limit at rest)
+    # Surface tension coefficient sigma (N/m; 0: off) and what its pass multiplies the
+    # capillary stress by: sigma over the lattice normalisation (sphcli.physics.capillary).
+    surface_tension: float = 0.0
+    surface_tension_coeff: float = 0.0
 
     @property
     def planes(self) -> np.ndarray:
@@ -162,7 +167,10 @@ def derive(case: Case) -> Model:
 
     v = case.viscosity
     t = case.time
-    dt_max = t.dt if t.dt is not None else t.cfl * h / c0
+    st = case.surface_tension
+    sigma = st.sigma if st.enabled else 0.0
+    dt_max = t.dt if t.dt is not None else min(t.cfl * h / c0,
+                                               capillary_dt(f.rho0, h, sigma))
     for key, rate in (("viscosity.pse.nu_d", v.pse.nu_d),
                       ("viscosity.dissipation.rate", v.dissipation.rate)):
         if rate * dt_max > 1.0:
@@ -220,4 +228,6 @@ def derive(case: Case) -> Model:
         shifting=case.shifting.coefficient if case.shifting.enabled else 0.0,
         transport=tv.enabled, bodies=bodies,
         grid=grid, search=p.search, combination=combo,
-        lattice_neighbours=float(nb_lattice), dt_max=dt_max)
+        lattice_neighbours=float(nb_lattice), dt_max=dt_max, surface_tension=sigma,
+        surface_tension_coeff=sigma * css_normalisation(
+            grad_kernel, dim, p.h_over_dx, p.dx, mass / f.rho0) if sigma > 0.0 else 0.0)

@@ -16,7 +16,8 @@ from sphcli.physics import layout
 
 # The passes a solver may call, by the name they carry in the generated module
 # (<name>_<search mode>; eos_pass has no mode).
-PAIR_PASSES = ("density", "forces", "radial", "walls", "shift", "transport", "divergence")
+PAIR_PASSES = ("density", "forces", "radial", "walls", "shift", "transport", "divergence",
+               "surface_tension")
 
 
 class Passes:
@@ -35,6 +36,9 @@ class Passes:
         self.aux = np.zeros((layout.N_AUX, n))
         # The background push of the transport velocity (not state: recomputed each step).
         self.accb = np.zeros((dim, n)) if model.transport else None
+        # Surface tension: the colour gradient n = sum_j V_j grad W_ij (its own array: dvel
+        # serves radial averaging and shifting within the step).
+        self.normal = np.zeros((dim, n)) if model.surface_tension > 0.0 else None
         # Walls of boundary particles: the velocities the viscous terms see (ghost
         # velocities of no slip or free slip at the walls).
         if walls:
@@ -53,8 +57,10 @@ class Passes:
         mode = m.search
         used = [f"density_{mode}", "eos_pass", f"forces_{mode}"]
         for on, name in ((self.walls, "walls"), (m.transport, "transport"),
-                         (m.radial_gain > 0.0, "radial"), (m.shifting > 0.0, "shift"),
-                         (m.combination.continuity, "divergence")):
+                         (m.radial_gain > 0.0, "radial"),
+                         (m.shifting > 0.0 or m.surface_tension > 0.0, "shift"),
+                         (m.combination.continuity, "divergence"),
+                         (m.surface_tension > 0.0, "surface_tension")):
             if on:
                 used.append(f"{name}_{mode}")
         return used
@@ -71,7 +77,8 @@ class Passes:
 
     def accelerations(self, s: ParticleState, nb: Neighbours) -> None:
         """acc: the wall state first (if any), then the pair forces and the body force,
-        then the transport velocity's correction and background push."""
+        then surface tension (if on), then the transport velocity's correction and
+        background push."""
         m = self.model
         vel = s.vel
         if self.walls:
@@ -81,6 +88,12 @@ class Passes:
             vel = self.vv
         self._forces(s.pos, vel, self.aux, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
                      self.params, m.gravity, nb.nl, nb.cnt, self.acc)
+        if self.normal is not None:
+            self._shift(s.pos, self.aux, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
+                        self.params, nb.nl, nb.cnt, self.normal)
+            self._surface_tension(s.pos, self.normal, s.kind, self.aux, nb.cell_start,
+                                  nb.dims, nb.per, nb.box, nb.groups, self.params, nb.nl,
+                                  nb.cnt, m.surface_tension_coeff, self.acc)
         if m.transport:
             self._transport(s.pos, s.vel, s.dvt, self.aux, nb.cell_start, nb.dims, nb.per,
                             nb.box, nb.groups, self.params, nb.nl, nb.cnt, self.acc,

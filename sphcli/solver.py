@@ -247,7 +247,8 @@ class Solver:
         if self.dt_fixed is not None:
             return self.dt_fixed
         m = self.model
-        lim = dt_limits(m.h, m.c0, self.vmax, self.amax, m.nu_eff, *self.coeffs)
+        lim = dt_limits(m.h, m.c0, self.vmax, self.amax, m.nu_eff, *self.coeffs,
+                        sigma=m.surface_tension, rho0=m.rho0)
         return min(lim.values())
 
     def step(self, dt_max: float = math.inf) -> float:

@@ -354,6 +354,26 @@ class Transport:
         None, "p_b of the transport kick (default: rho0 c0^2).", "Pa", gt=0.0)
 
 
+def _surface_tension_names():
+    from sphcli.physics.capillary import SURFACE_TENSION_MODELS
+
+    return sorted(SURFACE_TENSION_MODELS)
+
+
+@dataclass(frozen=True)
+class SurfaceTension:
+    enabled: bool = _f(False, "Add surface tension at the free surface (WCSPH only; "
+                       "docs/physics.md). Adds the capillary time-step limit "
+                       "dt <= sqrt(rho0 h^3 / (2 pi sigma)) (Brackbill et al. 1992).")
+    model: str = _f("css", "css: continuum surface force (Brackbill et al. 1992) in its "
+                    "stress form f = div(sigma (|n| I - n n / |n|)), n the colour-field "
+                    "gradient, calibrated on the case's lattice so that a drop's Laplace "
+                    "jump is sigma / R; conserves momentum.",
+                    choices=_surface_tension_names)
+    sigma: float = _f(0.0728, "Surface tension coefficient sigma (water-air at 20 C: "
+                      "0.0728).", "N/m", gt=0.0)
+
+
 @dataclass(frozen=True)
 class Forces:
     gravity: tuple[float, ...] | None = _f(
@@ -606,6 +626,8 @@ class Case:
                                              "(delta-SPH) for continuity density.")
     shifting: Shifting = _f(Shifting(), "Particle shifting.")
     transport: Transport = _f(Transport(), "Transport-velocity formulation.")
+    surface_tension: SurfaceTension = _f(SurfaceTension(), "Surface tension (capillary "
+                                         "forces at the free surface).")
     forces: Forces = _f(Forces(), "Body forces.")
     container: Container = _f(Container(), "The box the fluid is in.")
     output: Output = _f(Output(), "What is written and how often.")

@@ -108,6 +108,12 @@ PAIR_PASSES: tuple[PairPass, ...] = (
             "integrates it with the velocities of the new step, which keeps the "
             "density-velocity pair symplectic).",
         zero=(Zeroed("drho"),)),
+    PairPass(
+        "surface_tension", f"pos, normal, kind, aux, {_LIST}, coeff, acc",
+        "_surface_tension_i(pos, normal, kind, aux, i, cnt, nl, box, params, coeff, acc, "
+        "{scatter})",
+        doc="Surface tension: the capillary stress's divergence, added to acc (normal: the "
+            "colour gradient, from the shift pass)."),
 )
 
 

@@ -84,6 +84,8 @@ def _dfsph_rules() -> tuple[Rule, ...]:
         on("transport.enabled", lambda c: c.transport.enabled, bool,
            "the transport velocity's background pressure needs an equation of state",
            "false"),
+        on("surface_tension.enabled", lambda c: c.surface_tension.enabled, bool,
+           _WHY + " as built (surface tension is a WCSPH force pass)", "false"),
         on("shifting.enabled", lambda c: c.shifting.enabled, bool, _WHY + " as built "
            "(shifting is not wired into its step)", "false"),
         on("viscosity.pse.nu_d", lambda c: c.viscosity.pse.nu_d, lambda x: x > 0.0,

@@ -23,7 +23,9 @@ One step's passes (spec sections 2-5):
   walls      the velocity and pressure boundary particles show the fluid;
   shift      the concentration gradient of particle shifting;
   transport  the transport velocity's background push and correction;
-  divergence continuity's d rho/dt.
+  divergence continuity's d rho/dt;
+  surface_tension  the capillary stress's divergence (after forces; its colour gradient
+             from the shift pass's body).
 Every pair term is a x_ij + b v_ij: on particle i with coefficients (a_i, b) and on j with
 (a_j, b) and the opposite sign, a_j = a_i for the forms that conserve momentum.
 
@@ -36,4 +38,5 @@ as well; its drivers ``x_half`` / ``x_full`` are generated.
 
 # The term files, in the order their text goes into the generated module (a term may use
 # the functions of the terms before it).
-TERMS = ("density", "eos", "forces", "radial", "walls", "shift", "transport", "divergence")
+TERMS = ("density", "eos", "forces", "radial", "walls", "shift", "transport", "divergence",
+         "surface_tension")
