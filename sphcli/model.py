@@ -14,7 +14,7 @@ from sphcli.geometry import region_box
 from sphcli.grid import GridSpec, make_grid
 from sphcli.initial_pressure import Hydrostatics
 from sphcli.kernels import get_kernel
-from sphcli.physics.capillary import capillary_dt, css_normalisation
+from sphcli.physics.capillary import NORMAL_THRESHOLD, SURFACE_TENSION_MODELS, capillary_dt
 from sphcli.physics.density import DENSITY_FORMS
 from sphcli.physics.eos import eos_function, eos_inverse, eos_params
 from sphcli.physics.layout import EOSParams, PassParams
@@ -59,6 +59,8 @@ class Model:
     # capillary stress by: sigma over the lattice normalisation (sphcli.physics.capillary).
     surface_tension: float = 0.0
     surface_tension_coeff: float = 0.0
+    surface_tension_model: str = "csf"  # a name in SURFACE_TENSION_MODELS
+    surface_tension_eps: float = 0.0  # csf's filter: |n| > eps (NORMAL_THRESHOLD / h)
 
     @property
     def planes(self) -> np.ndarray:
@@ -229,5 +231,6 @@ def derive(case: Case) -> Model:
         transport=tv.enabled, bodies=bodies,
         grid=grid, search=p.search, combination=combo,
         lattice_neighbours=float(nb_lattice), dt_max=dt_max, surface_tension=sigma,
-        surface_tension_coeff=sigma * css_normalisation(
-            grad_kernel, dim, p.h_over_dx, p.dx, mass / f.rho0) if sigma > 0.0 else 0.0)
+        surface_tension_coeff=sigma * SURFACE_TENSION_MODELS[st.model].normalisation(
+            grad_kernel, dim, p.h_over_dx, p.dx, mass / f.rho0) if sigma > 0.0 else 0.0,
+        surface_tension_model=st.model, surface_tension_eps=NORMAL_THRESHOLD / h)

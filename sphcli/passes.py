@@ -13,11 +13,12 @@ from sphcli.model import Model
 from sphcli.neighbours import Neighbours
 from sphcli.particles import ParticleState
 from sphcli.physics import layout
+from sphcli.physics.capillary import SURFACE_TENSION_MODELS
 
 # The passes a solver may call, by the name they carry in the generated module
 # (<name>_<search mode>; eos_pass has no mode).
 PAIR_PASSES = ("density", "forces", "radial", "walls", "shift", "transport", "divergence",
-               "surface_tension")
+               "surface_tension", "curvature")
 
 
 class Passes:
@@ -38,7 +39,13 @@ class Passes:
         self.accb = np.zeros((dim, n)) if model.transport else None
         # Surface tension: the colour gradient n = sum_j V_j grad W_ij (its own array: dvel
         # serves radial averaging and shifting within the step).
-        self.normal = np.zeros((dim, n)) if model.surface_tension > 0.0 else None
+        self.normal = None
+        if model.surface_tension > 0.0:
+            self.normal = np.zeros((dim, n))
+            self.kap = np.zeros(n)  # csf's curvature sums
+            self.shep = np.zeros(n)
+            self._capillary = {"css": self._css, "csf": self._csf}[
+                model.surface_tension_model]
         # Walls of boundary particles: the velocities the viscous terms see (ghost
         # velocities of no slip or free slip at the walls).
         if walls:
@@ -60,7 +67,8 @@ class Passes:
                          (m.radial_gain > 0.0, "radial"),
                          (m.shifting > 0.0 or m.surface_tension > 0.0, "shift"),
                          (m.combination.continuity, "divergence"),
-                         (m.surface_tension > 0.0, "surface_tension")):
+                         (m.surface_tension > 0.0, SURFACE_TENSION_MODELS[
+                             m.surface_tension_model].pass_name)):
             if on:
                 used.append(f"{name}_{mode}")
         return used
@@ -91,13 +99,25 @@ class Passes:
         if self.normal is not None:
             self._shift(s.pos, self.aux, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
                         self.params, nb.nl, nb.cnt, self.normal)
-            self._surface_tension(s.pos, self.normal, s.kind, self.aux, nb.cell_start,
-                                  nb.dims, nb.per, nb.box, nb.groups, self.params, nb.nl,
-                                  nb.cnt, m.surface_tension_coeff, self.acc)
+            self._capillary(s, nb)
         if m.transport:
             self._transport(s.pos, s.vel, s.dvt, self.aux, nb.cell_start, nb.dims, nb.per,
                             nb.box, nb.groups, self.params, nb.nl, nb.cnt, self.acc,
                             self.accb)
+
+    def _css(self, s: ParticleState, nb: Neighbours) -> None:
+        """Surface tension, css: the capillary stress's divergence into acc."""
+        self._surface_tension(s.pos, self.normal, s.kind, self.aux, nb.cell_start, nb.dims,
+                              nb.per, nb.box, nb.groups, self.params, nb.nl, nb.cnt,
+                              self.model.surface_tension_coeff, self.acc)
+
+    def _csf(self, s: ParticleState, nb: Neighbours) -> None:
+        """Surface tension, csf: the curvature of the reliable normals, then sigma kappa n
+        into acc."""
+        m = self.model
+        self._curvature(s.pos, self.normal, s.kind, self.aux, nb.cell_start, nb.dims, nb.per,
+                        nb.box, nb.groups, self.params, nb.nl, nb.cnt, m.surface_tension_eps,
+                        self.kap, self.shep, m.surface_tension_coeff, self.acc)
 
     def divergence(self, s: ParticleState, nb: Neighbours) -> np.ndarray:
         """d rho/dt at the current positions and velocities, with density diffusion if the

@@ -365,7 +365,7 @@ class SurfaceTension:
     enabled: bool = _f(False, "Add surface tension at the free surface (WCSPH only; "
                        "docs/physics.md). Adds the capillary time-step limit "
                        "dt <= sqrt(rho0 h^3 / (2 pi sigma)) (Brackbill et al. 1992).")
-    model: str = _f("css", "css: continuum surface force (Brackbill et al. 1992) in its "
+    model: str = _f("csf", "css: continuum surface force (Brackbill et al. 1992) in its "
                     "stress form f = div(sigma (|n| I - n n / |n|)), n the colour-field "
                     "gradient, calibrated on the case's lattice so that a drop's Laplace "
                     "jump is sigma / R; conserves momentum.",

@@ -29,6 +29,7 @@ of a drop is then sigma / R (tests/test_surface_tension.py; docs/physics.md).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,11 +37,18 @@ import numpy as np
 from sphcli.kernels import get_kernel
 
 
+# csf's filter: a normal is reliable where |n| h > NORMAL_THRESHOLD (Morris 2000's
+# epsilon / h; |n| is about 1 / H at the surface, 0 inside).
+NORMAL_THRESHOLD = 0.1
+
+
 @dataclass(frozen=True)
 class SurfaceTensionModel:
     name: str
     doc: str
     source: str
+    pass_name: str  # its pair pass in the generated module (sphcli.physics.drivers)
+    normalisation: Callable  # (kernel, dim, h_over_dx, dx, volume) -> factor on sigma
 
 
 SURFACE_TENSION_MODELS: dict[str, SurfaceTensionModel] = {
@@ -49,7 +57,13 @@ SURFACE_TENSION_MODELS: dict[str, SurfaceTensionModel] = {
         SurfaceTensionModel(
             "css", "continuum surface force in stress form: f = div T, T = sigma (|n| I - "
             "n n / |n|), n the colour gradient (momentum-conserving pair form)",
-            "Brackbill, Kothe & Zemach 1992; Lafaurie et al. 1994; Hu & Adams 2006"),
+            "Brackbill, Kothe & Zemach 1992; Lafaurie et al. 1994; Hu & Adams 2006",
+            "surface_tension", lambda *a: css_normalisation(*a)),
+        SurfaceTensionModel(
+            "csf", "continuum surface force f = sigma kappa n, kappa = -div(n / |n|) over "
+            "the reliable normals, normalised by their Shepard sum (Morris 2000)",
+            "Brackbill, Kothe & Zemach 1992; Morris 2000", "curvature",
+            lambda *a: csf_normalisation(*a)),
     )
 }
 
@@ -60,6 +74,13 @@ def css_normalisation(kernel: str, dim: int, h_over_dx: float, dx: float,
     volume V) below a flat free surface: the factor that makes the stress form's force
     sigma kappa per unit area of surface (see the module's docstring). Dimensionless
     (about 2.5 for Wendland C2 with H = 3 dx in 2D)."""
+    return 1.0 / sum(n * m_tt * dx for n, m_tt in _flat_layers(kernel, dim, h_over_dx, dx,
+                                                                  volume))
+
+
+def _flat_layers(kernel: str, dim: int, h_over_dx: float, dx: float, volume: float):
+    """Per layer k below a flat free surface (spacing dx, particle volume V, within H of
+    it): (|n_k|, M_tt,k), n the colour gradient, M_tt the tangential moment."""
     k = get_kernel(kernel)
     H = h_over_dx * dx
     g_norm = k.sigma[dim] / H ** (dim + 2)
@@ -69,16 +90,25 @@ def css_normalisation(kernel: str, dim: int, h_over_dx: float, dx: float,
     zs = -(np.arange(layers, dtype=np.float64) + 0.5) * dx
     grids = np.meshgrid(*([lateral] * (dim - 1)), zs, indexing="ij")
     sites = np.stack([g.ravel() for g in grids], axis=1)  # (m, dim), z last
-    total = 0.0
+    out = []
     for zk in zs[:reach + 1]:  # the layers within H of the surface (deeper: n = 0)
         x = -sites  # x_k - x_j for the site k = (0, .., 0, zk)
         x[:, -1] += zk
         r = np.sqrt((x * x).sum(axis=1))
         gw = g_norm * np.array([k.dfq(float(q)) for q in r / H])  # grad W = gw x
-        nz = abs(float((volume * gw * x[:, -1]).sum()))
-        m_tt = float((volume * -gw * x[:, 0] ** 2).sum())
-        total += nz * m_tt * dx
-    return 1.0 / total
+        out.append((abs(float((volume * gw * x[:, -1]).sum())),
+                    float((volume * -gw * x[:, 0] ** 2).sum())))
+    return out
+
+
+def csf_normalisation(kernel: str, dim: int, h_over_dx: float, dx: float,
+                      volume: float) -> float:
+    """1 / sum_k |n_k| dx over the layers with a reliable normal below a flat free surface:
+    the colour gradient then integrates to 1 across the surface (about 2: the liquid holds
+    half of the colour's fall)."""
+    h = 0.5 * h_over_dx * dx
+    return 1.0 / sum(n * dx for n, _ in _flat_layers(kernel, dim, h_over_dx, dx, volume)
+                     if n * h > NORMAL_THRESHOLD)
 
 
 def capillary_dt(rho0: float, h: float, sigma: float) -> float:

@@ -9,7 +9,7 @@ the accelerations, after the forces pass.
 import numpy as np
 
 from sphcli.physics.layout import AUX_INV_RHO
-from sphcli.physics.terms.base import DIM, G_F, _inline, _sep, _xyz
+from sphcli.physics.terms.base import DIM, G_F, W_F, _inline, _sep, _xyz
 
 
 # --- term ---
@@ -65,3 +65,55 @@ def _surface_tension_i(pos, normal, kind, aux, i, cnt, nl, box, params, coeff, a
     acc[1, i] += ay
     if DIM == 3:
         acc[2, i] += az
+
+
+# ---- surface tension, csf: f = sigma kappa n, kappa = -div(n / |n|) (Morris 2000) ------------
+@_inline
+def _unit_normal(normal, kind, i, eps):
+    """(n_hat, reliable): n / |n| where |n| > eps at a fluid particle (Morris 2000's
+    filter: deeper in the liquid n is noise), else zero."""
+    nx, ny, nz = _xyz(normal, i)
+    s = np.sqrt(nx * nx + ny * ny + nz * nz)
+    ok = 1.0 if (kind[i] == 0 and s > eps) else 0.0
+    inv = ok / s if s > 0.0 else 0.0
+    return nx * inv, ny * inv, nz * inv, ok
+
+
+@_inline
+def _curvature_i(pos, normal, kind, aux, i, cnt, nl, box, params, eps, kap, shep, scatter):
+    """The sums of kappa_i = -sum_j V_j (n_hat_j - n_hat_i) . grad_i W_ij / sum_j V_j W_ij
+    over the pairs whose normals are both reliable (Morris 2000, with his normalisation for
+    the truncated support)."""
+    xi, yi, zi = _xyz(pos, i)
+    ex, ey, ez, oi = _unit_normal(normal, kind, i, eps)
+    m = params.mass
+    vi = m * aux[AUX_INV_RHO, i]
+    ks = 0.0
+    ss = 0.0
+    for t in range(cnt[i]):
+        j = nl[i, t]
+        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
+        q = np.sqrt(dx * dx + dy * dy + dz * dz) * params.inv_h
+        fx, fy, fz, oj = _unit_normal(normal, kind, j, eps)
+        both = oi * oj
+        d = ((fx - ex) * dx + (fy - ey) * dy + (fz - ez) * dz) * params.g_norm * G_F(q) * both
+        w = params.w_norm * W_F(q) * both
+        vj = m * aux[AUX_INV_RHO, j]
+        ks += vj * d
+        ss += vj * w
+        if scatter:
+            kap[j] += vi * d
+            shep[j] += vi * w
+    kap[i] += ks
+    shep[i] += ss
+
+
+@_inline
+def _capillary_force(acc, normal, kind, aux, kap, shep, coeff, eps, params, w0, i):
+    """acc_i += coeff kappa_i n_i / rho_i (coeff: sigma times the lattice normalisation)."""
+    ex, ey, ez, oi = _unit_normal(normal, kind, i, eps)
+    sh = shep[i] + params.mass * aux[AUX_INV_RHO, i] * w0 * oi
+    kappa = -kap[i] / sh if (oi > 0.0 and sh > 0.0) else 0.0
+    c = coeff * kappa * aux[AUX_INV_RHO, i]
+    for k in range(DIM):
+        acc[k, i] += c * normal[k, i]

@@ -1,0 +1,195 @@
+"""Surface tension ([surface_tension], sphcli.physics.capillary), validated on the 2D drop
+of cases/drop_surface_tension_2d.toml (R = 0.01 m = 12.5 dx, H = 3 dx, water's sigma =
+0.0728 N/m, no gravity, no walls):
+
+- the pressure inside a drop at rest is the 2D Laplace jump sigma / R (within 10 %);
+- a square of the same area relaxes into a circle (aspect ratio within 2 % of 1);
+- the drop's second mode oscillates with Rayleigh's 2D period, omega^2 = n (n^2 - 1)
+  sigma / (rho R^3), n = 2 (within 10 %);
+
+and the capillary time-step limit, the refusal with DFSPH, the lattice calibration.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sphcli.case.load import CaseError, load_case
+from sphcli.data import cases_dir
+from sphcli.integrate import dt_limits
+from sphcli.io.rundir import Run
+from sphcli.model import derive
+from sphcli.physics.capillary import (
+    SURFACE_TENSION_MODELS,
+    capillary_dt,
+    csf_normalisation,
+    css_normalisation,
+)
+from sphcli.schemes import SCHEMES
+from sphcli.simulation import run_case
+from sphcli.state import initial_state
+
+CASE = cases_dir() / "drop_surface_tension_2d.toml"
+SIGMA = 0.0728
+RHO = 1000.0
+DX = 0.0008
+# A square of the drop's area, side sqrt(pi) R (filled with a whole number of dx: 22)
+SQUARE = ('blocks=[{shape="box", lower=[-0.0088623, -0.0088623], '
+          'upper=[0.0088623, 0.0088623]}]')
+# The n = 2 mode started by a velocity field (A = 2 1/s: 2 % of R per unit A t)
+MODE2 = ('blocks=[{shape="circle", centre=[0.0, 0.0], radius=0.01, '
+         'velocity=["2*x", "-2*y"]}]')
+
+
+def _run(tmp, *sets):
+    c = load_case(CASE, sets)
+    run_case(c, tmp, threads=1, overwrite=True)
+    return Run(tmp)
+
+
+def _centred(frame):
+    x = np.asarray(frame.points[:, :2], dtype=np.float64)
+    return x - x.mean(axis=0)
+
+
+def radius(n: int) -> float:
+    """The drop's radius from its area: n particles of dx^2 each."""
+    return math.sqrt(n * DX * DX / math.pi)
+
+
+def aspect(x: np.ndarray) -> float:
+    """Largest over smallest width of the particle cloud over 8 directions, each width
+    from the fourth moment of the positions projected on it, 2 (8 <p^4>)^(1/4) (a disc of
+    radius R: 2 R; a square: sqrt(80 / 60)^(1/2) = 1.075 wider along its diagonals than
+    along its sides). Not the second moments: those of a square are isotropic already."""
+    w = [(np.mean((x @ np.array([math.cos(a), math.sin(a)])) ** 4)) ** 0.25
+         for a in np.arange(8) * math.pi / 8]
+    return max(w) / min(w)
+
+
+def ellipticity(x: np.ndarray) -> float:
+    """(<x^2> - <y^2>) / (<x^2> + <y^2>): the n = 2 mode's amplitude (signed)."""
+    c = np.cov(x.T)
+    return float((c[0, 0] - c[1, 1]) / (c[0, 0] + c[1, 1]))
+
+
+# -- the drop at rest: Laplace ------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def resting(tmp_path_factory):
+    """To t = 0.1 s with the velocity damped (viscosity.dissipation, 200 1/s): the start's
+    sound waves (the drop's breathing, period 18 ms) gone, the drop at rest."""
+    return _run(tmp_path_factory.mktemp("st") / "rest", "viscosity.dissipation.rate=200",
+                "output.every=0.025")
+
+
+def test_laplace_jump_inside_a_resting_drop(resting):
+    """The mean pressure within R / 2 of the centre is sigma / R within 10 % (measured
+    +1.1 %: 7.35 Pa against 7.27 Pa), steady over the last frames."""
+    n = resting.frame(0).points.shape[0]
+    jump = SIGMA / radius(n)
+    for k in (-2, -1):
+        f = resting.frame(k)
+        x = _centred(f)
+        inner = np.sqrt((x * x).sum(axis=1)) < 0.5 * radius(n)
+        p = float(np.asarray(f.fields["pressure"])[inner].mean())
+        assert p == pytest.approx(jump, rel=0.10), (resting.times[k], p, jump)
+
+
+# -- a square relaxes into a circle ---------------------------------------------------------------
+def test_square_relaxes_into_a_circle(tmp_path):
+    """From the square (aspect 1.075) to within 2 % of a circle by t = 0.3 s (8 capillary
+    times sqrt(rho R^3 / sigma)); velocity damped at 50 1/s. Measured 1.0012."""
+    run = _run(tmp_path / "sq", SQUARE, "viscosity.dissipation.rate=50", "time.end=0.3",
+               "output.every=0.1")
+    assert aspect(_centred(run.frame(0))) > 1.07
+    for k in (-2, -1):
+        assert aspect(_centred(run.frame(k))) < 1.02, run.times[k]
+
+
+# -- the second mode: Rayleigh's period -----------------------------------------------------------
+def test_mode_2_oscillates_with_rayleighs_period(tmp_path):
+    """The ellipticity's zero crossings after the first give the period within 10 % of
+    2 pi / omega, omega^2 = 6 sigma / (rho R^3) (0.301 s; measured 0.323 s, +7 %), and the
+    mode is underdamped (it changes sign: laminar nu = 1e-4 damps it at ~1 1/s)."""
+    run = _run(tmp_path / "osc", MODE2, "time.end=0.5", "output.every=0.005")
+    t = np.asarray(run.times)
+    e = np.array([ellipticity(_centred(run.frame(k))) for k in range(t.size)])
+    i = np.nonzero(np.sign(e[1:]) != np.sign(e[:-1]))[0]
+    crossings = t[i] - e[i] * (t[i + 1] - t[i]) / (e[i + 1] - e[i])
+    assert crossings.size >= 3, crossings
+    period = 2.0 * float(np.mean(np.diff(crossings)))
+    n = run.frame(0).points.shape[0]
+    omega = math.sqrt(2 * (4 - 1) * SIGMA / (RHO * radius(n) ** 3))
+    assert period == pytest.approx(2 * math.pi / omega, rel=0.10), (period, crossings)
+
+
+# -- the time step ----------------------------------------------------------------------------------
+def test_capillary_limit_sets_the_step_when_smallest():
+    """sigma = 20 N/m: sqrt(rho h^3 / (2 pi sigma)) = 1.17e-4 s, below the CFL limit
+    (2e-4 s) and, with time.force = 1, the force limit (3.5e-4 s at the first step; with
+    the default 0.25 the force limit, 8.8e-5 s, is the smaller: both scale as sigma^-1/2):
+    the run's first step is the capillary one; without surface tension the limit is
+    absent."""
+    case = load_case(CASE, ["surface_tension.sigma=20.0", "time.force=1.0"])
+    model = derive(case)
+    cap = capillary_dt(RHO, model.h, 20.0)
+    assert cap == pytest.approx(math.sqrt(RHO * model.h ** 3 / (2 * math.pi * 20.0)))
+    assert cap < 0.25 * model.h / model.c0
+    assert model.dt_max == pytest.approx(cap)
+    init = initial_state(case, model.bodies, model.hydrostatics)
+    solver = SCHEMES["wcsph"].build(case, model, init, 1)
+    solver.step()
+    assert solver.dt == pytest.approx(cap, rel=1e-12)
+    lim = dt_limits(model.h, model.c0, 0.0, 0.0, model.nu_eff, 0.25, 0.25, 0.125,
+                    sigma=20.0, rho0=RHO)
+    assert lim["capillary"] == pytest.approx(cap)
+    off = derive(load_case(CASE, ["surface_tension.enabled=false"]))
+    assert "capillary" not in dt_limits(off.h, off.c0, 0.0, 0.0, off.nu_eff, 0.25, 0.25,
+                                        0.125, sigma=off.surface_tension, rho0=RHO)
+    assert off.dt_max == pytest.approx(0.25 * off.h / off.c0)
+
+
+# -- keys --------------------------------------------------------------------------------------------
+def test_refused_with_dfsph_naming_the_key():
+    with pytest.raises(CaseError) as e:
+        load_case(CASE, ['solver.scheme="dfsph"', 'particles.density="mass"',
+                         "density_diffusion.enabled=false"])
+    msg = str(e.value)
+    assert "surface_tension.enabled" in msg and 'solver.scheme = "dfsph"' in msg, msg
+    assert "allowed:" in msg, msg
+
+
+@pytest.mark.parametrize("key,value", [("surface_tension.sigma", "0.0"),
+                                       ("surface_tension.sigma", "-1.0"),
+                                       ("surface_tension.model", '"akinci"')])
+def test_bad_values_refused_naming_the_key(key, value):
+    with pytest.raises(CaseError) as e:
+        load_case(CASE, [f"{key}={value}"])
+    assert key in str(e.value), str(e.value)
+
+
+def test_disabled_is_off_in_the_model_and_the_passes():
+    """Off (the default): no sigma, no capillary pass in what a run compiles and calls."""
+    from sphcli.passes import Passes
+
+    m = derive(load_case(CASE, ["surface_tension.enabled=false"]))
+    assert m.surface_tension == 0.0 and m.surface_tension_coeff == 0.0
+    used = Passes(m, 4, walls=False).used()
+    assert not any(u.startswith(("curvature", "surface_tension", "shift")) for u in used)
+    on = Passes(derive(load_case(CASE)), 4, walls=False).used()
+    assert "curvature_half" in on and "shift_half" in on
+
+
+# -- the calibration ------------------------------------------------------------------------------
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("kappa", [2.0, 3.0])
+def test_csf_calibration_is_the_missing_half(dim, kappa):
+    """The colour gradient of a liquid alone integrates across its surface to 1/2 (the
+    colour falls from 1 to 1/2 within it): the normalisation is 2 in the continuum, within
+    a few % on a lattice; css's adds the truncated tangential moment (below 1)."""
+    assert csf_normalisation("wendland_c2", dim, kappa, 1.0, 1.0) == pytest.approx(2.0,
+                                                                                    rel=0.05)
+    assert 2.0 < css_normalisation("wendland_c2", dim, kappa, 1.0, 1.0) < 3.0
+    assert set(SURFACE_TENSION_MODELS) == {"csf", "css"}
