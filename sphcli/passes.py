@@ -18,7 +18,7 @@ from sphcli.physics.capillary import SURFACE_TENSION_MODELS
 # The passes a solver may call, by the name they carry in the generated module
 # (<name>_<search mode>; eos_pass has no mode).
 PAIR_PASSES = ("density", "forces", "radial", "walls", "shift", "transport", "divergence",
-               "surface_tension", "curvature")
+               "curvature")
 
 
 class Passes:
@@ -44,8 +44,7 @@ class Passes:
             self.normal = np.zeros((dim, n))
             self.kap = np.zeros(n)  # csf's curvature sums
             self.shep = np.zeros(n)
-            self._capillary = {"css": self._css, "csf": self._csf}[
-                model.surface_tension_model]
+            self._capillary = {"csf": self._csf}[model.surface_tension_model]
         # Walls of boundary particles: the velocities the viscous terms see (ghost
         # velocities of no slip or free slip at the walls).
         if walls:
@@ -104,12 +103,6 @@ class Passes:
             self._transport(s.pos, s.vel, s.dvt, self.aux, nb.cell_start, nb.dims, nb.per,
                             nb.box, nb.groups, self.params, nb.nl, nb.cnt, self.acc,
                             self.accb)
-
-    def _css(self, s: ParticleState, nb: Neighbours) -> None:
-        """Surface tension, css: the capillary stress's divergence into acc."""
-        self._surface_tension(s.pos, self.normal, s.kind, self.aux, nb.cell_start, nb.dims,
-                              nb.per, nb.box, nb.groups, self.params, nb.nl, nb.cnt,
-                              self.model.surface_tension_coeff, self.acc)
 
     def _csf(self, s: ParticleState, nb: Neighbours) -> None:
         """Surface tension, csf: the curvature of the reliable normals, then sigma kappa n

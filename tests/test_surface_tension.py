@@ -25,7 +25,6 @@ from sphcli.physics.capillary import (
     SURFACE_TENSION_MODELS,
     capillary_dt,
     csf_normalisation,
-    css_normalisation,
 )
 from sphcli.schemes import SCHEMES
 from sphcli.simulation import run_case
@@ -185,11 +184,39 @@ def test_disabled_is_off_in_the_model_and_the_passes():
 # -- the calibration ------------------------------------------------------------------------------
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("kappa", [2.0, 3.0])
-def test_csf_calibration_is_the_missing_half(dim, kappa):
+@pytest.mark.parametrize("kernel", ["wendland_c2", "cubic_spline", "lucy"])
+def test_csf_calibration_is_the_missing_half(kernel, dim, kappa):
     """The colour gradient of a liquid alone integrates across its surface to 1/2 (the
     colour falls from 1 to 1/2 within it): the normalisation is 2 in the continuum, within
-    a few % on a lattice; css's adds the truncated tangential moment (below 1)."""
-    assert csf_normalisation("wendland_c2", dim, kappa, 1.0, 1.0) == pytest.approx(2.0,
+    a few % on a lattice (measured 1.92-2.05 for these kernels; kernels whose outer
+    layers fall under the filter, e.g. Wendland C4 at H = 2 dx, read 2.3)."""
+    assert csf_normalisation(kernel, dim, kappa, 1.0, 1.0) == pytest.approx(2.0,
                                                                                     rel=0.05)
-    assert 2.0 < css_normalisation("wendland_c2", dim, kappa, 1.0, 1.0) < 3.0
-    assert set(SURFACE_TENSION_MODELS) == {"csf", "css"}
+    assert set(SURFACE_TENSION_MODELS) == {"csf"}
+
+
+def _accelerations(*sets):
+    case = load_case(CASE, sets)
+    model = derive(case)
+    init = initial_state(case, model.bodies, model.hydrostatics)
+    solver = SCHEMES["wcsph"].build(case, model, init, 1)
+    solver.compute()
+    return solver.by_id(solver.acc).copy(), solver.by_id(solver.pos)
+
+
+def test_half_and_full_search_give_the_same_force():
+    """The curvature pass's two drivers (half lists with scatter, full lists gathering)
+    agree to round-off; the force points inwards at the surface (at most of its particles:
+    the lattice's staircase has concave steps) and is nil deep inside."""
+    a_half, pos = _accelerations()
+    a_full, _ = _accelerations('particles.search="full"')
+    scale = float(np.abs(a_half).max())
+    assert scale > 0.0
+    assert np.abs(a_half - a_full).max() < 1e-9 * scale
+    x = pos - pos.mean(axis=1, keepdims=True)
+    r = np.sqrt((x * x).sum(axis=0))
+    outer = r > r.max() - 0.0008
+    radial = (a_half * x).sum(axis=0)[outer]
+    assert radial.sum() < 0.0 and (radial < 0.0).mean() > 0.8, radial  # inwards
+    deep = r < r.max() - 3 * 0.0024
+    assert np.abs(a_half[:, deep]).max() == 0.0  # no reliable normals there

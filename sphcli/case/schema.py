@@ -365,10 +365,11 @@ class SurfaceTension:
     enabled: bool = _f(False, "Add surface tension at the free surface (WCSPH only; "
                        "docs/physics.md). Adds the capillary time-step limit "
                        "dt <= sqrt(rho0 h^3 / (2 pi sigma)) (Brackbill et al. 1992).")
-    model: str = _f("csf", "css: continuum surface force (Brackbill et al. 1992) in its "
-                    "stress form f = div(sigma (|n| I - n n / |n|)), n the colour-field "
-                    "gradient, calibrated on the case's lattice so that a drop's Laplace "
-                    "jump is sigma / R; conserves momentum.",
+    model: str = _f("csf", "csf: continuum surface force f = sigma kappa n (Brackbill et "
+                    "al. 1992), n the colour-field gradient, kappa = -div(n / |n|) with "
+                    "Morris's (2000) correction, calibrated on the case's lattice so that a "
+                    "drop's Laplace jump is sigma / R. Not pairwise: momentum is conserved to "
+                    "the discretisation's accuracy only.",
                     choices=_surface_tension_names)
     sigma: float = _f(0.0728, "Surface tension coefficient sigma (water-air at 20 C: "
                       "0.0728).", "N/m", gt=0.0)

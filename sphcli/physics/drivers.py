@@ -109,12 +109,6 @@ PAIR_PASSES: tuple[PairPass, ...] = (
             "density-velocity pair symplectic).",
         zero=(Zeroed("drho"),)),
     PairPass(
-        "surface_tension", f"pos, normal, kind, aux, {_LIST}, coeff, acc",
-        "_surface_tension_i(pos, normal, kind, aux, i, cnt, nl, box, params, coeff, acc, "
-        "{scatter})",
-        doc="Surface tension: the capillary stress's divergence, added to acc (normal: the "
-            "colour gradient, from the shift pass)."),
-    PairPass(
         "curvature", f"pos, normal, kind, aux, {_LIST}, eps, kap, shep, coeff, acc",
         "_curvature_i(pos, normal, kind, aux, i, cnt, nl, box, params, eps, kap, shep, "
         "{scatter})",

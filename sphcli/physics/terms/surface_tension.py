@@ -1,10 +1,10 @@
-"""Surface tension in the continuum surface stress form (sphcli.physics.capillary).
+"""Surface tension, the continuum surface force (sphcli.physics.capillary).
 
 A term of the compiled passes (see sphcli/physics/terms/__init__.py): the text below the
 marker goes into the generated module; the imports above it name what it uses. The colour
 gradient n_i = sum_j V_j grad_i W_ij comes first, from the shift pass's body
-(_concentration_gradient_i, the same sum); this pass then adds the stress's divergence to
-the accelerations, after the forces pass.
+(_concentration_gradient_i, the same sum); this pass then sums the curvature and adds
+sigma kappa n / rho to the accelerations, after the forces pass.
 """
 import numpy as np
 
@@ -13,60 +13,6 @@ from sphcli.physics.terms.base import DIM, G_F, W_F, _inline, _sep, _xyz
 
 
 # --- term ---
-# ---- surface tension: the capillary stress T = s (|n| I - n n / |n|) -------------------------
-@_inline
-def _capillary_stress(normal, kind, i):
-    """(|n|, n_x, n_y, n_z, 1 / |n|) of particle i's colour gradient; zero for boundary
-    particles (walls carry no capillary stress) and where n vanishes."""
-    nx, ny, nz = _xyz(normal, i)
-    s = np.sqrt(nx * nx + ny * ny + nz * nz)
-    fluid = kind[i] == 0
-    s = s if fluid else 0.0
-    inv = 1.0 / s if s > 0.0 else 0.0
-    return s, nx, ny, nz, inv
-
-
-@_inline
-def _surface_tension_i(pos, normal, kind, aux, i, cnt, nl, box, params, coeff, acc,
-                       scatter):
-    """acc_i += coeff sum_j m (T_i + T_j) . grad_i W_ij / (rho_i rho_j), T = |n| I - n n / |n|
-    (coeff = sigma times the lattice normalisation), and the opposite on j: each pair's
-    share is equal and opposite."""
-    xi, yi, zi = _xyz(pos, i)
-    si, nxi, nyi, nzi, invi = _capillary_stress(normal, kind, i)
-    c0 = coeff * params.mass * aux[AUX_INV_RHO, i]
-    ax = 0.0
-    ay = 0.0
-    az = 0.0
-    for t in range(cnt[i]):
-        j = nl[i, t]
-        dx, dy, dz = _sep(pos, xi, yi, zi, j, box)
-        q = np.sqrt(dx * dx + dy * dy + dz * dz) * params.inv_h
-        gw = params.g_norm * G_F(q)  # grad_i W_ij = gw x_ij
-        sj, nxj, nyj, nzj, invj = _capillary_stress(normal, kind, j)
-        c = c0 * aux[AUX_INV_RHO, j] * gw
-        # (T_i + T_j) x_ij
-        pi = (nxi * dx + nyi * dy + nzi * dz) * invi
-        pj = (nxj * dx + nyj * dy + nzj * dz) * invj
-        ss = si + sj
-        fx = c * (ss * dx - nxi * pi - nxj * pj)
-        fy = c * (ss * dy - nyi * pi - nyj * pj)
-        ax += fx
-        ay += fy
-        if scatter:
-            acc[0, j] -= fx
-            acc[1, j] -= fy
-        if DIM == 3:
-            fz = c * (ss * dz - nzi * pi - nzj * pj)
-            az += fz
-            if scatter:
-                acc[2, j] -= fz
-    acc[0, i] += ax
-    acc[1, i] += ay
-    if DIM == 3:
-        acc[2, i] += az
-
-
 # ---- surface tension, csf: f = sigma kappa n, kappa = -div(n / |n|) (Morris 2000) ------------
 @_inline
 def _unit_normal(normal, kind, i, eps):
