@@ -21,6 +21,10 @@ from sphcli.physics.layout import EOSParams, PassParams
 from sphcli.physics.pressure import GRADIENT_FORMS
 
 DEFAULT_G = 9.81
+# Surface tension's curvature is validated at H = 3 dx; at 2.6 dx a square does not relax
+# into a circle and at 2 dx the oscillating drop blows up (postprocess/
+# surface_tension_study.py).
+MIN_H_OVER_DX_SURFACE_TENSION = 3.0
 
 
 class ModelError(ValueError):
@@ -171,6 +175,12 @@ def derive(case: Case) -> Model:
     t = case.time
     st = case.surface_tension
     sigma = st.sigma if st.enabled else 0.0
+    if sigma > 0.0 and p.h_over_dx < MIN_H_OVER_DX_SURFACE_TENSION:
+        raise ModelError("surface_tension.enabled", f"true with particles.h_over_dx = "
+                         f"{p.h_over_dx:g}: the curvature of the surface normals needs "
+                         f"particles.h_over_dx >= {MIN_H_OVER_DX_SURFACE_TENSION:g} (with "
+                         f"fewer neighbours a drop blows up or does not round; "
+                         f"docs/physics.md)")
     dt_max = t.dt if t.dt is not None else min(t.cfl * h / c0,
                                                capillary_dt(f.rho0, h, sigma))
     for key, rate in (("viscosity.pse.nu_d", v.pse.nu_d),

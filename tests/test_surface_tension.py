@@ -20,7 +20,7 @@ from sphcli.case.load import CaseError, load_case
 from sphcli.data import cases_dir
 from sphcli.integrate import dt_limits
 from sphcli.io.rundir import Run
-from sphcli.model import derive
+from sphcli.model import ModelError, derive
 from sphcli.physics.capillary import (
     SURFACE_TENSION_MODELS,
     capillary_dt,
@@ -53,9 +53,35 @@ def _centred(frame):
     return x - x.mean(axis=0)
 
 
-def radius(n: int) -> float:
+def radius(n: int, dx: float = DX) -> float:
     """The drop's radius from its area: n particles of dx^2 each."""
-    return math.sqrt(n * DX * DX / math.pi)
+    return math.sqrt(n * dx * dx / math.pi)
+
+
+def laplace_ratio(run: Run, k: int, dx: float = DX) -> float:
+    """Frame k's mean pressure within R / 2 of the centre over sigma / R."""
+    f = run.frame(k)
+    x = _centred(f)
+    r_drop = radius(x.shape[0], dx)
+    inner = np.sqrt((x * x).sum(axis=1)) < 0.5 * r_drop
+    return float(np.asarray(f.fields["pressure"])[inner].mean()) / (SIGMA / r_drop)
+
+
+def period(run: Run) -> tuple[float, np.ndarray]:
+    """The n = 2 mode's period from the ellipticity's zero crossings (twice their mean
+    spacing), and the crossings."""
+    t = np.asarray(run.times)
+    e = np.array([ellipticity(_centred(run.frame(k))) for k in range(t.size)])
+    i = np.nonzero(np.sign(e[1:]) != np.sign(e[:-1]))[0]
+    crossings = t[i] - e[i] * (t[i + 1] - t[i]) / (e[i + 1] - e[i])
+    return 2.0 * float(np.mean(np.diff(crossings))) if crossings.size > 1 else math.nan, \
+        crossings
+
+
+def rayleigh_period(n_particles: int, dx: float = DX, mode: int = 2) -> float:
+    """2 pi / omega, omega^2 = n (n^2 - 1) sigma / (rho R^3) (Rayleigh, 2D)."""
+    r_drop = radius(n_particles, dx)
+    return 2 * math.pi / math.sqrt(mode * (mode * mode - 1) * SIGMA / (RHO * r_drop ** 3))
 
 
 def aspect(x: np.ndarray) -> float:
@@ -86,14 +112,9 @@ def resting(tmp_path_factory):
 def test_laplace_jump_inside_a_resting_drop(resting):
     """The mean pressure within R / 2 of the centre is sigma / R within 10 % (measured
     +1.1 %: 7.35 Pa against 7.27 Pa), steady over the last frames."""
-    n = resting.frame(0).points.shape[0]
-    jump = SIGMA / radius(n)
     for k in (-2, -1):
-        f = resting.frame(k)
-        x = _centred(f)
-        inner = np.sqrt((x * x).sum(axis=1)) < 0.5 * radius(n)
-        p = float(np.asarray(f.fields["pressure"])[inner].mean())
-        assert p == pytest.approx(jump, rel=0.10), (resting.times[k], p, jump)
+        ratio = laplace_ratio(resting, k)
+        assert ratio == pytest.approx(1.0, rel=0.10), (resting.times[k], ratio)
 
 
 # -- a square relaxes into a circle ---------------------------------------------------------------
@@ -113,15 +134,10 @@ def test_mode_2_oscillates_with_rayleighs_period(tmp_path):
     2 pi / omega, omega^2 = 6 sigma / (rho R^3) (0.301 s; measured 0.323 s, +7 %), and the
     mode is underdamped (it changes sign: laminar nu = 1e-4 damps it at ~1 1/s)."""
     run = _run(tmp_path / "osc", MODE2, "time.end=0.5", "output.every=0.005")
-    t = np.asarray(run.times)
-    e = np.array([ellipticity(_centred(run.frame(k))) for k in range(t.size)])
-    i = np.nonzero(np.sign(e[1:]) != np.sign(e[:-1]))[0]
-    crossings = t[i] - e[i] * (t[i + 1] - t[i]) / (e[i + 1] - e[i])
+    measured, crossings = period(run)
     assert crossings.size >= 3, crossings
-    period = 2.0 * float(np.mean(np.diff(crossings)))
-    n = run.frame(0).points.shape[0]
-    omega = math.sqrt(2 * (4 - 1) * SIGMA / (RHO * radius(n) ** 3))
-    assert period == pytest.approx(2 * math.pi / omega, rel=0.10), (period, crossings)
+    expected = rayleigh_period(run.frame(0).points.shape[0])
+    assert measured == pytest.approx(expected, rel=0.10), (measured, expected, crossings)
 
 
 # -- the time step ----------------------------------------------------------------------------------
@@ -167,6 +183,22 @@ def test_bad_values_refused_naming_the_key(key, value):
     with pytest.raises(CaseError) as e:
         load_case(CASE, [f"{key}={value}"])
     assert key in str(e.value), str(e.value)
+
+
+def test_too_few_neighbours_refused_naming_the_keys(tmp_path):
+    """H < 3 dx: refused when the model is derived (as `sphcli check` and `run` do), the
+    message naming both keys; the CLI exits 2."""
+    import subprocess
+    import sys
+
+    with pytest.raises(ModelError) as e:
+        derive(load_case(CASE, ["particles.h_over_dx=2.6"]))
+    msg = str(e.value)
+    assert msg.startswith("surface_tension.enabled:") and "particles.h_over_dx >= 3" in msg
+    proc = subprocess.run([sys.executable, "-m", "sphcli", "check", str(CASE), "--set",
+                           "particles.h_over_dx=2.0"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "surface_tension.enabled" in proc.stderr, proc.stderr
+    derive(load_case(CASE, ["particles.h_over_dx=2.0", "surface_tension.enabled=false"]))
 
 
 def test_disabled_is_off_in_the_model_and_the_passes():
