@@ -111,7 +111,8 @@ def resting(tmp_path_factory):
 
 def test_laplace_jump_inside_a_resting_drop(resting):
     """The mean pressure within R / 2 of the centre is sigma / R within 10 % (measured
-    +1.1 %: 7.35 Pa against 7.27 Pa), steady over the last frames."""
+    +0.8 %; at R = 20 dx and 25 dx 0.0 % and -0.3 %: postprocess/surface_tension_study.py),
+    steady over the last frames."""
     for k in (-2, -1):
         ratio = laplace_ratio(resting, k)
         assert ratio == pytest.approx(1.0, rel=0.10), (resting.times[k], ratio)
@@ -120,7 +121,8 @@ def test_laplace_jump_inside_a_resting_drop(resting):
 # -- a square relaxes into a circle ---------------------------------------------------------------
 def test_square_relaxes_into_a_circle(tmp_path):
     """From the square (aspect 1.075) to within 2 % of a circle by t = 0.3 s (8 capillary
-    times sqrt(rho R^3 / sigma)); velocity damped at 50 1/s. Measured 1.0012."""
+    times sqrt(rho R^3 / sigma)); velocity damped at 50 1/s. Measured 1.0017 (1.0004 and
+    1.0013 at R = 20 dx and 25 dx). Without surface tension it stays at 1.075."""
     run = _run(tmp_path / "sq", SQUARE, "viscosity.dissipation.rate=50", "time.end=0.3",
                "output.every=0.1")
     assert aspect(_centred(run.frame(0))) > 1.07
@@ -131,8 +133,9 @@ def test_square_relaxes_into_a_circle(tmp_path):
 # -- the second mode: Rayleigh's period -----------------------------------------------------------
 def test_mode_2_oscillates_with_rayleighs_period(tmp_path):
     """The ellipticity's zero crossings after the first give the period within 10 % of
-    2 pi / omega, omega^2 = 6 sigma / (rho R^3) (0.301 s; measured 0.323 s, +7 %), and the
-    mode is underdamped (it changes sign: laminar nu = 1e-4 damps it at ~1 1/s)."""
+    2 pi / omega, omega^2 = 6 sigma / (rho R^3) (0.301 s; measured +1.9 %, and +3.7 %,
+    +4.1 % at R = 20 dx and 25 dx), and the mode is underdamped (it changes sign three
+    times: laminar nu = 1e-4)."""
     run = _run(tmp_path / "osc", MODE2, "time.end=0.5", "output.every=0.005")
     measured, crossings = period(run)
     assert crossings.size >= 3, crossings
@@ -227,24 +230,26 @@ def test_csf_calibration_is_the_missing_half(kernel, dim, kappa):
     assert set(SURFACE_TENSION_MODELS) == {"csf"}
 
 
-def _accelerations(*sets):
+def _accelerations(*sets, threads=1):
     case = load_case(CASE, sets)
     model = derive(case)
     init = initial_state(case, model.bodies, model.hydrostatics)
-    solver = SCHEMES["wcsph"].build(case, model, init, 1)
+    solver = SCHEMES["wcsph"].build(case, model, init, threads)
     solver.compute()
     return solver.by_id(solver.acc).copy(), solver.by_id(solver.pos)
 
 
 def test_half_and_full_search_give_the_same_force():
     """The curvature pass's two drivers (half lists with scatter, full lists gathering)
-    agree to round-off; the force points inwards at the surface (at most of its particles:
+    agree to round-off, and so do 1 and 2 threads; the force points inwards at the surface (at most of its particles:
     the lattice's staircase has concave steps) and is nil deep inside."""
     a_half, pos = _accelerations()
     a_full, _ = _accelerations('particles.search="full"')
+    a_two, _ = _accelerations(threads=2)
     scale = float(np.abs(a_half).max())
     assert scale > 0.0
     assert np.abs(a_half - a_full).max() < 1e-9 * scale
+    assert np.abs(a_half - a_two).max() < 1e-9 * scale  # the slab phases: no races
     x = pos - pos.mean(axis=1, keepdims=True)
     r = np.sqrt((x * x).sum(axis=0))
     outer = r > r.max() - 0.0008

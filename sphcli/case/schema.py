@@ -363,8 +363,10 @@ def _surface_tension_names():
 @dataclass(frozen=True)
 class SurfaceTension:
     enabled: bool = _f(False, "Add surface tension at the free surface (WCSPH only; "
-                       "docs/physics.md). Adds the capillary time-step limit "
-                       "dt <= sqrt(rho0 h^3 / (2 pi sigma)) (Brackbill et al. 1992).")
+                       "docs/physics.md#surface-tension). Needs particles.h_over_dx >= 3; "
+                       "validated with continuity density without density diffusion "
+                       "(cases/drop_surface_tension_2d.toml). Adds the capillary time-step "
+                       "limit dt <= sqrt(rho0 h^3 / (2 pi sigma)) (Brackbill et al. 1992).")
     model: str = _f("csf", "csf: continuum surface force f = sigma kappa n (Brackbill et "
                     "al. 1992), n the colour-field gradient, kappa = -div(n / |n|) with "
                     "Morris's (2000) correction, calibrated on the case's lattice so that a "
