@@ -152,7 +152,8 @@ class Guard:
         m = self.model
         self.vmax = vmax = math.sqrt(v2)
         amax = math.sqrt(a2)
-        self.limits = dt_limits(m.h, m.c0, vmax, amax, m.nu_eff, *self.coeffs)
+        self.limits = dt_limits(m.h, m.c0, vmax, amax, m.nu_eff, *self.coeffs,
+                                sigma=m.surface_tension, rho0=m.rho0)
         return vmax, amax
 
     def describe(self, solver) -> str:
@@ -199,14 +200,17 @@ class Guard:
             return self.limits, "at the last good state"
         m = self.model
         return (dt_limits(m.h, m.c0, 0.0, float(np.linalg.norm(m.gravity)), m.nu_eff,
-                          *self.coeffs), "at rest (no state passed)")
+                          *self.coeffs, sigma=m.surface_tension, rho0=m.rho0),
+                "at rest (no state passed)")
 
     def dt_note(self) -> str:
         m = self.model
         lim, at = self._limits()
         at_rest = self.coeffs[0] * m.h / m.c0
         limits = (f"cfl {lim['cfl']:.3g} s (time.cfl h / (c0 + |v|max), {at_rest:.3g} s at "
-                  f"rest), force {lim['force']:.3g} s, viscous {lim['viscous']:.3g} s {at}")
+                  f"rest), force {lim['force']:.3g} s, viscous {lim['viscous']:.3g} s"
+                  + (f", capillary {lim['capillary']:.3g} s" if "capillary" in lim else "")
+                  + f" {at}")
         if self.dt_fixed is not None:
             return f"dt in force: fixed time.dt = {self.dt_fixed:.4g} s; limits {limits}"
         return f"dt in force: adaptive, the smallest of the limits {limits}"

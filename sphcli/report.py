@@ -64,6 +64,9 @@ def selected_models(case: Case) -> dict[str, str]:
         "body force": "gravity" + (f" with buoyancy (rho_amb={case.forces.ambient_density:g})"
                                    if case.forces.ambient_density > 0 else ""),
         "shifting": f"A={case.shifting.coefficient:g}" if case.shifting.enabled else "off",
+        "surface tension": (f"{case.surface_tension.model}(sigma="
+                            f"{case.surface_tension.sigma:g} N/m)"
+                            if case.surface_tension.enabled else "off"),
         "transport velocity": ("off" if not case.transport.enabled else
                                "p_b=rho0 c0^2" if case.transport.background_pressure is None
                                else f"p_b={case.transport.background_pressure:g} Pa"),
@@ -200,7 +203,8 @@ def check_report(case: Case, run_dir: Path | None = None) -> dict:
     t = case.time
     # Before the run, |v|max and |a|max are estimated by the Mach estimate's speed and |g|.
     speed, source = mach_speed(case, m)
-    lim = dt_limits(m.h, m.c0, speed, g, m.nu_eff, t.cfl, t.force, t.viscous)
+    lim = dt_limits(m.h, m.c0, speed, g, m.nu_eff, t.cfl, t.force, t.viscous,
+                    sigma=m.surface_tension, rho0=m.rho0)
     dt = t.dt if t.dt is not None else min(lim.values())
     steps = math.ceil(t.end / dt)
     if t.max_steps:
@@ -259,7 +263,8 @@ def format_check(r: dict) -> str:
         f"({r['mach_speed']:.4g} m/s: {r['mach_source']})",
         f"  eos                  {r['eos']}",
         f"  dt limits            cfl {lim['cfl']:.3e} s, force {lim['force']:.3e} s, "
-        f"viscous {lim['viscous']:.3e} s",
+        f"viscous {lim['viscous']:.3e} s"
+        + (f", capillary {lim['capillary']:.3e} s" if "capillary" in lim else ""),
         f"  dt                   {r['dt']:.3e} s ({'fixed' if r['dt_fixed'] else 'adaptive; '}"
         f"{'' if r['dt_fixed'] else 'estimated with |v| = the Mach speed, |a| = |g|'})",
         f"  steps (estimated)    {r['estimated_steps']} "

@@ -169,6 +169,23 @@ def test_capillary_limit_sets_the_step_when_smallest():
     assert off.dt_max == pytest.approx(0.25 * off.h / off.c0)
 
 
+def test_check_reports_the_capillary_limit_and_the_model():
+    """`sphcli check` estimates dt with the capillary limit and lists the model."""
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "sphcli", "check", str(CASE), "--json",
+                           "--set", "surface_tension.sigma=20.0"], capture_output=True,
+                          text=True)
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout)
+    h = r["h"]
+    assert r["dt_limits"]["capillary"] == pytest.approx(capillary_dt(RHO, h, 20.0))
+    assert r["dt"] == pytest.approx(r["dt_limits"]["capillary"])
+    assert r["models"]["surface tension"] == "csf(sigma=20 N/m)"
+
+
 # -- keys --------------------------------------------------------------------------------------------
 def test_refused_with_dfsph_naming_the_key():
     with pytest.raises(CaseError) as e:
