@@ -21,9 +21,8 @@ from sphcli.physics.layout import EOSParams, PassParams
 from sphcli.physics.pressure import GRADIENT_FORMS
 
 DEFAULT_G = 9.81
-# Surface tension's curvature is validated at H = 3 dx; at 2.6 dx a square does not relax
-# into a circle and at 2 dx the oscillating drop blows up (postprocess/
-# surface_tension_study.py).
+# Surface tension's curvature is validated at H = 3 dx; at 2 and 2.6 dx a square does not
+# relax into a circle (aspect 1.048, 1.094: postprocess/surface_tension_study.py).
 MIN_H_OVER_DX_SURFACE_TENSION = 3.0
 
 
@@ -179,7 +178,7 @@ def derive(case: Case) -> Model:
         raise ModelError("surface_tension.enabled", f"true with particles.h_over_dx = "
                          f"{p.h_over_dx:g}: the curvature of the surface normals needs "
                          f"particles.h_over_dx >= {MIN_H_OVER_DX_SURFACE_TENSION:g} (with "
-                         f"fewer neighbours a drop blows up or does not round; "
+                         f"fewer neighbours a square of liquid does not round into a circle; "
                          f"docs/physics.md)")
     dt_max = t.dt if t.dt is not None else min(t.cfl * h / c0,
                                                capillary_dt(f.rho0, h, sigma))

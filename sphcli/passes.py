@@ -13,7 +13,7 @@ from sphcli.model import Model
 from sphcli.neighbours import Neighbours
 from sphcli.particles import ParticleState
 from sphcli.physics import layout
-from sphcli.physics.capillary import SURFACE_TENSION_MODELS
+from sphcli.physics.capillary import SURFACE_TENSION_MODELS, remove_net
 
 # The passes a solver may call, by the name they carry in the generated module
 # (<name>_<search mode>; eos_pass has no mode).
@@ -44,6 +44,7 @@ class Passes:
             self.normal = np.zeros((dim, n))
             self.kap = np.zeros(n)  # csf's curvature sums
             self.shep = np.zeros(n)
+            self.fst = np.zeros((dim, n))  # its acceleration, before the net is removed
             self._capillary = {"csf": self._csf}[model.surface_tension_model]
         # Walls of boundary particles: the velocities the viscous terms see (ghost
         # velocities of no slip or free slip at the walls).
@@ -105,12 +106,20 @@ class Passes:
                             self.accb)
 
     def _csf(self, s: ParticleState, nb: Neighbours) -> None:
-        """Surface tension, csf: the curvature of the reliable normals, then sigma kappa n
-        into acc."""
+        """Surface tension, csf: the curvature of the reliable normals, sigma kappa n / rho
+        per particle, less its net force, into acc.
+
+        The per-particle force is not pairwise equal and opposite: its sum, zero for a
+        closed surface in the continuum, is not zero in the sums (the oscillating drop of
+        tests/test_surface_tension.py drifted by 8 % of its radius in 0.5 s). The net force
+        is taken off the particles that carry the force, in proportion to |n|, so that the
+        total momentum is conserved (the other pair terms conserve it)."""
         m = self.model
+        fst = self.fst
         self._curvature(s.pos, self.normal, s.kind, self.aux, nb.cell_start, nb.dims, nb.per,
                         nb.box, nb.groups, self.params, nb.nl, nb.cnt, m.surface_tension_eps,
-                        self.kap, self.shep, m.surface_tension_coeff, self.acc)
+                        self.kap, self.shep, m.surface_tension_coeff, fst)
+        remove_net(fst, self.normal, self.acc)
 
     def divergence(self, s: ParticleState, nb: Neighbours) -> np.ndarray:
         """d rho/dt at the current positions and velocities, with density diffusion if the

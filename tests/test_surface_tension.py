@@ -111,7 +111,7 @@ def resting(tmp_path_factory):
 
 def test_laplace_jump_inside_a_resting_drop(resting):
     """The mean pressure within R / 2 of the centre is sigma / R within 10 % (measured
-    +0.8 %; at R = 20 dx and 25 dx 0.0 % and -0.3 %: postprocess/surface_tension_study.py),
+    +1.1 %; at R = 20 dx and 25 dx 0.0 % and -0.4 %: postprocess/surface_tension_study.py),
     steady over the last frames."""
     for k in (-2, -1):
         ratio = laplace_ratio(resting, k)
@@ -153,7 +153,7 @@ radius = 0.01
 
 def test_laplace_jump_inside_a_resting_3d_drop(tmp_path):
     """3D: two curvatures, the jump 2 sigma / R, within 10 % at R = 8 dx (2 146 particles;
-    measured +3.6 % at t = 0.1 s, +4.3 % at 0.15 s)."""
+    measured +3.7 % at t = 0.1 s, +4.3 % at 0.15 s)."""
     run_case(load_case_text(SPHERE, "sphere.toml"), tmp_path / "run", threads=1,
              overwrite=True)
     f = Run(tmp_path / "run").frame(-1)
@@ -179,14 +179,20 @@ def test_square_relaxes_into_a_circle(tmp_path):
 # -- the second mode: Rayleigh's period -----------------------------------------------------------
 def test_mode_2_oscillates_with_rayleighs_period(tmp_path):
     """The ellipticity's zero crossings after the first give the period within 10 % of
-    2 pi / omega, omega^2 = 6 sigma / (rho R^3) (0.301 s; measured +1.9 %, and +3.7 %,
-    +4.1 % at R = 20 dx and 25 dx), and the mode is underdamped (it changes sign three
-    times: laminar nu = 1e-4)."""
+    2 pi / omega, omega^2 = 6 sigma / (rho R^3) (0.301 s; measured +1.8 %, and +3.6 %,
+    +3.7 % at R = 20 dx and 25 dx), the mode underdamped (it changes sign three times:
+    laminar nu = 1e-4), and the total momentum conserved."""
     run = _run(tmp_path / "osc", MODE2, "time.end=0.5", "output.every=0.005")
     measured, crossings = period(run)
     assert crossings.size >= 3, crossings
     expected = rayleigh_period(run.frame(0).points.shape[0])
     assert measured == pytest.approx(expected, rel=0.10), (measured, expected, crossings)
+    # Linear momentum (equal masses: the mean velocity) kept to round-off, the net of the
+    # per-particle force removed (without: it drifts to 4e-3 m/s by t = 0.5 s).
+    v0 = np.asarray(run.frame(0).fields["velocity"]).mean(axis=0)
+    for k in range(1, len(run.times)):
+        v = np.asarray(run.frame(k).fields["velocity"]).mean(axis=0)
+        assert np.abs(v - v0).max() < 1e-12, (run.times[k], v, v0)
 
 
 # -- the time step ----------------------------------------------------------------------------------

@@ -370,8 +370,8 @@ class SurfaceTension:
     model: str = _f("csf", "csf: continuum surface force f = sigma kappa n (Brackbill et "
                     "al. 1992), n the colour-field gradient, kappa = -div(n / |n|) with "
                     "Morris's (2000) correction, calibrated on the case's lattice so that a "
-                    "drop's Laplace jump is sigma / R. Not pairwise: momentum is conserved to "
-                    "the discretisation's accuracy only.",
+                    "drop's Laplace jump is sigma / R; its net force is removed each step, "
+                    "so linear momentum is conserved.",
                     choices=_surface_tension_names)
     sigma: float = _f(0.0728, "Surface tension coefficient sigma (water-air at 20 C: "
                       "0.0728).", "N/m", gt=0.0)

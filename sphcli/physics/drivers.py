@@ -109,14 +109,13 @@ PAIR_PASSES: tuple[PairPass, ...] = (
             "density-velocity pair symplectic).",
         zero=(Zeroed("drho"),)),
     PairPass(
-        "curvature", f"pos, normal, kind, aux, {_LIST}, eps, kap, shep, coeff, acc",
+        "curvature", f"pos, normal, kind, aux, {_LIST}, eps, kap, shep, coeff, fst",
         "_curvature_i(pos, normal, kind, aux, i, cnt, nl, box, params, eps, kap, shep, "
         "{scatter})",
         doc="Surface tension, csf: the curvature sums over the reliable normals, then "
-            "sigma kappa n / rho added to acc (normal: the colour gradient, from the shift "
-            "pass).",
+            "fst = sigma kappa n / rho (normal: the colour gradient, from the shift pass).",
         zero=(Zeroed("kap"), Zeroed("shep")),
-        after="_capillary_force(acc, normal, kind, aux, kap, shep, coeff, eps, params, w0, i)",
+        after="_capillary_force(fst, normal, kind, aux, kap, shep, coeff, eps, params, w0, i)",
         after_setup=("w0 = params.w_norm * W_F(0.0)",)),
 )
 

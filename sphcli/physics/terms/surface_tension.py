@@ -3,8 +3,9 @@
 A term of the compiled passes (see sphcli/physics/terms/__init__.py): the text below the
 marker goes into the generated module; the imports above it name what it uses. The colour
 gradient n_i = sum_j V_j grad_i W_ij comes first, from the shift pass's body
-(_concentration_gradient_i, the same sum); this pass then sums the curvature and adds
-sigma kappa n / rho to the accelerations, after the forces pass.
+(_concentration_gradient_i, the same sum); this pass then sums the curvature and sets
+the acceleration sigma kappa n / rho, which the caller adds to the others after removing
+its net force (sphcli.passes).
 """
 import numpy as np
 
@@ -55,11 +56,12 @@ def _curvature_i(pos, normal, kind, aux, i, cnt, nl, box, params, eps, kap, shep
 
 
 @_inline
-def _capillary_force(acc, normal, kind, aux, kap, shep, coeff, eps, params, w0, i):
-    """acc_i += coeff kappa_i n_i / rho_i (coeff: sigma times the lattice normalisation)."""
+def _capillary_force(fst, normal, kind, aux, kap, shep, coeff, eps, params, w0, i):
+    """fst_i = coeff kappa_i n_i / rho_i (coeff: sigma times the lattice normalisation),
+    an acceleration; zero where the normal is not reliable."""
     ex, ey, ez, oi = _unit_normal(normal, kind, i, eps)
     sh = shep[i] + params.mass * aux[AUX_INV_RHO, i] * w0 * oi
     kappa = -kap[i] / sh if (oi > 0.0 and sh > 0.0) else 0.0
     c = coeff * kappa * aux[AUX_INV_RHO, i]
     for k in range(DIM):
-        acc[k, i] += c * normal[k, i]
+        fst[k, i] = c * normal[k, i]
