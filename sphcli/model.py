@@ -58,8 +58,8 @@ class Model:
     combination: Combination
     lattice_neighbours: float  # neighbours per particle (r < H) in the initial lattice
     dt_max: float  # the largest step the run can take (fixed dt, or the CFL limit at rest)
-    # Surface tension coefficient sigma (N/m; 0: off) and what its pass multiplies the
-    # capillary stress by: sigma over the lattice normalisation (sphcli.physics.capillary).
+    # Surface tension coefficient sigma (N/m; 0: off) and what its pass multiplies
+    # kappa n / rho by: sigma times the lattice normalisation (sphcli.physics.capillary).
     surface_tension: float = 0.0
     surface_tension_coeff: float = 0.0
     surface_tension_model: str = "csf"  # a name in SURFACE_TENSION_MODELS
