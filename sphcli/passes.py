@@ -13,7 +13,7 @@ from sphcli.model import Model
 from sphcli.neighbours import Neighbours
 from sphcli.particles import ParticleState
 from sphcli.physics import layout
-from sphcli.physics.capillary import SURFACE_TENSION_MODELS, remove_net
+from sphcli.physics.capillary import SURFACE_TENSION_MODELS
 
 # The passes a solver may call, by the name they carry in the generated module
 # (<name>_<search mode>; eos_pass has no mode).
@@ -63,6 +63,8 @@ class Passes:
         m = self.model
         mode = m.search
         used = [f"density_{mode}", "eos_pass", f"forces_{mode}"]
+        if m.surface_tension > 0.0:
+            used.append("remove_net")
         for on, name in ((self.walls, "walls"), (m.transport, "transport"),
                          (m.radial_gain > 0.0, "radial"),
                          (m.shifting > 0.0 or m.surface_tension > 0.0, "shift"),
@@ -119,7 +121,7 @@ class Passes:
         self._curvature(s.pos, self.normal, s.kind, self.aux, nb.cell_start, nb.dims, nb.per,
                         nb.box, nb.groups, self.params, nb.nl, nb.cnt, m.surface_tension_eps,
                         self.kap, self.shep, m.surface_tension_coeff, fst)
-        remove_net(fst, self.normal, self.acc)
+        self.mod.remove_net(fst, self.normal, self.acc)
 
     def divergence(self, s: ParticleState, nb: Neighbours) -> np.ndarray:
         """d rho/dt at the current positions and velocities, with density diffusion if the

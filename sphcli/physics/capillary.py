@@ -25,6 +25,7 @@ Laplace jump of a drop is then sigma / R (tests/test_surface_tension.py).
 Momentum: the force is per particle, not pairwise equal and opposite; its sum, zero for a
 closed surface in the continuum, is not zero in the sums, and an oscillating drop drifts
 (8 % of its radius in 0.5 s in tests/test_surface_tension.py's set-up). ``remove_net``
+(sphcli/physics/terms/surface_tension.py)
 takes the net force off the particles that carry the force, in proportion to |n|, so that
 the total linear momentum is conserved (angular momentum is not exactly). The stress form
 f = div(sigma (|n| I - n n / |n|)) (Lafaurie et al. 1994), pairwise antisymmetric, was
@@ -38,7 +39,6 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
 from sphcli.kernels import get_kernel
@@ -102,37 +102,6 @@ SURFACE_TENSION_MODELS: dict[str, SurfaceTensionModel] = {
             "Brackbill, Kothe & Zemach 1992; Morris 2000", "curvature", csf_normalisation),
     )
 }
-
-
-@nb.njit(cache=True)
-def remove_net(fst, normal, acc):
-    """acc += fst less its net force, taken off the particles that carry a force (fst != 0)
-    in proportion to |n| (equal masses: the net force is m sum fst). A serial loop in a
-    fixed order: the result does not depend on the number of threads."""
-    dim, n = fst.shape
-    net = np.zeros(dim)
-    wsum = 0.0
-    for i in range(n):
-        carries = False
-        for k in range(dim):
-            net[k] += fst[k, i]
-            carries = carries or fst[k, i] != 0.0
-        if carries:
-            s = 0.0
-            for k in range(dim):
-                s += normal[k, i] * normal[k, i]
-            wsum += np.sqrt(s)
-    scale = 1.0 / wsum if wsum > 0.0 else 0.0
-    for i in range(n):
-        carries = False
-        s = 0.0
-        for k in range(dim):
-            carries = carries or fst[k, i] != 0.0
-            s += normal[k, i] * normal[k, i]
-        if carries:
-            w = np.sqrt(s) * scale
-            for k in range(dim):
-                acc[k, i] += fst[k, i] - net[k] * w
 
 
 def capillary_dt(rho0: float, h: float, sigma: float) -> float:

@@ -7,6 +7,7 @@ gradient n_i = sum_j V_j grad_i W_ij comes first, from the shift pass's body
 the acceleration sigma kappa n / rho, which the caller adds to the others after removing
 its net force (sphcli.passes).
 """
+import numba as nb
 import numpy as np
 
 from sphcli.physics.layout import AUX_INV_RHO
@@ -65,3 +66,35 @@ def _capillary_force(fst, normal, kind, aux, kap, shep, coeff, eps, params, w0, 
     c = coeff * kappa * aux[AUX_INV_RHO, i]
     for k in range(DIM):
         fst[k, i] = c * normal[k, i]
+
+
+# Serial, in a fixed order: the result does not depend on the number of threads.
+@nb.njit(cache=True, fastmath=False, error_model="numpy")
+def remove_net(fst, normal, acc):
+    """acc += fst less its net force, taken off the particles that carry a force (fst != 0)
+    in proportion to |n| (equal masses: the net force is m sum fst). The per-particle force
+    is not pairwise equal and opposite; its sum over a closed surface, zero in the
+    continuum, is not zero in the sums."""
+    dim, n = fst.shape
+    net = np.zeros(dim)
+    wsum = 0.0
+    for i in range(n):
+        carries = False
+        s = 0.0
+        for k in range(dim):
+            net[k] += fst[k, i]
+            carries = carries or fst[k, i] != 0.0
+            s += normal[k, i] * normal[k, i]
+        if carries:
+            wsum += np.sqrt(s)
+    scale = 1.0 / wsum if wsum > 0.0 else 0.0
+    for i in range(n):
+        carries = False
+        s = 0.0
+        for k in range(dim):
+            carries = carries or fst[k, i] != 0.0
+            s += normal[k, i] * normal[k, i]
+        if carries:
+            w = np.sqrt(s) * scale
+            for k in range(dim):
+                acc[k, i] += fst[k, i] - net[k] * w
