@@ -7,7 +7,10 @@ of cases/drop_surface_tension_2d.toml (R = 0.01 m = 12.5 dx, H = 3 dx, water's s
 - the drop's second mode oscillates with Rayleigh's 2D period, omega^2 = n (n^2 - 1)
   sigma / (rho R^3), n = 2 (within 10 %);
 
-and the capillary time-step limit, the refusal with DFSPH, the lattice calibration.
+and in 3D the jump 2 sigma / R of a sphere; the total momentum kept; the capillary
+time-step limit; the refusals (DFSPH, H < 3 dx, bad values); the drivers' agreement; the
+lattice calibration. Each validation fails with the term switched off (checked once by
+hand: the pressure stays 0, the square stays at 1.075, the stretched drop never turns).
 """
 from __future__ import annotations
 
@@ -37,7 +40,8 @@ DX = 0.0008
 # A square of the drop's area, side sqrt(pi) R (filled with a whole number of dx: 22)
 SQUARE = ('blocks=[{shape="box", lower=[-0.0088623, -0.0088623], '
           'upper=[0.0088623, 0.0088623]}]')
-# The n = 2 mode started by a velocity field (A = 2 1/s: 2 % of R per unit A t)
+# The n = 2 mode started by a velocity field u = 2 x, v = -2 y (1/s): 0.02 m/s at the
+# surface, an amplitude of about 8.5 % of R
 MODE2 = ('blocks=[{shape="circle", centre=[0.0, 0.0], radius=0.01, '
          'velocity=["2*x", "-2*y"]}]')
 
