@@ -162,7 +162,8 @@ def case_expressions(case: Case) -> dict[str, str]:
 
 def check_warnings(case: Case, m, lim: dict) -> list[str]:
     """What `check` warns of: a fixed dt above a stability limit, a Mach number too high
-    or one that cannot be derived."""
+    or one that cannot be derived, surface tension with a density it is not validated
+    with."""
     out = []
     t = case.time
     speed, source = mach_speed(case, m)
@@ -182,6 +183,13 @@ def check_warnings(case: Case, m, lim: dict) -> list[str]:
         out.append(f"Mach {mach:.3g} ({source} {speed:.4g} m/s, c0 {m.c0:.4g} m/s) is above "
                    f"{MACH_WARN:g}: weakly compressible SPH needs density errors ~ Mach^2 to "
                    f"stay small; raise fluid.c0 or lower fluid.mach")
+    st = case.surface_tension
+    if st.enabled and (case.density_diffusion.enabled or case.particles.density != "continuity"):
+        what = ("density_diffusion.enabled = true" if case.density_diffusion.enabled else
+                f"particles.density = \"{case.particles.density}\"")
+        out.append(f"surface_tension with {what}: validated only with continuity density "
+                   f"and no density diffusion; with {what} the validation's drops shed "
+                   f"particles (docs/physics.md#surface-tension)")
     if not (np.isfinite(m.eos_params).all() and np.isfinite(m.params).all()):
         out.append(f"fluid.c0 = {m.c0:g} m/s: the equation of state's stiffness rho0 c0^2 "
                    f"overflows (not finite): every pressure will be inf or nan")

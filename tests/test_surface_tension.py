@@ -240,6 +240,24 @@ def test_check_reports_the_capillary_limit_and_the_model():
     assert r["dt_limits"]["capillary"] == pytest.approx(capillary_dt(RHO, h, 20.0))
     assert r["dt"] == pytest.approx(r["dt_limits"]["capillary"])
     assert r["models"]["surface tension"] == "csf(sigma=20 N/m)"
+    assert not any("surface_tension" in w for w in r["warnings"]), r["warnings"]
+
+
+@pytest.mark.parametrize("sets,what", [
+    (["density_diffusion.enabled=true"], "density_diffusion.enabled = true"),
+    (['particles.density="mass"'], 'particles.density = "mass"')])
+def test_check_warns_of_an_unvalidated_density(sets, what):
+    import json
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "sphcli", "check", str(CASE), "--json"]
+    for s in sets:
+        cmd += ["--set", s]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    warnings = json.loads(proc.stdout)["warnings"]
+    assert any(w.startswith(f"surface_tension with {what}:") for w in warnings), warnings
 
 
 # -- keys --------------------------------------------------------------------------------------------
