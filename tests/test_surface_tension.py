@@ -348,3 +348,22 @@ def test_half_and_full_search_give_the_same_force():
     assert radial.sum() < 0.0 and (radial < 0.0).mean() > 0.8, radial  # inwards
     deep = r < r.max() - 3 * 0.0024
     assert np.abs(a_half[:, deep]).max() == 0.0  # no reliable normals there
+
+
+@pytest.mark.slow
+def test_finer_drop_keeps_the_three_bounds(tmp_path):
+    """R = 25 dx (make test-slow; about 15 s warm): the same three bounds (measured: Laplace
+    -0.4 %, aspect 1.0013, period +3.7 %)."""
+    dx = 0.0004
+    rest = _run(tmp_path / "rest", f"particles.dx={dx}", "viscosity.dissipation.rate=200",
+                "output.every=0.025")
+    assert laplace_ratio(rest, -1, dx) == pytest.approx(1.0, rel=0.10)
+    sq = _run(tmp_path / "sq", f"particles.dx={dx}", SQUARE,
+              "viscosity.dissipation.rate=50", "time.end=0.3", "output.every=0.1")
+    assert aspect(_centred(sq.frame(-1))) < 1.02
+    osc = _run(tmp_path / "osc", f"particles.dx={dx}", MODE2, "time.end=0.5",
+               "output.every=0.005")
+    measured, crossings = period(osc)
+    assert crossings.size >= 3, crossings
+    expected = rayleigh_period(osc.frame(0).points.shape[0], dx)
+    assert measured == pytest.approx(expected, rel=0.10)
