@@ -14,12 +14,16 @@ from sphcli.geometry import region_box
 from sphcli.grid import GridSpec, make_grid
 from sphcli.initial_pressure import Hydrostatics
 from sphcli.kernels import get_kernel
+from sphcli.physics.capillary import NORMAL_THRESHOLD, SURFACE_TENSION_MODELS, capillary_dt
 from sphcli.physics.density import DENSITY_FORMS
 from sphcli.physics.eos import eos_function, eos_inverse, eos_params
 from sphcli.physics.layout import EOSParams, PassParams
 from sphcli.physics.pressure import GRADIENT_FORMS
 
 DEFAULT_G = 9.81
+# Surface tension's curvature is validated at H = 3 dx; at 2 and 2.6 dx a square does not
+# relax into a circle (aspect 1.048, 1.094: postprocess/surface_tension_study.py).
+MIN_H_OVER_DX_SURFACE_TENSION = 3.0
 
 
 class ModelError(ValueError):
@@ -54,6 +58,12 @@ class Model:
     combination: Combination
     lattice_neighbours: float  # neighbours per particle (r < H) in the initial lattice
     dt_max: float  # the largest step the run can take (fixed dt, or the CFL limit at rest)
+    # Surface tension coefficient sigma (N/m; 0: off) and what its pass multiplies
+    # kappa n / rho by: sigma times the lattice normalisation (sphcli.physics.capillary).
+    surface_tension: float = 0.0
+    surface_tension_coeff: float = 0.0
+    surface_tension_model: str = "csf"  # a name in SURFACE_TENSION_MODELS
+    surface_tension_eps: float = 0.0  # csf's filter: |n| > eps (NORMAL_THRESHOLD / h)
 
     @property
     def planes(self) -> np.ndarray:
@@ -162,7 +172,16 @@ def derive(case: Case) -> Model:
 
     v = case.viscosity
     t = case.time
-    dt_max = t.dt if t.dt is not None else t.cfl * h / c0
+    st = case.surface_tension
+    sigma = st.sigma if st.enabled else 0.0
+    if sigma > 0.0 and p.h_over_dx < MIN_H_OVER_DX_SURFACE_TENSION:
+        raise ModelError("surface_tension.enabled", f"true with particles.h_over_dx = "
+                         f"{p.h_over_dx:g}: the curvature of the surface normals needs "
+                         f"particles.h_over_dx >= {MIN_H_OVER_DX_SURFACE_TENSION:g} (with "
+                         f"fewer neighbours a square of liquid does not round into a circle; "
+                         f"docs/physics.md)")
+    dt_max = t.dt if t.dt is not None else min(t.cfl * h / c0,
+                                               capillary_dt(f.rho0, h, sigma))
     for key, rate in (("viscosity.pse.nu_d", v.pse.nu_d),
                       ("viscosity.dissipation.rate", v.dissipation.rate)):
         if rate * dt_max > 1.0:
@@ -220,4 +239,7 @@ def derive(case: Case) -> Model:
         shifting=case.shifting.coefficient if case.shifting.enabled else 0.0,
         transport=tv.enabled, bodies=bodies,
         grid=grid, search=p.search, combination=combo,
-        lattice_neighbours=float(nb_lattice), dt_max=dt_max)
+        lattice_neighbours=float(nb_lattice), dt_max=dt_max, surface_tension=sigma,
+        surface_tension_coeff=sigma * SURFACE_TENSION_MODELS[st.model].normalisation(
+            grad_kernel, dim, p.h_over_dx, p.dx, mass / f.rho0) if sigma > 0.0 else 0.0,
+        surface_tension_model=st.model, surface_tension_eps=NORMAL_THRESHOLD / h)

@@ -13,10 +13,12 @@ from sphcli.model import Model
 from sphcli.neighbours import Neighbours
 from sphcli.particles import ParticleState
 from sphcli.physics import layout
+from sphcli.physics.capillary import SURFACE_TENSION_MODELS
 
 # The passes a solver may call, by the name they carry in the generated module
 # (<name>_<search mode>; eos_pass has no mode).
-PAIR_PASSES = ("density", "forces", "radial", "walls", "shift", "transport", "divergence")
+PAIR_PASSES = ("density", "forces", "radial", "walls", "shift", "transport", "divergence",
+               "curvature")
 
 
 class Passes:
@@ -35,6 +37,15 @@ class Passes:
         self.aux = np.zeros((layout.N_AUX, n))
         # The background push of the transport velocity (not state: recomputed each step).
         self.accb = np.zeros((dim, n)) if model.transport else None
+        # Surface tension: the colour gradient n = sum_j V_j grad W_ij (its own array: dvel
+        # serves radial averaging and shifting within the step).
+        self.normal = None
+        if model.surface_tension > 0.0:
+            self.normal = np.zeros((dim, n))
+            self.kap = np.zeros(n)  # csf's curvature sums
+            self.shep = np.zeros(n)
+            self.fst = np.zeros((dim, n))  # its acceleration, before the net is removed
+            self._capillary = {"csf": self._csf}[model.surface_tension_model]
         # Walls of boundary particles: the velocities the viscous terms see (ghost
         # velocities of no slip or free slip at the walls).
         if walls:
@@ -52,9 +63,14 @@ class Passes:
         m = self.model
         mode = m.search
         used = [f"density_{mode}", "eos_pass", f"forces_{mode}"]
+        if m.surface_tension > 0.0:
+            used.append("remove_net")
         for on, name in ((self.walls, "walls"), (m.transport, "transport"),
-                         (m.radial_gain > 0.0, "radial"), (m.shifting > 0.0, "shift"),
-                         (m.combination.continuity, "divergence")):
+                         (m.radial_gain > 0.0, "radial"),
+                         (m.shifting > 0.0 or m.surface_tension > 0.0, "shift"),
+                         (m.combination.continuity, "divergence"),
+                         (m.surface_tension > 0.0, SURFACE_TENSION_MODELS[
+                             m.surface_tension_model].pass_name)):
             if on:
                 used.append(f"{name}_{mode}")
         return used
@@ -71,7 +87,8 @@ class Passes:
 
     def accelerations(self, s: ParticleState, nb: Neighbours) -> None:
         """acc: the wall state first (if any), then the pair forces and the body force,
-        then the transport velocity's correction and background push."""
+        then surface tension (if on), then the transport velocity's correction and
+        background push."""
         m = self.model
         vel = s.vel
         if self.walls:
@@ -81,10 +98,30 @@ class Passes:
             vel = self.vv
         self._forces(s.pos, vel, self.aux, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
                      self.params, m.gravity, nb.nl, nb.cnt, self.acc)
+        if self.normal is not None:
+            self._shift(s.pos, self.aux, nb.cell_start, nb.dims, nb.per, nb.box, nb.groups,
+                        self.params, nb.nl, nb.cnt, self.normal)
+            self._capillary(s, nb)
         if m.transport:
             self._transport(s.pos, s.vel, s.dvt, self.aux, nb.cell_start, nb.dims, nb.per,
                             nb.box, nb.groups, self.params, nb.nl, nb.cnt, self.acc,
                             self.accb)
+
+    def _csf(self, s: ParticleState, nb: Neighbours) -> None:
+        """Surface tension, csf: the curvature of the reliable normals, sigma kappa n / rho
+        per particle, less its net force, into acc.
+
+        The per-particle force is not pairwise equal and opposite: its sum, zero for a
+        closed surface in the continuum, is not zero in the sums (the oscillating drop of
+        tests/test_surface_tension.py drifted by 8 % of its radius in 0.5 s). The net force
+        is taken off the particles that carry the force, in proportion to |n|, so that the
+        total momentum is conserved (the other pair terms conserve it)."""
+        m = self.model
+        fst = self.fst
+        self._curvature(s.pos, self.normal, s.kind, self.aux, nb.cell_start, nb.dims, nb.per,
+                        nb.box, nb.groups, self.params, nb.nl, nb.cnt, m.surface_tension_eps,
+                        self.kap, self.shep, m.surface_tension_coeff, fst)
+        self.mod.remove_net(fst, self.normal, self.acc)
 
     def divergence(self, s: ParticleState, nb: Neighbours) -> np.ndarray:
         """d rho/dt at the current positions and velocities, with density diffusion if the

@@ -54,7 +54,8 @@ def _wcsph_dt(case, m, vmax, amax):
     from sphcli.integrate import dt_limits
 
     t = case.time
-    return dt_limits(m.h, m.c0, vmax, amax, m.nu_eff, t.cfl, t.force, t.viscous)
+    return dt_limits(m.h, m.c0, vmax, amax, m.nu_eff, t.cfl, t.force, t.viscous,
+                     sigma=m.surface_tension, rho0=m.rho0)
 
 
 def _dfsph_dt(case, m, vmax, amax):
@@ -107,6 +108,8 @@ def _dfsph_rules() -> tuple[Rule, ...]:
         on("transport.enabled", lambda c: c.transport.enabled, bool,
            "the transport velocity's background pressure needs an equation of state",
            "false"),
+        on("surface_tension.enabled", lambda c: c.surface_tension.enabled, bool,
+           _WHY + " as built (surface tension is a WCSPH force pass)", "false"),
         on("shifting.enabled", lambda c: c.shifting.enabled, bool, _WHY + " as built "
            "(shifting is not wired into its step)", "false"),
         on("viscosity.pse.nu_d", lambda c: c.viscosity.pse.nu_d, lambda x: x > 0.0,
