@@ -78,6 +78,7 @@ def test_tank_at_rest_and_density_error_held_every_step(tank):
     assert (d["penetrations"] == 0).all()
     assert np.isnan(d["density_iterations_mean"][0])  # t = 0: no step yet
     assert (d["density_iterations_mean"][1:] >= 2).all()  # min_iterations
+    assert (d["divergence_iterations_mean"][2:] >= 1).all()  # divergence_min_iterations
 
 
 # -- momentum -----------------------------------------------------------------------------------
@@ -220,6 +221,7 @@ def test_refusal_names_file_and_line_and_exits_2(tmp_path):
     ("solver.dfsph.cfl", "1.5", "out of range"),
     ("solver.dfsph.boundary", '"mirror"', "allowed: akinci, extrapolated"),
     ("solver.dfsph.min_iterations", "200", "more than solver.dfsph.max_iterations"),
+    ("solver.dfsph.divergence_min_iterations", "200", "more than solver.dfsph.max_iter"),
     ("solver.dfsph.tolerance", "0.1", "unknown key"),
     ("blocks.0.pressure", '"hydrostatic"', "rest density"),
 ])
@@ -333,7 +335,7 @@ def test_bench_times_the_dfsph_step():
     res = json.loads(proc.stdout)
     assert res["scheme"] == "dfsph"
     r = res["results"][0]
-    assert r["iterations_per_step"] >= 4  # two solves, min_iterations = 2 each
+    assert r["iterations_per_step"] >= 3  # two solves: at least 2 + 1 (min_iterations)
     assert r["ms_per_iteration"] > 0.0
     proc = subprocess.run([sys.executable, "-m", "sphcli.cli", "bench", str(TANK), "--threads",
                            "1", "--steps", "3", "--set", "particles.dx=0.04"],

@@ -525,8 +525,12 @@ class DFSPHSettings:
     divergence_tolerance: float = _f(0.001, "The divergence solve stops when the fluid's "
                                      "mean compression rate dt max(D rho/Dt, 0) / rho0 is at "
                                      "most this.", "-", gt=0.0, max=0.1)
-    min_iterations: int = _f(2, "Fewest Jacobi iterations of either solve.", "-", min=0,
+    min_iterations: int = _f(2, "Fewest Jacobi iterations of the density solve.", "-", min=0,
                              max=1000)
+    divergence_min_iterations: int = _f(1, "Fewest Jacobi iterations of the divergence "
+                                        "solve (as SPlisHSPlasH: it mostly starts within "
+                                        "its tolerance, from the last step's warm start).",
+                                        "-", min=0, max=1000)
     max_iterations: int = _f(100, "Most Jacobi iterations of either solve (the step goes on "
                              "with the error reached; diagnostics.csv shows it).", "-",
                              min=1, max=10000)
@@ -548,8 +552,9 @@ class DFSPHSettings:
                                "solve corrects it; without it a column at rest needs "
                                "hundreds of Jacobi sweeps to build its pressure); none: 0.",
                                choices=lambda: ["hydrostatic", "none"])
-    warm_start: bool = _f(True, "Start each solve from the last step's pressures (density: "
-                          "all of it; divergence: half).")
+    warm_start: bool = _f(True, "Start each solve from half the last step's pressures "
+                          "(not a particle with fewer than half a lattice's neighbours: "
+                          "spray starts cold).")
 
 
 @dataclass(frozen=True)

@@ -170,10 +170,11 @@ def check(case, error) -> None:
         raise error(f"bodies.{hit[0]}.slip", f"{toml_repr(hit[1])} with solver.scheme = "
                     "\"dfsph\": not supported by DFSPH as built: its walls are no slip", "\"no\"")
     d = case.solver.dfsph
-    if d.min_iterations > d.max_iterations:
-        raise error("solver.dfsph.min_iterations", f"{d.min_iterations} is more than "
-                    f"solver.dfsph.max_iterations = {d.max_iterations}",
-                    f"<= {d.max_iterations}")
+    for key in ("min_iterations", "divergence_min_iterations"):
+        if getattr(d, key) > d.max_iterations:
+            raise error(f"solver.dfsph.{key}", f"{getattr(d, key)} is more than "
+                        f"solver.dfsph.max_iterations = {d.max_iterations}",
+                        f"<= {d.max_iterations}")
 
 
 SCHEMES: dict[str, Scheme] = {

@@ -245,7 +245,8 @@ class DFSPHSolver(Solver):
 
     # -- the solves ------------------------------------------------------------------------
     def _solve(self, kappa: np.ndarray, dt: float, density: bool, tol: float,
-               warm: float, share: float = 1.0) -> tuple[int, float, float]:
+               warm: float, share: float = 1.0,
+               min_iterations: int | None = None) -> tuple[int, float, float]:
         """Jacobi iterations of one pressure solve on the current velocities, from the warm
         start warm * kappa: (iterations, mean error, max error) where the error is the
         compression rho*/rho0 - 1 (density) or dt D rho/Dt / rho0 (divergence) the final
@@ -266,6 +267,7 @@ class DFSPHSolver(Solver):
         else:
             kappa[:] = 0.0
         it = 0
+        least = s.min_iterations if min_iterations is None else min_iterations
         part = self._part
         while True:
             dk.rate_update(vel, *args, self.rho, self._inv_d, kappa, self._dk, dt, m.rho0,
@@ -273,7 +275,7 @@ class DFSPHSolver(Solver):
             if not self._akinci:
                 self._extrapolate(kappa, density)
             residual, mean, big = dk.reduce_parts(part)
-            if (it >= s.min_iterations and residual <= tol) or it >= s.max_iterations:
+            if (it >= least and residual <= tol) or it >= s.max_iterations:
                 # the last update was not applied: take it back.
                 kappa -= self._dk
                 return it, mean, big
@@ -354,7 +356,8 @@ class DFSPHSolver(Solver):
         it_v, err_v = 0, 0.0
         if dt_div is not None:
             it_v, err_v, _ = self._solve(self._kappa_v, dt_div, False, s.divergence_tolerance,
-                                         WARM_V if s.warm_start else 0.0)
+                                         WARM_V if s.warm_start else 0.0,
+                                         min_iterations=s.divergence_min_iterations)
             self._impulse_add(self._kappa_v, dt_div)
         # Non-pressure accelerations, then the time step.
         dk.viscous_forces(self.pos, self.vel, self.rho, self.kind, self._nl, self._cnt,
