@@ -371,6 +371,64 @@ def export(run_dir, formats, out, frames, overwrite, quiet):
                        f"{', '.join(map(str, res.bodies))}", err=True)
 
 
+@cli.command("surface")
+@click.argument("run_dir", type=click.Path())
+@click.option("--frames", metavar="START:STOP:STEP",
+              help="Frames to reconstruct, as a Python slice of the frame indices (e.g. ::10, "
+                   "-1, 5:20), or one index (default: all).")
+@click.option("--iso", type=float, metavar="VALUE",
+              help="Iso value of the colour field (1 in the bulk of the fluid), 0 < VALUE < 1 "
+                   "(default 0.6, splashsurf's).")
+@click.option("--smoothing", type=int, metavar="ITERS",
+              help="Iterations of splashsurf's weighted Laplacian mesh smoothing, 3D only; 0: "
+                   "none (default 10).")
+@click.option("--cube-size", "cube", type=float, metavar="FRACTION",
+              help="Marching cubes / squares cell, in multiples of the run's dx, 0.05 to 2 "
+                   "(default 0.5).")
+@click.option("-f", "--format", "formats", default="vtkhdf", show_default=True,
+              type=_FormatList(lambda: ("vtkhdf", "vtu")),
+              help="What to write, comma-separated: vtkhdf (RUN_DIR/surface.vtkhdf, ParaView "
+                   ">= 5.12) or vtu (RUN_DIR/surface/*.vtu + surface.pvd, any ParaView).")
+@click.option("--threads", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Threads of the 3D reconstruction (splashsurf's pool).")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
+def surface(run_dir, frames, iso, smoothing, cube, formats, threads, quiet):
+    """Reconstruct the fluid's free surface in each frame of RUN_DIR (read from
+    particles.vtkhdf; boundary and body particles left out): a triangle mesh in 3D
+    (splashsurf), a closed curve in 2D (marching squares). The particle files are only
+    read; the surface files are written atomically. See docs/surfaces.md."""
+    from sphcli.surface import SurfaceError, surface_run
+
+    bar = None
+    if not quiet and sys.stderr.isatty():
+        def progress(done, total):
+            nonlocal bar
+            if bar is None:
+                bar = click.progressbar(length=total, label="surfaces", file=sys.stderr)
+                bar.__enter__()
+            bar.update(1)
+    else:
+        progress = None
+    try:
+        res = surface_run(Path(run_dir), frames=frames, iso=iso, smoothing=smoothing, cube=cube,
+                          threads=threads, formats=tuple(formats), progress=progress)
+    except SurfaceError as e:
+        _fail(str(e))
+    except KeyboardInterrupt:
+        click.echo("sphcli: surface interrupted; no surface file was replaced", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    except OSError as e:
+        _fail(f"{e.filename or run_dir}: {e.strerror or e}", EXIT_FAILED)
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
+    if not quiet:
+        n = len(res.frames)
+        click.echo(f"surfaces of {n} frames (t = {res.times[0]:g} to {res.times[-1]:g} s, "
+                   f"{res.seconds / n:.3g} s per frame, up to {max(res.triangles)} cells): "
+                   f"{', '.join(map(str, res.files))}", err=True)
+
+
 @cli.command()
 @click.argument("case_file", required=False, type=click.Path(dir_okay=False))
 @click.option("--threads", default="1,2", show_default=True,

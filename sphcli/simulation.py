@@ -53,7 +53,7 @@ log = logging.getLogger(__name__)
 # removed by --overwrite, never another file.
 RUN_FILES = ("case.toml", "run.json", LOG_FILE, "diagnostics.csv", "particles.vtkhdf",
              "particles.pvd", "bodies.csv", "bodies.h5", "probes.csv", ".sphcli-reserve",
-             *ckpt.FILES)
+             "surface.vtkhdf", "surface.pvd", *ckpt.FILES)
 
 
 class OutputExists(Exception):
@@ -797,6 +797,10 @@ def _outputs(case: Case, model: Model, run_dir: Path, threads: int,
     outputs: list[Output] = [FrameWriters(writers), BodiesOutput(run_dir, attrs, frame_times),
                              DiagnosticsOutput(run_dir, model.dim, frames,
                                                SCHEMES[case.solver.scheme].columns)]
+    if o.surface:  # output.surface: a mesh per frame (sphcli.surface), after the particles'
+        from sphcli.surface.output import SurfaceOutput
+
+        outputs.append(SurfaceOutput(run_dir, model, attrs, threads, frames))
     if case.probes:
         outputs.append(ProbesOutput(run_dir, samples))
     outputs.append(CheckpointOutput(run_dir, o.checkpoint_every, o.checkpoint_wall))

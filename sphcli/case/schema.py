@@ -589,6 +589,10 @@ class Output:
     checkpoint_wall: float = _f(10.0, "Wall time between checkpoints (0: none; a checkpoint "
                                 "is also written when the run ends, is interrupted or stops "
                                 "at time.max_steps).", "min", min=0.0)
+    surface: bool = _f(False, "Reconstruct the fluid's free surface at each frame into "
+                       "RUN_DIR/surface.vtkhdf (splashsurf in 3D, marching squares in 2D; "
+                       "the defaults of `sphcli surface`, see docs/surfaces.md). 2D needs "
+                       "pyvista (the post extra).")
 
 
 @dataclass(frozen=True)
