@@ -168,24 +168,35 @@ class SurfaceVTKHDF:
 
 def write_vtkhdf_atomic(path: pathlib.Path, dim: int, attrs: dict[str, str], frames) -> int:
     """Write every (time, step, mesh) of frames into path.tmp, then rename it to path: a
-    reader sees the old file or the whole new one. Returns the number of frames."""
+    reader sees the old file or the whole new one. Returns the number of frames. A write
+    error is an OutputWriteError naming path; what the frames' iterator raises (a failed
+    reconstruction, Ctrl-C) passes as it is; either way path.tmp goes and path is kept."""
     path = pathlib.Path(path)
     tmp = path.with_name(path.name + ".tmp")
     count = 0
     try:
-        create_vtkhdf(tmp, dim, attrs)
+        _io(create_vtkhdf, path, tmp, dim, attrs)
         for t, step, mesh in frames:
-            append_vtkhdf(tmp, t, step, mesh)
+            _io(append_vtkhdf, path, tmp, t, step, mesh)
             count += 1
-        with open(tmp, "rb") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException as e:
+        _io(_fsync_replace, path, tmp, path)
+    except BaseException:
         remove_quietly(tmp)
-        if isinstance(e, (OSError, RuntimeError)):
-            raise output_error(e, path, "not written; an earlier version is kept") from e
         raise
     return count
+
+
+def _io(fn, path, *args):
+    try:
+        fn(*args)
+    except (OSError, RuntimeError) as e:
+        raise output_error(e, path, "not written; an earlier version is kept") from e
+
+
+def _fsync_replace(tmp: pathlib.Path, path: pathlib.Path) -> None:
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
 
 
 def write_vtu(path: pathlib.Path, mesh: SurfaceMesh) -> None:
