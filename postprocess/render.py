@@ -4,6 +4,13 @@ animated GIF and/or MP4.
 
     python postprocess/render.py RUN_DIR -o frames/ --field velocity --fluid-only --gif
     python postprocess/render.py RUN_DIR -o frames/ --field pressure --mp4 --size 1280x720
+    python postprocess/render.py RUN_DIR -o frames/ --surface --gif        # the free surface
+    python postprocess/render.py RUN_DIR -o frames/ --surface --particles  # both
+
+--surface draws the run's free surface (RUN_DIR/surface.vtkhdf, from `sphcli surface RUN_DIR`
+or output.surface = true) instead of the particles: in 3D a shaded mesh, in 2D its curve;
+--particles keeps the particles as well (then coloured by --field, the surface see-through
+in 3D).
 
 Particles are drawn as points the size of their spacing dx (in 3D as sprites shaded as
 spheres, 1.2 dx across, so that round sprites leave no gaps), coloured by the field
@@ -48,6 +55,7 @@ SPRITE_DX = {2: 1.0, 3: 1.2}  # particle size in spacings dx: 2D squares tile at
 RIGHT_MARGIN = 0.16  # share of the window width kept for the colour bar
 CLIP_PERCENT = 0.5  # of each frame's values left out at either end of the colour range
 TOP_MARGIN = 0.08  # share of the domain's height added above it for the time label (2D)
+SURFACE_COLOUR = "#3a7bd5"  # the free surface: water blue
 
 _PROBE = """
 import numpy as np, pyvista as pv
@@ -134,11 +142,13 @@ class Renderer:
     """One off-screen pyvista plotter with a camera fixed to the domain of the run."""
 
     def __init__(self, run: Run, size: tuple[int, int], clim, field: str, cmap: str,
-                 point_size: float | None):
+                 point_size: float | None, surface=None, particles: bool = True):
         import pyvista as pv
 
         self.pv = pv
         self.run, self.field, self.clim, self.cmap = run, field, clim, cmap
+        self.surface = surface  # sphcli.surface.writer.SurfaceFile, or None
+        self.particles = particles
         self.size = size
         self.pl = pv.Plotter(off_screen=True, window_size=list(size))
         self.pl.set_background("white")
@@ -154,7 +164,10 @@ class Renderer:
             cam = self.pl.camera
             dist = np.linalg.norm(np.subtract(cam.position, cam.focal_point))
             px_per_m = h / (2.0 * dist * np.tan(np.radians(cam.view_angle) / 2.0))
-        self.point_size = point_size or max(2.0, math.ceil(SPRITE_DX[run.dim] * run.dx * px_per_m))
+        # Under a surface the particles are drawn half as large: the surface lies about dx/2
+        # outside the outer particles' centres, and full-size sprites would poke through it.
+        across = SPRITE_DX[run.dim] * (0.5 if surface is not None and run.dim == 3 else 1.0)
+        self.point_size = point_size or max(2.0, math.ceil(across * run.dx * px_per_m))
         # Bodies (containers, obstacles) of the run: their surface per frame, bodies/*.pvd.
         from sphcli.io import read_pvd
 
@@ -193,8 +206,42 @@ class Renderer:
         cam.up = tuple(np.eye(3)[up])
         self.pl.reset_camera(bounds=(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
 
+    def _draw_surface(self, t: float) -> None:
+        k = self.surface.index_at(t, 1e-9 * max(1.0, abs(t)))
+        if k is None:
+            raise RunError(f"{self.surface.path}: no surface at t = {t:g} s (reconstruct "
+                           f"that frame: sphcli surface {self.run.path})")
+        mesh = self.surface.mesh(k)
+        self.pl.remove_actor("surface")
+        if not len(mesh.cells):
+            return
+        kind = 3 if mesh.dim == 3 else 2
+        cells = np.column_stack([np.full(len(mesh.cells), kind), mesh.cells]).ravel()
+        if mesh.dim == 3:
+            poly = self.pv.PolyData(mesh.points, faces=cells).compute_normals(
+                auto_orient_normals=False, split_vertices=False)
+            self.pl.add_mesh(poly, color=SURFACE_COLOUR, smooth_shading=True, specular=0.4,
+                             opacity=0.45 if self.particles else 1.0, name="surface")
+        else:
+            pts = mesh.points.copy()
+            lo, hi = self.run.bounds()
+            pts[:, 2] = 1e-3 * float(np.max(hi - lo))  # in front of the particles (z = 0)
+            poly = self.pv.PolyData(pts, lines=cells)
+            self.pl.add_mesh(poly, color="black" if self.particles else SURFACE_COLOUR,
+                             line_width=2, name="surface")
+
     def render(self, k: int, fluid_only: bool) -> np.ndarray:
         fr = self.run.frame(k)
+        if self.surface is not None:
+            self._draw_surface(fr.time)
+        if self.particles:
+            self._draw_particles(fr, fluid_only)
+        self._draw_bodies(k)
+        self.pl.add_text(f"{self.run.name}   t = {fr.time:.3f} s", position="upper_left",
+                         font_size=10, color="black", name="time")
+        return self.pl.screenshot(return_img=True)
+
+    def _draw_particles(self, fr, fluid_only: bool) -> None:
         if fluid_only:
             fr = fr.fluid()
         cloud = self.pv.PolyData(fr.points)
@@ -214,6 +261,8 @@ class Renderer:
                                          n_labels=0 if self.field == "kind" else 5)
             bar.SetVerticalTitleSeparation(12)
             self._bar = True
+
+    def _draw_bodies(self, k: int) -> None:
         for name, files in self.bodies.items():
             if k < len(files):
                 surface = self.pv.read(files[k])
@@ -223,9 +272,6 @@ class Renderer:
                 else:
                     self.pl.add_mesh(surface, color="grey", opacity=0.2, show_edges=True,
                                      edge_color="black", name=f"body_{name}")
-        self.pl.add_text(f"{self.run.name}   t = {fr.time:.3f} s", position="upper_left",
-                         font_size=10, color="black", name="time")
-        return self.pl.screenshot(return_img=True)
 
     def close(self):
         self.pl.close()
@@ -272,7 +318,8 @@ def main(argv=None) -> int:
     ap.add_argument("--field", choices=list(FIELDS), default="velocity",
                     help="colour by this field (velocity: the speed); default velocity")
     ap.add_argument("--fluid-only", action="store_true", help="leave out boundary particles")
-    ap.add_argument("--gif", action="store_true", help="also write DIR/FIELD.gif")
+    ap.add_argument("--gif", action="store_true",
+                    help="also write DIR/FIELD.gif (DIR/surface.gif with --surface alone)")
     ap.add_argument("--mp4", action="store_true",
                     help="also write DIR/FIELD.mp4 (needs the imageio-ffmpeg package)")
     ap.add_argument("--size", default="960x540", help="image size WIDTHxHEIGHT (default 960x540)")
@@ -285,6 +332,11 @@ def main(argv=None) -> int:
     ap.add_argument("--point-size", type=float,
                     help="particle size in pixels (default: dx at the view's scale, 1.2 dx in 3D)")
     ap.add_argument("--fps", type=float, default=10.0, help="animation frame rate (default 10)")
+    ap.add_argument("--surface", action="store_true",
+                    help="draw the free surface (RUN_DIR/surface.vtkhdf: run `sphcli surface "
+                         "RUN_DIR` first) instead of the particles")
+    ap.add_argument("--particles", action="store_true",
+                    help="with --surface, draw the particles too")
     ap.add_argument("--check-backend", action="store_true",
                     help="only check that off-screen rendering works here, and say how")
     args = ap.parse_args(argv)
@@ -303,11 +355,25 @@ def main(argv=None) -> int:
         except ImportError:
             raise RunError("--mp4 needs the imageio-ffmpeg package (pip install "
                            "imageio-ffmpeg, or the 'post' extra of sphcli)") from None
+    if args.particles and not args.surface:
+        raise RunError("--particles goes with --surface (particles are drawn by default)")
     size = parse_size(args.size)
     run = Run(args.run)
+    surface = None
+    if args.surface:
+        from sphcli.surface.writer import VTKHDF_NAME, SurfaceFile
+
+        path = run.path / VTKHDF_NAME
+        if not path.is_file():
+            raise RunError(f"{path}: no surface file (reconstruct it first: sphcli surface "
+                           f"{run.path})")
+        surface = SurfaceFile(path)
+    show_particles = surface is None or args.particles
     frames = frame_list(args.frames, run.n_frames)
     if args.clim:
         clim = tuple(parse_vector(args.clim, 2, "--clim"))
+    elif not show_particles:  # the surface alone has one colour
+        clim = (0.0, 1.0)
     else:
         clim = colour_range(run, frames, args.field, args.fluid_only)
     ok, how = check_backend()
@@ -320,7 +386,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     from PIL import Image
 
-    r = Renderer(run, size, clim, args.field, args.cmap, args.point_size)
+    r = Renderer(run, size, clim, args.field, args.cmap, args.point_size, surface,
+                 show_particles)
     pngs = []
     try:
         for k in frames:
@@ -329,14 +396,16 @@ def main(argv=None) -> int:
             pngs.append(path)
     finally:
         r.close()
-    print(f"{len(pngs)} frames -> {out}/frame_NNNN.png (colour range {clim[0]:.4g} .. "
-          f"{clim[1]:.4g}, {how})")
+    shown = (f"colour range {clim[0]:.4g} .. {clim[1]:.4g}" if show_particles
+             else "the free surface")
+    print(f"{len(pngs)} frames -> {out}/frame_NNNN.png ({shown}, {how})")
+    stem = "surface" if not show_particles else args.field
     if args.gif:
-        write_gif(out / f"{args.field}.gif", pngs, args.fps)
-        print(out / f"{args.field}.gif")
+        write_gif(out / f"{stem}.gif", pngs, args.fps)
+        print(out / f"{stem}.gif")
     if args.mp4:
-        write_mp4(out / f"{args.field}.mp4", pngs, args.fps)
-        print(out / f"{args.field}.mp4")
+        write_mp4(out / f"{stem}.mp4", pngs, args.fps)
+        print(out / f"{stem}.mp4")
     return 0
 
 

@@ -347,3 +347,54 @@ def test_surface_run_refuses_bad_input_directly(tmp_path):
         surface_run(tmp_path / "nope")
     with pytest.raises(SurfaceError, match="format"):
         surface_run(tmp_path, formats=("obj",))
+
+
+# --- rendering (postprocess/render.py --surface) -------------------------------------------
+
+POST = REPO / "postprocess"
+
+
+def render(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(POST / "render.py"), *map(str, args)],
+                          capture_output=True, text=True, timeout=scaled(300))
+
+
+@pytest.fixture(scope="module")
+def backend():
+    """Off-screen rendering probed in a child process (VTK crashes with no backend), as in
+    tests/test_postprocess.py."""
+    sys.path.insert(0, str(POST))
+    from render import check_backend
+
+    ok, how = check_backend()
+    if not ok:
+        pytest.skip(f"no off-screen OpenGL backend here ({how}); see docs/postprocessing.md")
+    return how
+
+
+def blue_pixels(png: Path) -> int:
+    """Pixels of the surface's colour family (blue well above red and green)."""
+    from PIL import Image
+
+    with Image.open(png) as im:
+        a = np.asarray(im.convert("RGB")).astype(int)
+    return int(np.sum((a[..., 2] > a[..., 0] + 60) & (a[..., 2] > a[..., 1] + 30)))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_render_surface(tmp_path, backend, dim):
+    dx = 0.1
+    pts = lattice([10] * (dim - 1) + [6], dx)
+    run = fake_run(tmp_path, [(pts, np.zeros(len(pts), np.int8))] * 2, dim=dim, dx=dx)
+    proc = render(run, "-o", tmp_path / "f", "--surface", "--size", "240x160")
+    assert proc.returncode == 2 and "sphcli surface" in proc.stderr  # not reconstructed yet
+    assert surface_run(run).frames == [0, 1]
+    proc = render(run, "-o", tmp_path / "f", "--surface", "--size", "240x160", "--gif")
+    assert proc.returncode == 0, proc.stderr
+    assert blue_pixels(tmp_path / "f" / "frame_0000.png") > 200
+    assert (tmp_path / "f" / "surface.gif").stat().st_size > 1000
+    proc = render(run, "-o", tmp_path / "g", "--surface", "--particles", "--field", "kind",
+                  "--size", "240x160",
+                  "--frames", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "g" / "frame_0001.png").is_file()

@@ -229,3 +229,45 @@ def write_pvd(path: pathlib.Path, entries: list[tuple[float, str]],
               for t, rel in entries]
     lines += ["</Collection>", "</VTKFile>", ""]
     write_atomic(path, "\n".join(lines))
+
+
+class SurfaceFile:
+    """RUN_DIR/surface.vtkhdf read back: times, and mesh(k) for frame k."""
+
+    def __init__(self, path: pathlib.Path):
+        from sphcli.io.framelock import reading
+
+        self.path = pathlib.Path(path)
+        self._reading = reading
+        with reading(self.path), h5py.File(self.path, "r", locking=False) as f:
+            root = f["VTKHDF"]
+            steps = root["Steps"]
+            n = int(steps.attrs["NSteps"])
+            self.dim = int(f.attrs.get("dimension", 3))
+            self.times = np.asarray(steps["Values"][:n], dtype=np.float64)
+            self.point_offsets = np.asarray(steps["PointOffsets"][:n], dtype=np.int64)
+            self.n_points = np.asarray(root["NumberOfPoints"][:n], dtype=np.int64)
+            g = root[_TOPO[self.dim]]
+            self.n_cells = np.asarray(g["NumberOfCells"][:n], dtype=np.int64)
+            self.conn_offsets = np.asarray(steps["ConnectivityIdOffsets"][:n, TOPOLOGIES.index(
+                _TOPO[self.dim])], dtype=np.int64)
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.times)
+
+    def mesh(self, k: int) -> SurfaceMesh:
+        p0, n = int(self.point_offsets[k]), int(self.n_points[k])
+        c0, m = int(self.conn_offsets[k]), int(self.n_cells[k]) * self.dim
+        with self._reading(self.path), h5py.File(self.path, "r", locking=False) as f:
+            root = f["VTKHDF"]
+            points = np.asarray(root["Points"][p0:p0 + n], dtype=np.float64)
+            conn = np.asarray(root[_TOPO[self.dim]]["Connectivity"][c0:c0 + m], dtype=np.int64)
+        return SurfaceMesh(points.reshape(-1, 3), conn.reshape(-1, self.dim))
+
+    def index_at(self, t: float, tol: float) -> int | None:
+        """The frame at time t (within tol), or None."""
+        if not self.n_frames:
+            return None
+        k = int(np.argmin(np.abs(self.times - t)))
+        return k if abs(self.times[k] - t) <= tol else None
