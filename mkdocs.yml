@@ -43,6 +43,7 @@ nav:
   - Reliability: reliability.md
   - Reliability of the run directory: reliability-rundir.md
   - Opening results in ParaView: paraview.md
+  - Free surfaces: surfaces.md
   - Physics and models: physics.md
   - "Incompressible: DFSPH": dfsph.md
   - Bodies and probes: bodies.md
