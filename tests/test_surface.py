@@ -335,6 +335,63 @@ def test_run_with_output_surface_2d(tmp_path):
         assert list(f["VTKHDF/Lines/NumberOfCells"][:]) == list(counts)
 
 
+def surface_frames(path: Path) -> tuple[list[float], list[int]]:
+    """Times and cell counts of surface.vtkhdf's frames."""
+    with h5py.File(path) as f:
+        n = int(f["VTKHDF/Steps"].attrs["NSteps"])
+        topo = "Lines" if int(f.attrs["dimension"]) == 2 else "Polygons"
+        return (list(f["VTKHDF/Steps/Values"][:n]),
+                list(f[f"VTKHDF/{topo}/NumberOfCells"][:n]))
+
+
+def test_resume_and_overwrite_with_output_surface(tmp_path):
+    """--resume appends to surface.vtkhdf after the checkpoint's frames (a frame per
+    particle frame, at the same times); --overwrite of a run without the surface removes
+    the earlier surface file."""
+    out = tmp_path / "run"
+    base = ("-o", out, "-q", "--threads", "1", "--set", "particles.dx=0.1",
+            "--set", "output.every=0.025", "--set", 'output.formats=["vtkhdf"]')
+    proc = sphcli("run", HYDROSTATIC, *base, "--set", "time.end=0.05",
+                  "--set", "output.surface=true")
+    assert proc.returncode == 0, proc.stderr
+    assert len(surface_frames(out / VTKHDF_NAME)[0]) == 3
+    proc = sphcli("run", "--resume", out, "--end-time", "0.1", "-q")
+    assert proc.returncode == 0, proc.stderr
+    from sphcli.io.read import read_vtkhdf
+
+    times, cells = surface_frames(out / VTKHDF_NAME)
+    assert times == pytest.approx(list(read_vtkhdf(out / "particles.vtkhdf").times))
+    assert len(times) == 5 and min(cells) > 0
+    proc = sphcli("run", HYDROSTATIC, *base, "--set", "time.end=0.025", "--overwrite")
+    assert proc.returncode == 0, proc.stderr
+    assert not (out / VTKHDF_NAME).exists()
+
+
+def test_progress_bar_on_a_terminal(small_run):
+    from ttyrun import run_on_tty
+
+    err = run_on_tty(["surface", small_run])
+    assert "surfaces" in err and "100%" in err
+    assert "surfaces of 2 frames" in err
+
+
+def test_output_surface_2d_without_pyvista(monkeypatch):
+    """A 2D run with output.surface and no pyvista stops before its first step, naming the
+    key and the package (a ValueError: `sphcli run` exits 2 with that line)."""
+    from types import SimpleNamespace
+
+    from sphcli.surface import colour2d
+    from sphcli.surface.output import SurfaceOutput
+
+    def missing():
+        raise ImportError("2D surfaces ... pip install 'sphcli[post]'")
+
+    monkeypatch.setattr(colour2d, "require_pyvista", missing)
+    model = SimpleNamespace(dim=2, dx=0.1, H=0.2, rho0=1000.0)
+    with pytest.raises(ValueError, match=r"output.surface = true: .*sphcli\[post\]"):
+        SurfaceOutput(Path("/nonexistent"), model, {}, 1)
+
+
 def test_surface_command_in_help():
     proc = sphcli("surface", "--help")
     assert proc.returncode == 0

@@ -21,7 +21,10 @@ class SurfaceOutput(Output):
         if model.dim == 2:  # fail before the run starts, not at its first frame
             from .colour2d import require_pyvista
 
-            require_pyvista()
+            try:
+                require_pyvista()
+            except ImportError as e:  # a ValueError: `sphcli run` exits 2 with the line
+                raise ValueError(f"output.surface = true: {e}") from None
         self.writer = SurfaceVTKHDF(run_dir, model.dim, attrs, resume_frames)
 
     def on_frame(self, sim):
