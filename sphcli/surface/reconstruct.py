@@ -6,10 +6,12 @@ V_j = m_j / rho_j the particle's own SPH volume (1 in the bulk of the fluid, 0 o
 and W splashsurf's cubic spline of compact support H (the run's kernel support), on a grid
 of spacing cube * dx:
 
-- 3D: `pysplashsurf.reconstruction_pipeline` (Löschner et al. 2023; splashsurf normalises by
-  the particles' own SPH densities and smooths the mesh with its volume-preserving weighted
-  Laplacian). Its particle radius is dx/2 (splashsurf's particle volume is (2r)^3 = dx^3).
-- 2D: c(x) = sum_j dx^2 W(x - x_j) on a grid (sphcli.surface.colour2d), contoured by VTK's
+- 3D: `pysplashsurf.reconstruction_pipeline` (Löschner et al. 2023), which smooths the mesh
+  with its volume-preserving weighted Laplacian. Its particle radius is dx/2 (splashsurf's
+  particle volume is (2r)^3 = dx^3: measured, a lattice at spacing dx has density rho0).
+  That its field is normalised by the particles' own densities was measured too: a lattice
+  at 1.5 dx has densities 0.30 rho0, yet its surface encloses its volume within 0.6 %.
+- 2D: the same field on a grid (sphcli.surface.colour2d, numba), contoured by VTK's
   marching squares (pyvista); segments are oriented with the fluid on their left, so the
   shoelace sum over them is the enclosed fluid area.
 
