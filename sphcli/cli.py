@@ -397,8 +397,15 @@ def surface(run_dir, frames, iso, smoothing, cube, formats, threads, quiet):
     particles.vtkhdf; boundary and body particles left out): a triangle mesh in 3D
     (splashsurf), a closed curve in 2D (marching squares). The particle files are only
     read; the surface files are written atomically. See docs/surfaces.md."""
+    from sphcli.io.lock import describe_holder, lock_state
     from sphcli.surface import SurfaceError, surface_run
 
+    if Path(run_dir).is_dir() and not quiet:
+        live = lock_state(Path(run_dir))
+        if live.alive:  # its finished frames are read (refused if it writes surfaces itself)
+            click.echo(f"sphcli: warning: {run_dir} is still being written "
+                       f"({describe_holder(live.holder)}); reconstructing the frames written "
+                       f"so far", err=True)
     bar = None
     if not quiet and sys.stderr.isatty():
         def progress(done, total):

@@ -392,6 +392,36 @@ def test_output_surface_2d_without_pyvista(monkeypatch):
         SurfaceOutput(Path("/nonexistent"), model, {}, 1)
 
 
+def test_live_run_writing_its_own_surfaces_is_refused(tmp_path):
+    from sphcli.io.lock import RunLock
+
+    pts = lattice((5, 5, 5), 0.1)
+    run = fake_run(tmp_path, [(pts, np.zeros(len(pts), np.int8))])
+    case = load_case_text("""[domain]\ndimension = 3\nlower = [0.0, 0.0, 0.0]
+upper = [1.0, 1.0, 1.0]\n[particles]\ndx = 0.1\n[time]\nend = 0.1\n[output]\nsurface = true
+[[blocks]]\nlower = [0.0, 0.0, 0.0]\nupper = [0.5, 0.5, 0.5]\n""")
+    from sphcli.case import case_to_toml
+
+    (run / "case.toml").write_text(case_to_toml(case))
+    with RunLock(run):
+        with pytest.raises(SurfaceError, match="still being written .* output.surface = true"):
+            surface_run(run)
+    assert not (run / VTKHDF_NAME).exists()
+    assert surface_run(run).frames == [0]  # once it has ended
+
+
+def test_live_run_without_surfaces_is_read_with_a_warning(tmp_path):
+    from sphcli.io.lock import RunLock
+
+    pts = lattice((5, 5, 5), 0.1)
+    run = fake_run(tmp_path, [(pts, np.zeros(len(pts), np.int8))])
+    with RunLock(run):
+        proc = sphcli("surface", run)
+    assert proc.returncode == 0, proc.stderr
+    assert "warning" in proc.stderr and "still being written" in proc.stderr
+    assert (run / VTKHDF_NAME).is_file()
+
+
 def test_surface_command_in_help():
     proc = sphcli("surface", "--help")
     assert proc.returncode == 0

@@ -59,6 +59,25 @@ def params_for(run: Run, *, iso: float | None = None, smoothing: int | None = No
         raise SurfaceError(str(e)) from None
 
 
+def _check_not_written_by_a_live_run(run: Run) -> None:
+    """A live run with output.surface = true appends to surface.vtkhdf itself: replacing the
+    file under it would mix two sets of frames. (A live run without it is fine: its
+    finished frames are read.)"""
+    from sphcli.io.lock import describe_holder, lock_state
+
+    live = lock_state(run.path)
+    if not live.alive:
+        return
+    try:
+        own = run.case is not None and run.case.output.surface
+    except Exception:  # noqa: BLE001 - an unreadable case.toml: nothing says it does
+        own = False
+    if own:
+        raise SurfaceError(f"{run.path}: still being written ({describe_holder(live.holder)}) "
+                           f"with output.surface = true, which writes {VTKHDF_NAME} itself; "
+                           f"run `sphcli surface` after it has ended")
+
+
 def frame_surface(points: np.ndarray, kind: np.ndarray | None,
                   params: SurfaceParams) -> SurfaceMesh:
     """The surface of one frame's fluid particles (kind 0; all if kind is None)."""
@@ -92,6 +111,7 @@ def surface_run(run_dir, *, frames: str | None = None, iso: float | None = None,
         raise SurfaceError(str(e)) from None
     if n == 0:
         raise SurfaceError(f"{run_dir / 'particles.vtkhdf'}: holds no frames yet")
+    _check_not_written_by_a_live_run(run)
     try:
         selected = parse_frames(frames, n)
     except ExportError as e:
