@@ -432,7 +432,7 @@ def surface(run_dir, frames, iso, smoothing, cube, formats, threads, quiet):
     if not quiet:
         n = len(res.frames)
         click.echo(f"surfaces of {n} frames (t = {res.times[0]:g} to {res.times[-1]:g} s, "
-                   f"{res.seconds / n:.3g} s per frame, up to {max(res.triangles)} cells): "
+                   f"{res.seconds / n:.3g} s per frame, up to {max(res.cells)} cells): "
                    f"{', '.join(map(str, res.files))}", err=True)
 
 

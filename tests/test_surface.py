@@ -205,7 +205,7 @@ def test_surface_run_of_a_run_dir(tmp_path):
     run = fake_run(tmp_path, [(pts, kind), (wall, np.ones(len(wall), np.int8)), (pts, kind)])
     before = sha(run / "particles.vtkhdf")
     res = surface_run(run, formats=("vtkhdf", "vtu"))
-    assert res.frames == [0, 1, 2] and res.triangles[1] == 0 and res.triangles[0] > 0
+    assert res.frames == [0, 1, 2] and res.cells[1] == 0 and res.cells[0] > 0
     assert sha(run / "particles.vtkhdf") == before
     with h5py.File(run / VTKHDF_NAME) as f:
         assert int(f["VTKHDF/Steps"].attrs["NSteps"]) == 3

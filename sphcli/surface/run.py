@@ -5,7 +5,6 @@ left out. The particle files are only read; every surface file is written atomic
 """
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,8 +25,6 @@ from .reconstruct import (
 )
 from .writer import PVD_NAME, VTKHDF_NAME, VTU_DIR, write_pvd, write_vtkhdf_atomic, write_vtu
 
-log = logging.getLogger(__name__)
-
 SURFACE_FORMATS = ("vtkhdf", "vtu")
 
 
@@ -40,7 +37,7 @@ class SurfaceResult:
     frames: list[int]
     times: list[float]
     files: list[Path]
-    triangles: list[int]  # cells per frame (segments in 2D)
+    cells: list[int]  # per frame: triangles (3D) or segments (2D)
     seconds: float  # wall time of the reconstructions alone
 
 
@@ -143,23 +140,27 @@ def surface_run(run_dir, *, frames: str | None = None, iso: float | None = None,
 
     files: list[Path] = []
     times = [float(run.times[k]) for k in selected]
-    if "vtu" in formats:
+    entries: list[tuple[float, str]] = []
+
+    def with_vtu(frames):
+        """Each frame also as surface/surface_NNNNNN.vtu (NNNNNN: the particle frame)."""
         folder = run_dir / VTU_DIR
         folder.mkdir(exist_ok=True)
-        entries = []
-        kept = []
-        for t, step, k, mesh in meshes():
+        for t, step, k, mesh in frames:
             name = f"surface_{k:06d}.vtu"
             write_vtu(folder / name, mesh)
             entries.append((t, f"{VTU_DIR}/{name}"))
-            kept.append((t, step, mesh) if "vtkhdf" in formats else None)
-        write_pvd(run_dir / PVD_NAME, entries, attrs)
-        files += [run_dir / PVD_NAME]
-        if "vtkhdf" in formats:
-            write_vtkhdf_atomic(run_dir / VTKHDF_NAME, params.dim, attrs, kept)
-            files.append(run_dir / VTKHDF_NAME)
-    else:
+            yield t, step, k, mesh
+
+    frames_out = with_vtu(meshes()) if "vtu" in formats else meshes()
+    if "vtkhdf" in formats:
         write_vtkhdf_atomic(run_dir / VTKHDF_NAME, params.dim, attrs,
-                            ((t, step, mesh) for t, step, _, mesh in meshes()))
+                            ((t, step, mesh) for t, step, _, mesh in frames_out))
         files.append(run_dir / VTKHDF_NAME)
+    else:
+        for _ in frames_out:
+            pass
+    if "vtu" in formats:
+        write_pvd(run_dir / PVD_NAME, entries, attrs)
+        files.append(run_dir / PVD_NAME)
     return SurfaceResult(selected, times, files, cells, spent[0])
