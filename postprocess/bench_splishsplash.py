@@ -15,9 +15,10 @@ The scene (written to --work, default a scratch folder) is the case's: the same 
 radius dx / 2 (SPlisHSPlasH's kernel support is 4 radii = 2 dx, sphcli's H = 2 dx),
 DFSPH with the density and divergence tolerances of sphcli's defaults (0.1 %), its own
 defaults otherwise: volume-map walls (Bender et al. 2019), standard viscosity 0.01, CFL
-factor 1 with a 5 ms cap. The tank is made 1 cm larger on each side than the case's: with
-the fluid's outer particles a radius from the walls, SPlisHSPlasH logs them as inside the
-boundary. Prints the particles, steps, wall time from the first step (setup, the volume
+factor 1 with a 5 ms cap. The tank is made one spacing dx larger on each side than the case's: with
+the fluid's outer particles a radius from its walls, SPlisHSPlasH logs them as inside the
+boundary, and 1 cm larger (1.7 radii) its first steps took dt ten times smaller (the
+volume map pushes the fluid off the walls). Prints the particles, steps, wall time from the first step (setup, the volume
 map's construction, excluded), iterations per step and ms per step.
 """
 from __future__ import annotations
@@ -73,8 +74,8 @@ def scene(case_path: Path, end: float, tolerance: float, tolerance_v: float) -> 
     b = case.blocks[0]
     r = case.particles.dx / 2.0
     swap = (0, 2, 1)  # sphcli (x, y, z up) -> SPlisHSPlasH (x, y up, z)
-    tank_lo = [lo[k] - 0.01 for k in swap]
-    tank_hi = [hi[k] + 0.01 for k in swap]
+    tank_lo = [lo[k] - 2.0 * r for k in swap]
+    tank_hi = [hi[k] + 2.0 * r for k in swap]
     g = case.forces.gravity
     return {
         "Configuration": {
@@ -95,11 +96,12 @@ def scene(case_path: Path, end: float, tolerance: float, tolerance_v: float) -> 
             "scale": [c - a for a, c in zip(tank_lo, tank_hi)],
             "isDynamic": False, "isWall": True, "mapInvert": True, "mapThickness": 0.0,
             "mapResolution": [40, 30, 10]}],
-        # SPlisHSPlasH fills a block with one spacing fewer per axis than sphcli's lattice
-        # (36 x 73 x 36 instead of 37 x 74 x 37 here): the block is given one spacing more
-        # than the case's along each axis, so that both runs have the same particles.
-        "FluidBlocks": [{"denseMode": 0, "start": [b.lower[k] for k in swap],
-                         "end": [b.upper[k] + 2.0 * r for k in swap]}],
+        # SPlisHSPlasH puts a block's particles from start + 2 r to at most end - r (36 x 73
+        # x 36 of them for the case's block, against sphcli's 37 x 74 x 37 from lower + r):
+        # the block is given half a spacing more at both ends, so that both runs start from
+        # the same particles at the same positions.
+        "FluidBlocks": [{"denseMode": 0, "start": [b.lower[k] - r for k in swap],
+                         "end": [b.upper[k] + r for k in swap]}],
     }
 
 

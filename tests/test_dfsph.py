@@ -167,7 +167,7 @@ def test_gradient_calibration_reads_a_linear_pressure_exactly():
     y = s.pos[1]
     kappa = np.where(fluid, RHO0 * G * (1.0 - y), 0.0) / RHO0**2
     dvp = np.zeros_like(s.vel)
-    dk.apply_kappa(s.vel.copy(), s.kind, s._nl, s._cnt, s._gw, kappa, 1.0, dvp)
+    dk.apply_kappa(s.vel.copy(), s.kind, s._nl, s._cnt, s._gw, kappa, 1.0, dvp, s._order_pieces)
     inner = fluid & (y > 0.1) & (y < 0.45) & (s.pos[0] > 0.1) & (s.pos[0] < 0.9)
     assert np.allclose(dvp[1, inner], G, rtol=1e-6)  # float32 gradients
     assert np.allclose(dvp[0, inner], 0.0, atol=1e-5)
@@ -449,9 +449,9 @@ def test_sparse_particles_start_their_solves_cold():
     seen = {}
     real = dk.apply_kappa
 
-    def spy(vel, kind, nl, cnt, mgw, dkk, dt, dvp):
+    def spy(vel, kind, nl, cnt, mgw, dkk, dt, dvp, order):
         seen.setdefault("dk", dkk.copy())
-        return real(vel, kind, nl, cnt, mgw, dkk, dt, dvp)
+        return real(vel, kind, nl, cnt, mgw, dkk, dt, dvp, order)
 
     dk.apply_kappa = spy
     try:

@@ -140,6 +140,9 @@ class DFSPHSolver(Solver):
         self._p = np.zeros(n)
         self._dvp = np.zeros((dim, n))
         self._part = np.zeros(((n + dk.STAT_CHUNK - 1) // dk.STAT_CHUNK, 4))
+        # the parallel loops' orders of their pieces (balanced threads: dk.pieces_order)
+        self._order_chunks = dk.pieces_order(self._part.shape[0])
+        self._order_pieces = dk.pieces_order((n + dk.CHUNK - 1) // dk.CHUNK)
         self._swap = np.zeros(n)
         self.passes = _Work(np.zeros((dim, n)))
         # The Jacobi relaxation (as IISPH's): unrelaxed, the divergence sweeps of the first
@@ -209,7 +212,7 @@ class DFSPHSolver(Solver):
                            self._g_norm, self._nl, self._cnt, self._w, self._gw, self._bsum,
                            self._fluid_before, self._akinci, self._lower, self._cell,
                            m.mass, self._w0, m.rho0, self.state.rho, self._inv_d,
-                           self._d_floor)
+                           self._d_floor, self._order_pieces)
             longest = int(self._cnt.max()) if self.n else 0
             if longest <= self._nl.shape[1]:
                 break
@@ -263,7 +266,7 @@ class DFSPHSolver(Solver):
                 # the boundary's kappa from the warm fluid's (its dk: all of it)
                 kappa[self.kind != 0] = 0.0
                 self._extrapolate(kappa, density)
-            dk.apply_kappa(vel, *args, self._dk, dt, self._dvp)
+            dk.apply_kappa(vel, *args, self._dk, dt, self._dvp, self._order_pieces)
         else:
             kappa[:] = 0.0
         it = 0
@@ -271,7 +274,8 @@ class DFSPHSolver(Solver):
         part = self._part
         while True:
             dk.rate_update(vel, *args, self.rho, self._inv_d, kappa, self._dk, dt, m.rho0,
-                           self._omega, share if density else 0.0, part)
+                           self._omega, share if density else 0.0, part,
+                           self._order_chunks)
             if not self._akinci:
                 self._extrapolate(kappa, density)
             residual, mean, big = dk.reduce_parts(part)
@@ -279,7 +283,7 @@ class DFSPHSolver(Solver):
                 # the last update was not applied: take it back.
                 kappa -= self._dk
                 return it, mean, big
-            dk.apply_kappa(vel, *args, self._dk, dt, self._dvp)
+            dk.apply_kappa(vel, *args, self._dk, dt, self._dvp, self._order_pieces)
             it += 1
 
     def _hydrostatic_guess(self) -> bool:
@@ -363,7 +367,7 @@ class DFSPHSolver(Solver):
         dk.viscous_forces(self.pos, self.vel, self.rho, self.kind, self._nl, self._cnt,
                           self._gw, m.rho0, m.gravity, self._nu,
                           self._ac0h, self._eta2, self.neighbours.per, self.neighbours.box,
-                          self.acc)
+                          self.acc, self._order_pieces)
         dt_free = self.next_dt()
         dt = min(dt_free, dt_max)
         cut = dt < 0.5 * dt_free  # cut short to hit an output time

@@ -271,6 +271,20 @@ def kernel_values(kid, q):
 
 
 CHUNK = 256  # particles per piece of work (the span buffer is allocated once per piece)
+SPREAD = 16  # pieces_order's stride
+
+
+def pieces_order(pieces: int) -> np.ndarray:
+    """The order in which a pass's parallel loop takes its pieces: 0, 16, 32, ..., 1, 17, ...
+    numba's prange gives each thread one contiguous stretch of the iteration space, and the
+    particles are in cell order: the fluid (the work) sits in a few stretches of it (the
+    column, later the floor), which one thread would get while the other had the walls.
+    Taken with a stride, each thread's stretch of pieces spreads over the whole domain.
+    Every piece writes only its own particles (and its own partial sums): the results do
+    not depend on the order or the number of threads."""
+    return np.concatenate([np.arange(s, pieces, SPREAD, dtype=np.int64)
+                           for s in range(min(SPREAD, pieces))]) if pieces else \
+        np.zeros(0, dtype=np.int64)
 
 
 @_inline
@@ -334,7 +348,7 @@ def _first_above(pos, a, b, x):
 @_par
 def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g_norm,
                 nl, cnt, w, gw, bsum, fluid_before, akinci, lower, cell, mass, w0, rho0, rho,
-                inv_d, d_floor):
+                inv_d, d_floor, order):
     """Full neighbour lists (j != i, r < H) in cell order, with W_ij (density kernel) and
     grad_i W_ij (gradient kernel). cells: each sorted particle's cell; each cell's particles
     sorted by x (sort_cells_by_x); fluid_before[j]: the number of fluid particles before
@@ -368,8 +382,8 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
     pz = per[2] if dim == 3 else False
     fold = not akinci
     gm = g_norm * mass if fold else g_norm
-    pieces = (n + CHUNK - 1) // CHUNK
-    for piece in nb.prange(pieces):
+    for q in nb.prange(order.size):  # order: pieces_order of the CHUNK pieces
+        piece = order[q]
         spans = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
         lim = np.empty(MAX_FULL_SPANS)
         for i in range(piece * CHUNK, min(n, (piece + 1) * CHUNK)):
@@ -528,12 +542,12 @@ def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, akinci, psi, rho, inv_
         inv_d[i] = 1.0 / dd if dd > d_floor else 0.0
 
 
-STAT_CHUNK = 4096  # particles per partial sum of the solves' statistics (fixed: thread-independent)
+STAT_CHUNK = 1024  # particles per partial sum of the solves' statistics (fixed: thread-independent)
 
 
 @_par
 def rate_update(vel, kind, nl, cnt, mgw, rho, inv_d, kappa, dk, dt, rho0, scale, share,
-                part):
+                part, order):
     """One Jacobi iteration's pass over the fluid. Each fluid particle's density rate
     D rho_i / Dt = sum_j m_j (v_i - v_j) . grad W_ij from the current velocities (mgw: the
     mass-weighted gradients; boundary particles move with their prescribed velocity), and
@@ -552,7 +566,8 @@ def rate_update(vel, kind, nl, cnt, mgw, rho, inv_d, kappa, dk, dt, rho0, scale,
     dim = vel.shape[0]
     n = kind.size
     inv_dt2 = 1.0 / (dt * dt)
-    for c in nb.prange(part.shape[0]):
+    for q in nb.prange(order.size):  # order: pieces_order of the STAT_CHUNK chunks
+        c = order[q]
         es = 0.0
         cs = 0.0
         cm = 0.0
@@ -653,7 +668,7 @@ def boundary_kappa(active, nl, cnt, w, kappa, dk, inv_den, hydro, with_hydro):
 
 
 @_par
-def apply_kappa(vel, kind, nl, cnt, mgw, dk, dt, dvp):
+def apply_kappa(vel, kind, nl, cnt, mgw, dk, dt, dvp, order):
     """v_i -= dt sum_j m_j (dk_i + dk_j) grad W_ij for the fluid (mgw: the mass-weighted
     gradients, m_j = psi_j for a boundary neighbour, whose dk is 0 with Akinci's mirrored
     pressure, else the change of its extrapolated kappa: boundary_kappa); dvp += the
@@ -662,9 +677,16 @@ def apply_kappa(vel, kind, nl, cnt, mgw, dk, dt, dvp):
     divided by m (what a free body's load sums; its velocity is left as prescribed): its
     row's mgw is psi_b grad_b W_bi = -psi_b grad_i W_ib."""
     dim = vel.shape[0]
-    for i in nb.prange(kind.size):
-        if cnt[i] == 0:
-            continue
+    n = kind.size
+    for q in nb.prange(order.size):  # order: pieces_order of the CHUNK pieces
+        piece = order[q]
+        for i in range(piece * CHUNK, min(n, (piece + 1) * CHUNK)):
+            _apply_one(vel, kind, nl, cnt, mgw, dk, dt, dvp, dim, i)
+
+
+@_inline
+def _apply_one(vel, kind, nl, cnt, mgw, dk, dt, dvp, dim, i):
+    if cnt[i] > 0:
         ki = dk[i]
         dx = 0.0
         dy = 0.0
@@ -688,7 +710,7 @@ def apply_kappa(vel, kind, nl, cnt, mgw, dk, dt, dvp):
 
 @_par
 def viscous_forces(pos, vel, rho, kind, nl, cnt, mgw, rho0, gravity, nu, ac0h, eta2, per,
-                   box, acc):
+                   box, acc, order):
     """The non-pressure accelerations of the fluid: gravity, laminar viscosity (Morris,
     Fox & Zhu 1997: sum_j m_j nu (rho_i + rho_j) / (rho_i rho_j) x_ij . grad W_ij /
     (r^2 + eta^2) v_ij) and Monaghan's (1992) artificial viscosity (approaching pairs:
@@ -697,55 +719,58 @@ def viscous_forces(pos, vel, rho, kind, nl, cnt, mgw, rho0, gravity, nu, ac0h, e
     prescribed velocity (no slip). 0 for boundary particles."""
     dim = pos.shape[0]
     three = dim == 3
-    for i in nb.prange(kind.size):
-        if kind[i] != 0:
-            for c in range(dim):
-                acc[c, i] = 0.0
-            continue
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        xi = pos[0, i]
-        yi = pos[1, i]
-        zi = pos[2, i] if three else 0.0
-        ui = vel[0, i]
-        vi = vel[1, i]
-        wi = vel[2, i] if three else 0.0
-        ri = rho[i]
-        for k in range(cnt[i]):
-            j = nl[i, k]
-            rj = rho[j] if kind[j] == 0 else rho0
-            dxv = min_image(xi - pos[0, j], per[0], box[0], box[3])
-            dyv = min_image(yi - pos[1, j], per[1], box[1], box[4])
-            du = ui - vel[0, j]
-            dv = vi - vel[1, j]
-            gx = mgw[i, k, 0]
-            gy = mgw[i, k, 1]
+    n = kind.size
+    for q in nb.prange(order.size):  # order: pieces_order of the CHUNK pieces
+        piece = order[q]
+        for i in range(piece * CHUNK, min(n, (piece + 1) * CHUNK)):
+            if kind[i] != 0:
+                for c in range(dim):
+                    acc[c, i] = 0.0
+                continue
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            xi = pos[0, i]
+            yi = pos[1, i]
+            zi = pos[2, i] if three else 0.0
+            ui = vel[0, i]
+            vi = vel[1, i]
+            wi = vel[2, i] if three else 0.0
+            ri = rho[i]
+            for k in range(cnt[i]):
+                j = nl[i, k]
+                rj = rho[j] if kind[j] == 0 else rho0
+                dxv = min_image(xi - pos[0, j], per[0], box[0], box[3])
+                dyv = min_image(yi - pos[1, j], per[1], box[1], box[4])
+                du = ui - vel[0, j]
+                dv = vi - vel[1, j]
+                gx = mgw[i, k, 0]
+                gy = mgw[i, k, 1]
+                if three:
+                    dzv = min_image(zi - pos[2, j], per[2], box[2], box[5])
+                    dw = wi - vel[2, j]
+                    gz = mgw[i, k, 2]
+                else:
+                    dzv = 0.0
+                    dw = 0.0
+                    gz = 0.0
+                xv = dxv * du + dyv * dv + dzv * dw
+                r2 = dxv * dxv + dyv * dyv + dzv * dzv
+                if nu > 0.0:
+                    xg = dxv * gx + dyv * gy + dzv * gz  # m_j x_ij . grad W_ij
+                    lap = nu * (ri + rj) / (ri * rj) * xg / (r2 + eta2)
+                    ax += lap * du
+                    ay += lap * dv
+                    az += lap * dw
+                if ac0h > 0.0 and xv < 0.0:
+                    coef = ac0h * xv / (0.5 * (ri + rj) * (r2 + eta2))
+                    ax += coef * gx
+                    ay += coef * gy
+                    az += coef * gz
+            acc[0, i] = ax + gravity[0]
+            acc[1, i] = ay + gravity[1]
             if three:
-                dzv = min_image(zi - pos[2, j], per[2], box[2], box[5])
-                dw = wi - vel[2, j]
-                gz = mgw[i, k, 2]
-            else:
-                dzv = 0.0
-                dw = 0.0
-                gz = 0.0
-            xv = dxv * du + dyv * dv + dzv * dw
-            r2 = dxv * dxv + dyv * dyv + dzv * dzv
-            if nu > 0.0:
-                xg = dxv * gx + dyv * gy + dzv * gz  # m_j x_ij . grad W_ij
-                lap = nu * (ri + rj) / (ri * rj) * xg / (r2 + eta2)
-                ax += lap * du
-                ay += lap * dv
-                az += lap * dw
-            if ac0h > 0.0 and xv < 0.0:
-                coef = ac0h * xv / (0.5 * (ri + rj) * (r2 + eta2))
-                ax += coef * gx
-                ay += coef * gy
-                az += coef * gz
-        acc[0, i] = ax + gravity[0]
-        acc[1, i] = ay + gravity[1]
-        if three:
-            acc[2, i] = az + gravity[2]
+                acc[2, i] = az + gravity[2]
 
 
 @_par
