@@ -18,8 +18,9 @@ defaults otherwise: volume-map walls (Bender et al. 2019), standard viscosity 0.
 factor 1 with a 5 ms cap. The tank is made one spacing dx larger on each side than the case's: with
 the fluid's outer particles a radius from its walls, SPlisHSPlasH logs them as inside the
 boundary, and 1 cm larger (1.7 radii) its first steps took dt ten times smaller (the
-volume map pushes the fluid off the walls). Prints the particles, steps, wall time from the first step (setup, the volume
-map's construction, excluded), iterations per step and ms per step.
+volume map pushes the fluid off the walls). Prints the particles, steps, wall time from the
+first step (setup, the volume map's construction, excluded), iterations per step and ms per
+step.
 """
 from __future__ import annotations
 

@@ -542,3 +542,17 @@ def test_resume_is_bit_identical(tmp_path, monkeypatch):
     res = simulation.resume_run(out)
     assert res.status == "completed"
     assert differences(ref, out) == []
+
+
+def test_profile_script_times_every_pass():
+    """postprocess/profile_dfsph.py (docs/dfsph.md's per-pass figures) runs and names the
+    passes with their shares."""
+    proc = subprocess.run([sys.executable, str(REPO / "postprocess" / "profile_dfsph.py"),
+                           str(TANK), "--end", "0.05", "--threads", "1", "--set",
+                           "particles.dx=0.04"], capture_output=True, text=True,
+                          timeout=scaled(300))
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert "618 particles (375 fluid)" in lines[0] and "iterations a step" in lines[0]
+    names = {ln.split()[0] for ln in lines[1:]}
+    assert {"build_pairs", "rate_update", "apply_kappa", "viscous_forces"} <= names
