@@ -331,27 +331,12 @@ def export(run_dir, formats, out, frames, overwrite, quiet):
     opens. Only the files of the chosen formats in the output folder are ever replaced."""
     from sphcli.io.export import ExportError, export_run
     from sphcli.io.formats import FORMATS
-    from sphcli.io.lock import describe_holder, lock_state
 
-    if Path(run_dir).is_dir():
-        live = lock_state(Path(run_dir))
-        if live.alive:  # reading a live run is safe: only its finished frames are read
-            click.echo(f"sphcli: warning: {run_dir} is still being written "
-                       f"({describe_holder(live.holder)}); exporting the frames written "
-                       f"so far", err=True)
-    bar = None
-    if not quiet and sys.stderr.isatty():
-        def progress(done, total):
-            nonlocal bar
-            if bar is None:
-                bar = click.progressbar(length=total, label="exporting", file=sys.stderr)
-                bar.__enter__()
-            bar.update(1)
-    else:
-        progress = None
+    _warn_if_live(run_dir, "exporting")  # safe: only its finished frames are read
+    bar = _FrameBar("exporting", quiet)
     try:
         res = export_run(Path(run_dir), formats, out=out, frames=frames, overwrite=overwrite,
-                         progress=progress)
+                         progress=bar.progress)
     except ExportError as e:
         _fail(str(e))
     except KeyboardInterrupt:
@@ -360,8 +345,7 @@ def export(run_dir, formats, out, frames, overwrite, quiet):
     except OSError as e:
         _fail(f"{out or run_dir}: {e.strerror or e}", EXIT_FAILED)
     finally:
-        if bar is not None:
-            bar.__exit__(None, None, None)
+        bar.close()
     if not quiet:
         opens = ", ".join(f"{p} ({FORMATS[f].paraview})" for f, p in res.opens.items())
         click.echo(f"exported {len(res.frames)} frames (t = {res.times[0]:g} to "
@@ -369,6 +353,38 @@ def export(run_dir, formats, out, frames, overwrite, quiet):
         if res.bodies:
             click.echo(f"bodies' surfaces (written by the run, any ParaView): "
                        f"{', '.join(map(str, res.bodies))}", err=True)
+
+
+def _warn_if_live(run_dir, doing: str) -> None:
+    """Warn that a run still being written is read (its finished frames only)."""
+    from sphcli.io.lock import describe_holder, lock_state
+
+    if Path(run_dir).is_dir():
+        live = lock_state(Path(run_dir))
+        if live.alive:
+            click.echo(f"sphcli: warning: {run_dir} is still being written "
+                       f"({describe_holder(live.holder)}); {doing} the frames written "
+                       f"so far", err=True)
+
+
+class _FrameBar:
+    """A progress bar over a command's frames, on a terminal only (none with --quiet):
+    progress is the callback to hand on (None without a bar), close() ends it."""
+
+    def __init__(self, label: str, quiet: bool):
+        self.label = label
+        self.bar = None
+        self.progress = self._update if not quiet and sys.stderr.isatty() else None
+
+    def _update(self, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = click.progressbar(length=total, label=self.label, file=sys.stderr)
+            self.bar.__enter__()
+        self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
 
 
 @cli.command("surface")
@@ -397,28 +413,14 @@ def surface(run_dir, frames, iso, smoothing, cube, formats, threads, quiet):
     particles.vtkhdf; boundary and body particles left out): a triangle mesh in 3D
     (splashsurf), a closed curve in 2D (marching squares). The particle files are only
     read; the surface files are written atomically. See docs/surfaces.md."""
-    from sphcli.io.lock import describe_holder, lock_state
     from sphcli.surface import SurfaceError, surface_run
 
-    if Path(run_dir).is_dir() and not quiet:
-        live = lock_state(Path(run_dir))
-        if live.alive:  # its finished frames are read (refused if it writes surfaces itself)
-            click.echo(f"sphcli: warning: {run_dir} is still being written "
-                       f"({describe_holder(live.holder)}); reconstructing the frames written "
-                       f"so far", err=True)
-    bar = None
-    if not quiet and sys.stderr.isatty():
-        def progress(done, total):
-            nonlocal bar
-            if bar is None:
-                bar = click.progressbar(length=total, label="surfaces", file=sys.stderr)
-                bar.__enter__()
-            bar.update(1)
-    else:
-        progress = None
+    if not quiet:  # its finished frames are read (refused if it writes surfaces itself)
+        _warn_if_live(run_dir, "reconstructing")
+    bar = _FrameBar("surfaces", quiet)
     try:
         res = surface_run(Path(run_dir), frames=frames, iso=iso, smoothing=smoothing, cube=cube,
-                          threads=threads, formats=tuple(formats), progress=progress)
+                          threads=threads, formats=tuple(formats), progress=bar.progress)
     except SurfaceError as e:
         _fail(str(e))
     except KeyboardInterrupt:
@@ -427,8 +429,7 @@ def surface(run_dir, frames, iso, smoothing, cube, formats, threads, quiet):
     except OSError as e:
         _fail(f"{e.filename or run_dir}: {e.strerror or e}", EXIT_FAILED)
     finally:
-        if bar is not None:
-            bar.__exit__(None, None, None)
+        bar.close()
     if not quiet:
         n = len(res.frames)
         click.echo(f"surfaces of {n} frames (t = {res.times[0]:g} to {res.times[-1]:g} s, "
