@@ -15,6 +15,7 @@ hand: the pressure stays 0, the square stays at 1.075, the stretched drop never 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -261,13 +262,26 @@ def test_check_warns_of_an_unvalidated_density(sets, what):
 
 
 # -- keys --------------------------------------------------------------------------------------------
-def test_refused_with_dfsph_naming_the_key():
-    with pytest.raises(CaseError) as e:
-        load_case(CASE, ['solver.scheme="dfsph"', 'particles.density="mass"',
-                         "density_diffusion.enabled=false"])
-    msg = str(e.value)
-    assert "surface_tension.enabled" in msg and 'solver.scheme = "dfsph"' in msg, msg
-    assert "allowed:" in msg, msg
+def test_laplace_jump_with_dfsph():
+    """The same drop with the incompressible scheme (solver.scheme = "dfsph": the csf force
+    on DFSPH's lists, a non-pressure acceleration the density solve balances), summation
+    density, its capillary oscillation damped by a laminar nu = 1e-3 (DFSPH has no
+    dissipation term): the mean pressure within R / 2 is sigma / R within 10 % at t = 0.175
+    and 0.2 s (measured 1.001 and 1.006; undamped, nu = 1e-4, it still swings between 1.1
+    and 1.7 at t = 0.1 s). The capillary limit is among DFSPH's time-step limits."""
+    import tempfile
+
+    from sphcli.report import check_report
+
+    sets = ('solver.scheme="dfsph"', 'particles.density="mass"', "viscosity.laminar.nu=1e-3",
+            "time.end=0.2", "output.every=0.025")
+    run = _run(Path(tempfile.mkdtemp(prefix="st-dfsph-")) / "d", *sets)
+    for k in (-2, -1):
+        ratio = laplace_ratio(run, k)
+        assert ratio == pytest.approx(1.0, rel=0.10), (run.times[k], ratio)
+    lim = check_report(load_case(CASE, sets))["dt_limits"]
+    assert lim["capillary"] == pytest.approx(math.sqrt(1000.0 * (3 * DX / 2) ** 3
+                                                       / (2 * math.pi * SIGMA)), rel=1e-12)
 
 
 @pytest.mark.parametrize("key,value", [("surface_tension.sigma", "0.0"),

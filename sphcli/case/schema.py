@@ -362,9 +362,10 @@ def _surface_tension_names():
 
 @dataclass(frozen=True)
 class SurfaceTension:
-    enabled: bool = _f(False, "Add surface tension at the free surface (WCSPH only; "
+    enabled: bool = _f(False, "Add surface tension at the free surface (WCSPH and DFSPH; "
                        "docs/physics.md#surface-tension). Needs particles.h_over_dx >= 3; "
                        "validated with continuity density without density diffusion "
+                       "(WCSPH), with summation density (DFSPH) "
                        "(cases/drop_surface_tension_2d.toml). Adds the capillary time-step "
                        "limit dt <= sqrt(rho0 h^3 / (2 pi sigma)) (Brackbill et al. 1992).")
     model: str = _f("csf", "csf: continuum surface force f = sigma kappa n (Brackbill et "

@@ -68,6 +68,10 @@ def _dfsph_dt(case, m, vmax, amax):
     lim["force"] = t.force * math.sqrt(m.h / amax) if amax > 0.0 else math.inf
     nu = max(v.laminar.nu, v.monaghan.alpha * m.c0 * m.h / (2.0 * (m.dim + 2)))
     lim["viscous"] = t.viscous * m.h * m.h / nu if nu > 0.0 else math.inf
+    if m.surface_tension > 0.0:
+        from sphcli.physics.capillary import capillary_dt
+
+        lim["capillary"] = capillary_dt(m.rho0, m.h, m.surface_tension)
     return lim
 
 
@@ -108,8 +112,6 @@ def _dfsph_rules() -> tuple[Rule, ...]:
         on("transport.enabled", lambda c: c.transport.enabled, bool,
            "the transport velocity's background pressure needs an equation of state",
            "false"),
-        on("surface_tension.enabled", lambda c: c.surface_tension.enabled, bool,
-           _WHY + " as built (surface tension is a WCSPH force pass)", "false"),
         on("shifting.enabled", lambda c: c.shifting.enabled, bool, _WHY + " as built "
            "(shifting is not wired into its step)", "false"),
         on("viscosity.pse.nu_d", lambda c: c.viscosity.pse.nu_d, lambda x: x > 0.0,

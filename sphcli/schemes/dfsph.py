@@ -148,6 +148,17 @@ class DFSPHSolver(Solver):
         # The Jacobi relaxation (as IISPH's): unrelaxed, the divergence sweeps of the first
         # tank tried diverged within two steps.
         self._omega = 0.5
+        # Surface tension (sphcli.physics.capillary's csf, the WCSPH pass's model on DFSPH's
+        # lists): sigma times the lattice normalisation, the normals' filter; the colour
+        # gradient with V = m / rho0 and the uncalibrated gradient the normalisation is of.
+        self._sigma = float(model.surface_tension)
+        if self._sigma > 0.0:
+            self._st_coeff = float(model.surface_tension_coeff)
+            self._st_eps = float(model.surface_tension_eps)
+            self._st_scale = (grad.sigma[dim] / model.H ** (dim + 2)) / self._g_norm / model.rho0
+            self._st_vol = model.mass / model.rho0
+            self._normal = np.zeros((dim, n))
+            self._fst = np.zeros((dim, n))
         self._nu = float(nu)
         self._ac0h = float(monaghan_alpha) * model.c0 * model.h
         self._eta2 = 0.01 * model.h * model.h
@@ -212,7 +223,7 @@ class DFSPHSolver(Solver):
                            self._g_norm, self._nl, self._cnt, self._w, self._gw, self._bsum,
                            self._fluid_before, self._akinci, self._lower, self._cell,
                            m.mass, self._w0, m.rho0, self.state.rho, self._inv_d,
-                           self._d_floor, self._order_pieces)
+                           self._d_floor, self._order_pieces, self._sigma > 0.0)
             longest = int(self._cnt.max()) if self.n else 0
             if longest <= self._nl.shape[1]:
                 break
@@ -340,6 +351,10 @@ class DFSPHSolver(Solver):
         nu = max(self._nu, self._ac0h / (2.0 * (m.dim + 2)))
         if nu > 0.0:
             lims.append(viscous * m.h * m.h / nu)
+        if self._sigma > 0.0:
+            from sphcli.physics.capillary import capillary_dt
+
+            lims.append(capillary_dt(m.rho0, m.h, self._sigma))
         return min(lims)
 
     def check(self) -> None:
@@ -368,6 +383,14 @@ class DFSPHSolver(Solver):
                           self._gw, m.rho0, m.gravity, self._nu,
                           self._ac0h, self._eta2, self.neighbours.per, self.neighbours.box,
                           self.acc, self._order_pieces)
+        if self._sigma > 0.0:  # surface tension: a non-pressure acceleration
+            dk.colour_normals(self.kind, self._nl, self._cnt, self._gw, self._st_scale,
+                              self._normal, self._order_pieces)
+            dk.capillary_acc(self.kind, self._nl, self._cnt, self._w, self._gw, self._normal,
+                             self._st_scale, self._st_vol, self._w0,
+                             self._st_eps, self._st_coeff, m.rho0, self._fst,
+                             self._order_pieces)
+            dk.remove_net(self._fst, self._normal, self.acc)
         dt_free = self.next_dt()
         dt = min(dt_free, dt_max)
         cut = dt < 0.5 * dt_free  # cut short to hit an output time

@@ -348,7 +348,7 @@ def _first_above(pos, a, b, x):
 @_par
 def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g_norm,
                 nl, cnt, w, gw, bsum, fluid_before, akinci, lower, cell, mass, w0, rho0, rho,
-                inv_d, d_floor, order):
+                inv_d, d_floor, order, keep_w):
     """Full neighbour lists (j != i, r < H) in cell order, with W_ij (density kernel) and
     grad_i W_ij (gradient kernel). cells: each sorted particle's cell; each cell's particles
     sorted by x (sort_cells_by_x); fluid_before[j]: the number of fluid particles before
@@ -361,8 +361,9 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
 
     Without Akinci's volumes every particle has the fluid's mass: the rows then take the
     mass-weighted gradients m grad W_ij at once, W_ij is kept in the boundary rows only
-    (their extrapolation's weights), and each fluid particle's density and 1 / D_i are
-    summed here (what densities does with Akinci's volumes, as it does).
+    (their extrapolation's weights; in every row with keep_w: surface tension's sums), and
+    each fluid particle's density and 1 / D_i are summed here (what densities does with
+    Akinci's volumes).
 
     The candidates: of each row of 3 cells along x (lower, cell: the grid's origin and cell
     sizes), a row whose cells are farther than H from the particle across y and z is
@@ -462,7 +463,7 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
                         q = math.sqrt(r2) * inv_h
                         nl[i, k] = j
                         wk = w_norm * _f(dkid, q)
-                        if boundary or not fold:
+                        if boundary or keep_w or not fold:
                             w[i, k] = wk
                         gs = gm * _dfq(gkid, q)
                         gx = np.float32(gs * dxv)
@@ -823,3 +824,109 @@ def speed_max_fluid(vel, kind):
                     m = v2
         part[c] = m
     return math.sqrt(part.max()) if pieces else 0.0
+
+
+# --- surface tension: the continuum surface force (sphcli.physics.capillary's csf) -----------
+
+@_par
+def colour_normals(kind, nl, cnt, mgw, scale, normal, order):
+    """The colour gradient n_i = sum_j V_j grad_i W_ij of the fluid (boundary particles count
+    as liquid), V = m / rho0: scale = 1 / (rho0 c) with c the gradient's lattice calibration
+    (mgw: the mass-weighted calibrated gradients; csf's normalisation is the uncalibrated
+    kernel's); 0 for boundary particles."""
+    dim = normal.shape[0]
+    n = kind.size
+    for q in nb.prange(order.size):
+        piece = order[q]
+        for i in range(piece * CHUNK, min(n, (piece + 1) * CHUNK)):
+            sx = 0.0
+            sy = 0.0
+            sz = 0.0
+            if kind[i] == 0:
+                for k in range(cnt[i]):
+                    sx += mgw[i, k, 0]
+                    sy += mgw[i, k, 1]
+                    if dim == 3:
+                        sz += mgw[i, k, 2]
+            normal[0, i] = sx * scale
+            normal[1, i] = sy * scale
+            if dim == 3:
+                normal[2, i] = sz * scale
+
+
+@_inline
+def _unit_normal(normal, kind, i, eps, dim):
+    """(n_hat, reliable): n / |n| where |n| > eps at a fluid particle, else zero."""
+    nx = normal[0, i]
+    ny = normal[1, i]
+    nz = normal[2, i] if dim == 3 else 0.0
+    s = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if kind[i] != 0 or s <= eps:
+        return 0.0, 0.0, 0.0, 0.0
+    return nx / s, ny / s, nz / s, 1.0
+
+
+@_par
+def capillary_acc(kind, nl, cnt, w, mgw, normal, scale, vol, w0, eps, coeff, rho0, fst,
+                  order):
+    """fst_i = coeff kappa_i n_i / rho0, kappa_i = -sum_j V_j (n_hat_j - n_hat_i) . grad_i
+    W_ij / (sum_j V_j W_ij + V_i W_0) over the pairs whose normals are both reliable (Morris
+    2000, as sphcli/physics/terms/surface_tension.py; V = vol = m / rho0, V grad W = scale
+    mgw); 0 where the normal is not reliable and for boundary particles."""
+    dim = normal.shape[0]
+    n = kind.size
+    for q in nb.prange(order.size):
+        piece = order[q]
+        for i in range(piece * CHUNK, min(n, (piece + 1) * CHUNK)):
+            for a in range(dim):
+                fst[a, i] = 0.0
+            ex, ey, ez, oi = _unit_normal(normal, kind, i, eps, dim)
+            if oi == 0.0:
+                continue
+            ks = 0.0
+            ss = 0.0
+            for k in range(cnt[i]):
+                j = nl[i, k]
+                fx, fy, fz, oj = _unit_normal(normal, kind, j, eps, dim)
+                if oj == 0.0:
+                    continue
+                d = (fx - ex) * mgw[i, k, 0] + (fy - ey) * mgw[i, k, 1]
+                if dim == 3:
+                    d += (fz - ez) * mgw[i, k, 2]
+                ks += scale * d
+                ss += vol * w[i, k]
+            kappa = -ks / (ss + vol * w0)
+            c = coeff * kappa / rho0
+            for a in range(dim):
+                fst[a, i] = c * normal[a, i]
+
+
+@_jit
+def remove_net(fst, normal, acc):
+    """acc += fst less its net force, taken off the particles that carry a force (fst != 0)
+    in proportion to |n| (as sphcli/physics/terms/surface_tension.py's: the per-particle
+    force is not pairwise equal and opposite, and its sum is not zero in the sums). Serial,
+    in order: the same on any number of threads."""
+    dim, n = fst.shape
+    net = np.zeros(dim)
+    wsum = 0.0
+    for i in range(n):
+        carries = False
+        s = 0.0
+        for k in range(dim):
+            net[k] += fst[k, i]
+            carries = carries or fst[k, i] != 0.0
+            s += normal[k, i] * normal[k, i]
+        if carries:
+            wsum += math.sqrt(s)
+    scale = 1.0 / wsum if wsum > 0.0 else 0.0
+    for i in range(n):
+        carries = False
+        s = 0.0
+        for k in range(dim):
+            carries = carries or fst[k, i] != 0.0
+            s += normal[k, i] * normal[k, i]
+        if carries:
+            wk = math.sqrt(s) * scale
+            for k in range(dim):
+                acc[k, i] += fst[k, i] - net[k] * wk
