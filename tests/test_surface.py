@@ -347,7 +347,8 @@ def surface_frames(path: Path) -> tuple[list[float], list[int]]:
 def test_resume_and_overwrite_with_output_surface(tmp_path):
     """--resume appends to surface.vtkhdf after the checkpoint's frames (a frame per
     particle frame, at the same times); --overwrite of a run without the surface removes
-    the earlier surface file."""
+    the earlier surface files (surface.vtkhdf, surface.pvd, surface/*.vtu; not a user's file
+    in surface/)."""
     out = tmp_path / "run"
     base = ("-o", out, "-q", "--threads", "1", "--set", "particles.dx=0.1",
             "--set", "output.every=0.025", "--set", 'output.formats=["vtkhdf"]')
@@ -362,9 +363,15 @@ def test_resume_and_overwrite_with_output_surface(tmp_path):
     times, cells = surface_frames(out / VTKHDF_NAME)
     assert times == pytest.approx(list(read_vtkhdf(out / "particles.vtkhdf").times))
     assert len(times) == 5 and min(cells) > 0
+    proc = sphcli("surface", out, "-q", "-f", "vtu")  # surface/*.vtu + surface.pvd
+    assert proc.returncode == 0, proc.stderr
+    assert len(list((out / "surface").glob("surface_*.vtu"))) == 5
+    (out / "surface" / "notes.txt").write_text("mine")  # not sphcli's: kept
     proc = sphcli("run", HYDROSTATIC, *base, "--set", "time.end=0.025", "--overwrite")
     assert proc.returncode == 0, proc.stderr
-    assert not (out / VTKHDF_NAME).exists()
+    assert not (out / VTKHDF_NAME).exists() and not (out / "surface.pvd").exists()
+    assert not list((out / "surface").glob("surface_*.vtu"))
+    assert (out / "surface" / "notes.txt").read_text() == "mine"
 
 
 def test_progress_bar_on_a_terminal(small_run):

@@ -38,6 +38,7 @@ FOLDERS: dict[str, tuple[str, ...]] = {
     GEOMETRY_DIR: (r"block_\d+\.vtu(\.tmp)?",),
     BODY_DIR: (r".+_\d{6}\.vtu(\.tmp)?", "pvd"),
     f"{EXPORT_DIR}/{VTU_DIR}": (_FRAME_VTU,),
+    "surface": (r"surface_\d{6}\.vtu(\.tmp)?",),  # sphcli.surface.writer's VTU_DIR, frames
     EXPORT_DIR: tuple(_glob_regex(p) + r"(\.tmp)?" for f in FORMATS.values() if f.derived
                       for p in f.files if "/" not in p),
 }
