@@ -487,7 +487,7 @@ def test_poiseuille_start_up_within_5_percent(tmp_path):
 def test_check_estimates_the_steps_of_the_scheme():
     """`sphcli check` estimates DFSPH's steps with its own limits: CFL on the flow speed
     (no c0), the force and viscous limits; WCSPH's with c0. The 3D dam break: 774 steps
-    estimated for DFSPH to t = 1 s (measured: 900), about 13 times fewer than WCSPH's."""
+    estimated for DFSPH to t = 1 s (measured: 883), about 13 times fewer than WCSPH's."""
     from sphcli.report import check_report
 
     sets = ["container.boundary_layers=2"]
