@@ -18,16 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sphcli.analysis import column_height, dam_break_series, read_csv_columns, run_dx, surge_front
+from martin_moyce import check_front, check_height
+from sphcli.analysis import column_height, dam_break_series, run_dx, surge_front
 from sphcli.io import read_diagnostics, read_vtkhdf
-from sphcli.validation import analytic
 from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 CASE = REPO / "cases" / "dam_break_2d.toml"
-REFERENCE = analytic.reference_dir()
-FRONT_CSV = REFERENCE / analytic.FRONT_CSV
-HEIGHT_CSV = REFERENCE / analytic.HEIGHT_CSV
 G, A = 9.81, 1.0  # gravity; column width a (the case's block is 1 m wide, 2 m tall)
 END_TIME = 0.66  # T = 2.92 > 2.5 and tau = 2.07 > 2 (the ranges checked below)
 
@@ -71,40 +68,15 @@ def test_run_completed(run_dir):
 
 
 def test_surge_front_against_martin_moyce(series):
-    exp = read_csv_columns(FRONT_CSV)
-    T = series.times * math.sqrt(2.0 * G / A)
-    Z = series.front / A
-    checked = 0
-    for T_e, Z_e in zip(exp["T"], exp["Z"]):
-        if not 0.5 <= T_e <= 2.5:
-            continue
-        assert T_e <= T[-1]
-        z = float(np.interp(T_e, T, Z))
-        assert z >= 0.95 * Z_e, f"T = {T_e}: front Z = {z:.3f} lags the experiment {Z_e}"
-        assert abs(z - Z_e) <= 0.20 * Z_e, f"T = {T_e}: Z = {z:.3f} vs experiment {Z_e}"
-        assert z < 1.0 + 2.0 * T_e, f"T = {T_e}: Z = {z:.3f} beyond the Ritter bound"
-        checked += 1
-    assert checked == 8
-    # Ritter's bound holds over the whole run, not only at the experimental points.
-    assert np.all(Z < 1.0 + 2.0 * T + 1e-12)
+    check_front(series, A)
 
 
 def test_column_height_against_martin_moyce(series):
     """Measured at dx = 0.02: within 4 % of the experiment for tau <= 2 (within 11 % to
     tau = 2.45). The bound leaves room for the height estimator's resolution (dx / 2 of a
     2 m column, 0.5 %) and for run-to-run changes of the solver."""
-    exp = read_csv_columns(HEIGHT_CSV)
-    tau = series.times * math.sqrt(G / A)
-    Hs = series.height / (2.0 * A)
-    assert Hs[0] == pytest.approx(1.0, abs=0.01)
-    checked = 0
-    for tau_e, H_e in zip(exp["tau"], exp["H"]):
-        if tau_e > 2.0:
-            continue
-        h = float(np.interp(tau_e, tau, Hs))
-        assert abs(h - H_e) <= 0.10 * H_e, f"tau = {tau_e}: H = {h:.3f} vs experiment {H_e}"
-        checked += 1
-    assert checked == 9
+    assert series.height[0] / (2.0 * A) == pytest.approx(1.0, abs=0.01)
+    check_height(series, A)
 
 
 def test_front_estimators_ignore_droplets_and_wall_films():

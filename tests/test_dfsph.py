@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from martin_moyce import check_front, check_height
 from runcompare import differences
 from sphcli.case.load import CaseError, load_case, load_case_text
 from sphcli.io import read_diagnostics, read_vtkhdf
@@ -275,35 +276,11 @@ def test_dam_break_front_and_height_against_martin_moyce(dam):
     never more than 5 % behind it, under Ritter's bound; the column height within 10 %
     (measured: front 6-14 % ahead at dx = 0.04, 7-17 % at dx = 0.02; height within 2 and
     4 %)."""
-    from sphcli.analysis import dam_break_series, read_csv_columns, run_dx
-    from sphcli.validation import analytic
+    from sphcli.analysis import dam_break_series, run_dx
 
     series = dam_break_series(dam, run_dx(dam))
-    ref = analytic.reference_dir()
-    exp = read_csv_columns(ref / analytic.FRONT_CSV)
-    T = series.times * math.sqrt(2.0 * G)
-    Z = series.front
-    checked = 0
-    for T_e, Z_e in zip(exp["T"], exp["Z"]):
-        if not 0.5 <= T_e <= 2.5:
-            continue
-        z = float(np.interp(T_e, T, Z))
-        assert z >= 0.95 * Z_e, f"T = {T_e}: front Z = {z:.3f} lags the experiment {Z_e}"
-        assert abs(z - Z_e) <= 0.20 * Z_e, f"T = {T_e}: Z = {z:.3f} vs experiment {Z_e}"
-        checked += 1
-    assert checked == 8
-    assert np.all(Z < 1.0 + 2.0 * T + 1e-12)
-    exp = read_csv_columns(ref / analytic.HEIGHT_CSV)
-    tau = series.times * math.sqrt(G)
-    Hs = series.height / 2.0
-    checked = 0
-    for tau_e, H_e in zip(exp["tau"], exp["H"]):
-        if tau_e > 2.0:
-            continue
-        h = float(np.interp(tau_e, tau, Hs))
-        assert abs(h - H_e) <= 0.10 * H_e, f"tau = {tau_e}: H = {h:.3f} vs experiment {H_e}"
-        checked += 1
-    assert checked == 9
+    check_front(series)
+    check_height(series)
 
 
 def test_dam_break_diagnostics(dam):

@@ -29,6 +29,7 @@ from sphcli.kernels import get_kernel
 from sphcli.model import Model, lattice_sum
 from sphcli.neighbours import Neighbours, list_capacity
 from sphcli.particles import ParticleState
+from sphcli.physics.terms.surface_tension import remove_net
 from sphcli.schemes import DFSPH_COLUMNS
 from sphcli.schemes import dfsph_kernels as dk
 from sphcli.solver import PHASES, Solver
@@ -234,7 +235,7 @@ class DFSPHSolver(Solver):
         t1 = time.perf_counter()
         if self._akinci:  # (else build_pairs summed the densities and factors)
             dk.densities(self.kind, self._bsum, self._nl, self._cnt, self._w, self._gw,
-                         m.mass, self._w0, m.rho0, self._akinci, self._psi, self.state.rho,
+                         m.mass, self._w0, m.rho0, self._psi, self.state.rho,
                          self._inv_d, self._d_floor)
         # Particles with fewer than half a lattice's neighbours (spray, a free surface's
         # corners) start their solves cold: the pressure of their last step, solved with a
@@ -390,7 +391,7 @@ class DFSPHSolver(Solver):
                              self._st_scale, self._st_vol, self._w0,
                              self._st_eps, self._st_coeff, m.rho0, self._fst,
                              self._order_pieces)
-            dk.remove_net(self._fst, self._normal, self.acc)
+            remove_net(self._fst, self._normal, self.acc)  # the WCSPH term's, as it is
         dt_free = self.next_dt()
         dt = min(dt_free, dt_max)
         cut = dt < 0.5 * dt_free  # cut short to hit an output time

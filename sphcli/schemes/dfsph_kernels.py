@@ -25,7 +25,7 @@ _par = nb.njit(cache=True, parallel=True)
 _jit = nb.njit(cache=True)
 _inline = nb.njit(cache=True, inline="always")
 
-# --- copies of sphcli.kernels' shapes and sphcli.grid's full stencil -------------------------
+# --- copies of sphcli.kernels' shapes and sphcli.grid's stencil rows ---------------------------
 # numba's cache of a cache=True function tracks its own file only: a jitted module calling
 # another sphcli module's jitted functions would keep stale code after an edit there
 # (tests/test_compile.py). The copies are checked against the originals by
@@ -193,25 +193,6 @@ def _wrap(j, n, p):
     if j >= n:
         return 0 if p else -1
     return j
-
-
-@_inline
-def full_spans(cell_start, ix, iy, iz, dims, per, spans):
-    """All rows of the 3 x 3 (x 3) stencil around a cell, as spans."""
-    nx = dims[0]
-    ny = dims[1]
-    nz = dims[2]
-    k = 0
-    for dz in range(-1, 2):
-        jz = _wrap(iz + dz, nz, per[2]) if nz > 1 else (0 if dz == 0 else -1)
-        if jz < 0:
-            continue
-        for dy in range(-1, 2):
-            jy = _wrap(iy + dy, ny, per[1]) if ny > 1 else (0 if dy == 0 else -1)
-            if jy < 0:
-                continue
-            k = _row(cell_start, ix, (jy + ny * jz) * nx, nx, per[0] and nx > 1, spans, k)
-    return k
 
 
 @_inline
@@ -492,10 +473,10 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
 
 
 @_par
-def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, akinci, psi, rho, inv_d, d_floor):
-    """Boundary volumes psi_b (Akinci et al. 2012: rho0 / sum_k W_bk over the boundary
-    neighbours and itself; else the fluid's mass, a boundary particle standing in for fluid
-    at rest density), then each fluid particle's density rho_i = m W_0 + sum_j m W_ij +
+def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, psi, rho, inv_d, d_floor):
+    """With Akinci's volumes (build_pairs sums the rest itself): the boundary volumes psi_b
+    (Akinci et al. 2012: rho0 / sum_k W_bk over the boundary neighbours and itself), then
+    each fluid particle's density rho_i = m W_0 + sum_j m W_ij +
     sum_b psi_b W_ib and its 1 / D_i (0 where D_i <= d_floor: a particle without
     neighbours), D_i = |sum_j m_j grad W_ij|^2 + sum_j |m grad W_ij|^2 (fluid j in the
     second sum). Boundary particles read rho0.
@@ -507,10 +488,7 @@ def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, akinci, psi, rho, inv_
     n = kind.size
     for i in nb.prange(n):
         if kind[i] != 0:
-            if akinci:
-                psi[i] = rho0 / (w0 + bsum[i])
-            else:
-                psi[i] = mass
+            psi[i] = rho0 / (w0 + bsum[i])
     for i in nb.prange(n):
         if kind[i] != 0:
             rho[i] = rho0
@@ -652,8 +630,10 @@ def boundary_weights(pos, kind, nl, cnt, w, active, gravity, rho0, per, box, inv
 
 @_par
 def boundary_kappa(active, nl, cnt, w, kappa, dk, inv_den, hydro, with_hydro):
-    """boundary_kappa over the active boundary particles with boundary_weights' factors:
-    kappa_b = max(sum_f kappa_f W_bf / sum_f W_bf (+ the hydrostatic part), 0)."""
+    """The kappa of each boundary particle with fluid neighbours (active), extrapolated from
+    the fluid's (Adami, Hu & Adams 2012) with boundary_weights' factors: kappa_b =
+    max(sum_f kappa_f W_bf / sum_f W_bf (+ the hydrostatic part: with_hydro), 0); dk_b its
+    change."""
     for m in nb.prange(active.size):
         b = active[m]
         num = 0.0
@@ -899,34 +879,3 @@ def capillary_acc(kind, nl, cnt, w, mgw, normal, scale, vol, w0, eps, coeff, rho
             c = coeff * kappa / rho0
             for a in range(dim):
                 fst[a, i] = c * normal[a, i]
-
-
-@_jit
-def remove_net(fst, normal, acc):
-    """acc += fst less its net force, taken off the particles that carry a force (fst != 0)
-    in proportion to |n| (as sphcli/physics/terms/surface_tension.py's: the per-particle
-    force is not pairwise equal and opposite, and its sum is not zero in the sums). Serial,
-    in order: the same on any number of threads."""
-    dim, n = fst.shape
-    net = np.zeros(dim)
-    wsum = 0.0
-    for i in range(n):
-        carries = False
-        s = 0.0
-        for k in range(dim):
-            net[k] += fst[k, i]
-            carries = carries or fst[k, i] != 0.0
-            s += normal[k, i] * normal[k, i]
-        if carries:
-            wsum += math.sqrt(s)
-    scale = 1.0 / wsum if wsum > 0.0 else 0.0
-    for i in range(n):
-        carries = False
-        s = 0.0
-        for k in range(dim):
-            carries = carries or fst[k, i] != 0.0
-            s += normal[k, i] * normal[k, i]
-        if carries:
-            wk = math.sqrt(s) * scale
-            for k in range(dim):
-                acc[k, i] += fst[k, i] - net[k] * wk
