@@ -106,6 +106,9 @@ class DFSPHSolver(Solver):
         self._cnt = np.zeros(n, dtype=np.int64)
         self._w = np.zeros((n, cap))
         self._gw = np.zeros((n, cap, dim), dtype=GW_DTYPE)
+        # the viscous pass's scalar per pair (dk.build_pairs), stored when a viscosity is on
+        self._viscous = float(nu) > 0.0 or float(monaghan_alpha) > 0.0
+        self._ve = np.zeros((n, cap) if self._viscous else (0, 0), dtype=GW_DTYPE)
         self._cells = np.zeros(n, dtype=np.int64)
         self._sparse = np.zeros(n, dtype=np.bool_)
         self._fluid_before = np.zeros(n + 1, dtype=np.int64)
@@ -224,7 +227,8 @@ class DFSPHSolver(Solver):
                            self._g_norm, self._nl, self._cnt, self._w, self._gw, self._bsum,
                            self._fluid_before, self._akinci, self._lower, self._cell,
                            m.mass, self._w0, m.rho0, self.state.rho, self._inv_d,
-                           self._d_floor, self._order_pieces, self._sigma > 0.0)
+                           self._d_floor, self._order_pieces, self._sigma > 0.0,
+                           self._ve, self._eta2)
             longest = int(self._cnt.max()) if self.n else 0
             if longest <= self._nl.shape[1]:
                 break
@@ -232,11 +236,13 @@ class DFSPHSolver(Solver):
             self._nl = np.zeros((self.n, cap), dtype=NL_DTYPE)
             self._w = np.zeros((self.n, cap))
             self._gw = np.zeros((self.n, cap, m.dim), dtype=GW_DTYPE)
+            if self._viscous:
+                self._ve = np.zeros((self.n, cap), dtype=GW_DTYPE)
         t1 = time.perf_counter()
         if self._akinci:  # (else build_pairs summed the densities and factors)
             dk.densities(self.kind, self._bsum, self._nl, self._cnt, self._w, self._gw,
                          m.mass, self._w0, m.rho0, self._psi, self.state.rho,
-                         self._inv_d, self._d_floor)
+                         self._inv_d, self._d_floor, self._ve)
         # Particles with fewer than half a lattice's neighbours (spray, a free surface's
         # corners) start their solves cold: the pressure of their last step, solved with a
         # small D_i (neighbours near the kernel's edge), kicks them as their neighbours come
@@ -380,10 +386,9 @@ class DFSPHSolver(Solver):
                                          min_iterations=s.divergence_min_iterations)
             self._impulse_add(self._kappa_v, dt_div)
         # Non-pressure accelerations, then the time step.
-        dk.viscous_forces(self.pos, self.vel, self.rho, self.kind, self._nl, self._cnt,
-                          self._gw, m.rho0, m.gravity, self._nu,
-                          self._ac0h, self._eta2, self.neighbours.per, self.neighbours.box,
-                          self.acc, self._order_pieces)
+        dk.viscous_forces(self.vel, self.rho, self.kind, self._nl, self._cnt, self._gw,
+                          self._ve, m.gravity, self._nu, self._ac0h, self.acc,
+                          self._order_pieces)
         if self._sigma > 0.0:  # surface tension: a non-pressure acceleration
             dk.colour_normals(self.kind, self._nl, self._cnt, self._gw, self._st_scale,
                               self._normal, self._order_pieces)

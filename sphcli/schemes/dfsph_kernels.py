@@ -21,9 +21,9 @@ import math
 import numba as nb
 import numpy as np
 
-_par = nb.njit(cache=True, parallel=True)
-_jit = nb.njit(cache=True)
-_inline = nb.njit(cache=True, inline="always")
+_par = nb.njit(cache=True, parallel=True, error_model="numpy")
+_jit = nb.njit(cache=True, error_model="numpy")
+_inline = nb.njit(cache=True, inline="always", error_model="numpy")
 
 # --- copies of sphcli.kernels' shapes and sphcli.grid's stencil rows ---------------------------
 # numba's cache of a cache=True function tracks its own file only: a jitted module calling
@@ -329,7 +329,7 @@ def _first_above(pos, a, b, x):
 @_par
 def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_norm, g_norm,
                 nl, cnt, w, gw, bsum, fluid_before, akinci, lower, cell, mass, w0, rho0, rho,
-                inv_d, d_floor, order, keep_w):
+                inv_d, d_floor, order, keep_w, ve, eta2):
     """Full neighbour lists (j != i, r < H) in cell order, with W_ij (density kernel) and
     grad_i W_ij (gradient kernel). cells: each sorted particle's cell; each cell's particles
     sorted by x (sort_cells_by_x); fluid_before[j]: the number of fluid particles before
@@ -350,7 +350,13 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
     sizes), a row whose cells are farther than H from the particle across y and z is
     skipped; in the others, only the stretch within sqrt(H^2 - gap^2) of it along x is read
     (a bisection on the row's x order), unless x is periodic (the row then wraps: read
-    whole). About half the candidates of the whole 3 x 3 x 3 cells."""
+    whole). About half the candidates of the whole 3 x 3 x 3 cells.
+
+    ve (fluid rows, when ve has the lists' shape: a viscosity is on): the viscous pass's
+    scalar of each pair, 1 / (c_ij (r^2 + eta2)) with grad W_ij's stored vector c_ij x_ij,
+    so that x_ij . v_ij / (r^2 + eta2) = ve (gw . v_ij) and m x_ij . grad W_ij / (r^2 +
+    eta2) = ve |gw|^2 without positions (viscous_forces); 0 where c_ij (r^2 + eta2) is
+    below 1e-20 of its scale (a pair at the kernel's edge, whose gw is then ~0)."""
     dim = pos.shape[0]
     n = pos.shape[1]
     cap = nl.shape[1]
@@ -364,6 +370,8 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
     pz = per[2] if dim == 3 else False
     fold = not akinci
     gm = g_norm * mass if fold else g_norm
+    with_ve = ve.shape[0] == n and n > 0
+    ve_floor = 1e-20 * abs(gm) * H2
     for q in nb.prange(order.size):  # order: pieces_order of the CHUNK pieces
         piece = order[q]
         spans = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
@@ -438,7 +446,8 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
                     if r2 >= H2 or j == i:
                         continue
                     if boundary and kind[j] != 0:
-                        bs += w_norm * _f(dkid, math.sqrt(r2) * inv_h)
+                        if akinci:  # (bsum is Akinci's volumes' only)
+                            bs += w_norm * _f(dkid, math.sqrt(r2) * inv_h)
                         continue
                     if k < cap:
                         q = math.sqrt(r2) * inv_h
@@ -455,6 +464,10 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
                         if dim == 3:
                             gz = np.float32(gs * dzv)
                             gw[i, k, 2] = gz
+                        if with_ve and not boundary:
+                            den = gs * (r2 + eta2)
+                            ve[i, k] = np.float32(1.0 / den) if abs(den) > ve_floor else \
+                                np.float32(0.0)
                         if fold and not boundary:
                             ws += wk
                             sx += gx
@@ -473,7 +486,7 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
 
 
 @_par
-def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, psi, rho, inv_d, d_floor):
+def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, psi, rho, inv_d, d_floor, ve):
     """With Akinci's volumes (build_pairs sums the rest itself): the boundary volumes psi_b
     (Akinci et al. 2012: rho0 / sum_k W_bk over the boundary neighbours and itself), then
     each fluid particle's density rho_i = m W_0 + sum_j m W_ij +
@@ -483,9 +496,12 @@ def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, psi, rho, inv_d, d_flo
 
     gw is scaled in place to the mass-weighted gradients the sweeps read: m_j grad W_ij
     in a fluid row (m_j = psi_j for a boundary neighbour), psi_b grad W_bj in a boundary
-    row (whose neighbours are fluid); no sweep then looks up a neighbour's kind or mass."""
+    row (whose neighbours are fluid); no sweep then looks up a neighbour's kind or mass.
+    ve (when it has the lists' shape) is divided by m_j alike (build_pairs: ve's gradient
+    is gw's)."""
     dim = gw.shape[2]
     n = kind.size
+    with_ve = ve.shape[0] == n and n > 0
     for i in nb.prange(n):
         if kind[i] != 0:
             psi[i] = rho0 / (w0 + bsum[i])
@@ -508,6 +524,8 @@ def densities(kind, bsum, nl, cnt, w, gw, mass, w0, rho0, psi, rho, inv_d, d_flo
             r += mj * w[i, k]
             for a in range(dim):
                 gw[i, k, a] *= mj
+            if with_ve:
+                ve[i, k] /= mj
             gx = gw[i, k, 0]
             gy = gw[i, k, 1]
             gz = gw[i, k, dim - 1] if dim == 3 else 0.0
@@ -690,15 +708,17 @@ def _apply_one(vel, kind, nl, cnt, mgw, dk, dt, dvp, dim, i):
 
 
 @_par
-def viscous_forces(pos, vel, rho, kind, nl, cnt, mgw, rho0, gravity, nu, ac0h, eta2, per,
-                   box, acc, order):
+def viscous_forces(vel, rho, kind, nl, cnt, mgw, ve, gravity, nu, ac0h, acc, order):
     """The non-pressure accelerations of the fluid: gravity, laminar viscosity (Morris,
     Fox & Zhu 1997: sum_j m_j nu (rho_i + rho_j) / (rho_i rho_j) x_ij . grad W_ij /
     (r^2 + eta^2) v_ij) and Monaghan's (1992) artificial viscosity (approaching pairs:
     -sum_j m_j Pi_ij grad W_ij, Pi = -alpha c0 h mu_ij / rho_bar, mu = v_ij . x_ij /
-    (r^2 + eta^2)). Boundary particles take part with mass psi_b, density rho0 and their
-    prescribed velocity (no slip). 0 for boundary particles."""
-    dim = pos.shape[0]
+    (r^2 + eta^2)). x_ij is read off the stored gradient, parallel to it: x_ij . v_ij /
+    (r^2 + eta^2) = ve_ij (mgw_ij . v_ij), m_j x_ij . grad W_ij / (r^2 + eta^2) = ve_ij
+    |mgw_ij|^2 (build_pairs), so the pass reads no positions. Boundary particles take part
+    with mass psi_b (in mgw), density rho0 (their rho) and their prescribed velocity (no
+    slip). 0 for boundary particles."""
+    dim = vel.shape[0]
     three = dim == 3
     n = kind.size
     for q in nb.prange(order.size):  # order: pieces_order of the CHUNK pieces
@@ -711,40 +731,33 @@ def viscous_forces(pos, vel, rho, kind, nl, cnt, mgw, rho0, gravity, nu, ac0h, e
             ax = 0.0
             ay = 0.0
             az = 0.0
-            xi = pos[0, i]
-            yi = pos[1, i]
-            zi = pos[2, i] if three else 0.0
             ui = vel[0, i]
             vi = vel[1, i]
             wi = vel[2, i] if three else 0.0
             ri = rho[i]
             for k in range(cnt[i]):
                 j = nl[i, k]
-                rj = rho[j] if kind[j] == 0 else rho0
-                dxv = min_image(xi - pos[0, j], per[0], box[0], box[3])
-                dyv = min_image(yi - pos[1, j], per[1], box[1], box[4])
+                rj = rho[j]
                 du = ui - vel[0, j]
                 dv = vi - vel[1, j]
-                gx = mgw[i, k, 0]
-                gy = mgw[i, k, 1]
+                gx = np.float64(mgw[i, k, 0])
+                gy = np.float64(mgw[i, k, 1])
                 if three:
-                    dzv = min_image(zi - pos[2, j], per[2], box[2], box[5])
                     dw = wi - vel[2, j]
-                    gz = mgw[i, k, 2]
+                    gz = np.float64(mgw[i, k, 2])
                 else:
-                    dzv = 0.0
                     dw = 0.0
                     gz = 0.0
-                xv = dxv * du + dyv * dv + dzv * dw
-                r2 = dxv * dxv + dyv * dyv + dzv * dzv
+                e = np.float64(ve[i, k])
                 if nu > 0.0:
-                    xg = dxv * gx + dyv * gy + dzv * gz  # m_j x_ij . grad W_ij
-                    lap = nu * (ri + rj) / (ri * rj) * xg / (r2 + eta2)
+                    lap = nu * (ri + rj) / (ri * rj) * e * (gx * gx + gy * gy + gz * gz)
                     ax += lap * du
                     ay += lap * dv
                     az += lap * dw
-                if ac0h > 0.0 and xv < 0.0:
-                    coef = ac0h * xv / (0.5 * (ri + rj) * (r2 + eta2))
+                if ac0h > 0.0:
+                    # x_ij . v_ij / (r^2 + eta^2), approaching pairs only (branch-free)
+                    mu = min(e * (gx * du + gy * dv + gz * dw), 0.0)
+                    coef = 2.0 * ac0h * mu / (ri + rj)
                     ax += coef * gx
                     ay += coef * gy
                     az += coef * gz
