@@ -230,3 +230,31 @@ def _check_frames(out: Path, n: int, size: tuple[int, int], gif: str) -> None:
         assert len(np.unique(a.reshape(-1, 3), axis=0)) > 20  # coloured particles
     with Image.open(out / gif) as im:
         assert im.n_frames == n and im.size == size
+
+
+def test_bench_scaling_sizes_and_memory_line():
+    """postprocess/bench_scaling.py: each size's dx gives about that many particles (the
+    count scales as dx^-dim: the 2D lattice's edges make it a few % off), every size reports
+    a throughput and a peak memory, and the memory's least-squares line is printed."""
+    import re
+
+    proc = script("bench_scaling.py", REPO / "cases" / "dam_break_2d.toml", "--sizes",
+                  "2000,8000", "--threads", "1", "--steps", "2")
+    assert proc.returncode == 0, proc.stderr
+    rows = re.findall(r"^\s*(\d+) particles \(dx = [\d.e-]+\):\s+([\d.]+) M particle-steps/s,"
+                      r"\s+[\d.]+ ms a step, peak RSS\s+(\d+) MiB", proc.stdout, re.M)
+    assert [int(r[0]) for r in rows] == pytest.approx([2000, 8000], rel=0.1)
+    assert all(float(r[1]) > 0 and int(r[2]) > 50 for r in rows)
+    assert re.search(r"^peak RSS = -?\d+ MiB \+ -?\d+ B x particles", proc.stdout, re.M)
+
+
+def test_bench_scaling_reports_a_failed_bench():
+    proc = script("bench_scaling.py", REPO / "cases" / "dam_break_2d.toml", "--sizes", "2000",
+                  "--threads", "1", "--steps", "1", "--set", "fluid.rho0=-1")
+    assert proc.returncode != 0
+    assert "fluid.rho0: must be > 0" in proc.stderr and "Traceback" not in proc.stderr
+    # a bench that fails in its own process (more threads than the machine has)
+    proc = script("bench_scaling.py", REPO / "cases" / "dam_break_2d.toml", "--sizes", "2000",
+                  "--threads", "999", "--steps", "1")
+    assert proc.returncode != 0
+    assert "sphcli bench at dx = " in proc.stderr and "failed" in proc.stderr
