@@ -106,8 +106,9 @@ def per_particle_bytes(model, walls: bool, formats: tuple[str, ...],
                 fluid mask, and the interpolation's weighted columns).
     The passes' other scratch is per cell or per thread, not per particle.
     With scheme = "dfsph" (sphcli.schemes.dfsph) neighbours and passes are DFSPH's own: its
-    grid's cells and order, the pair table (int32 index, float64 W, float32 gradient per
-    column, list_capacity columns), counts, cells, the fluid prefix and the sparse flags;
+    grid's cells and order, the pair table (int32 index, float32 W, float32 gradient and,
+    with a viscosity, a float32 viscous scalar per column, list_capacity columns), counts,
+    cells, the fluid prefix and the sparse flags;
     13 scalars and 2 vectors per particle for the solves."""
     d = model.dim
     tv = model.transport
@@ -115,7 +116,8 @@ def per_particle_bytes(model, walls: bool, formats: tuple[str, ...],
     sample = (3 * 24 + 2 * 8 + 1 + 8 * 8) if probes else 0
     cap = list_capacity(model.lattice_neighbours)
     if scheme == "dfsph":
-        neighbours = 8 + 8 + 8 + 8 + 8 + 1 + (4 + 8 + 4 * d) * cap
+        # (the viscous scalar per pair: with a viscosity on)
+        neighbours = 8 + 8 + 8 + 8 + 8 + 1 + (4 + 4 + 4 * d + (4 if model.nu_eff > 0 else 0)) * cap
         passes = 13 * 8 + 2 * 8 * d
     else:
         neighbours = 8 + 8 + 8 + 4 * cap

@@ -49,6 +49,10 @@ WARM_D = 0.5
 # forces stay antisymmetric and momentum is still kept to round-off.
 NL_DTYPE = np.int32
 GW_DTYPE = np.float32
+# W_ij as float32 too: read only by the walls' extrapolation weights, Akinci's density sums
+# and surface tension's (each summed in float64), so 1e-7 of a weight is far below the
+# solves' tolerance; half the table's largest column (a 3D row holds up to 60 pairs).
+W_DTYPE = np.float32
 WARM_V = 0.5
 COLUMNS = DFSPH_COLUMNS  # the diagnostics.csv columns DFSPH adds (sphcli.schemes)
 
@@ -104,7 +108,7 @@ class DFSPHSolver(Solver):
         cap = list_capacity(model.lattice_neighbours)
         self._nl = np.zeros((n, cap), dtype=NL_DTYPE)
         self._cnt = np.zeros(n, dtype=np.int64)
-        self._w = np.zeros((n, cap))
+        self._w = np.zeros((n, cap), dtype=W_DTYPE)
         self._gw = np.zeros((n, cap, dim), dtype=GW_DTYPE)
         # the viscous pass's scalar per pair (dk.build_pairs), stored when a viscosity is on
         self._viscous = float(nu) > 0.0 or float(monaghan_alpha) > 0.0
@@ -234,7 +238,7 @@ class DFSPHSolver(Solver):
                 break
             cap = int(longest * 1.25) + 8
             self._nl = np.zeros((self.n, cap), dtype=NL_DTYPE)
-            self._w = np.zeros((self.n, cap))
+            self._w = np.zeros((self.n, cap), dtype=W_DTYPE)
             self._gw = np.zeros((self.n, cap, m.dim), dtype=GW_DTYPE)
             if self._viscous:
                 self._ve = np.zeros((self.n, cap), dtype=GW_DTYPE)
