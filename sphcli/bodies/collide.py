@@ -20,7 +20,7 @@ def _signed(pos, i, planes, p, dim):
     return s
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _extreme_plane(pos, i, planes, dim, container):
     """Container: the face particle i is farthest behind (s < 0), or -1 if inside.
     Obstacle: the face it is least deep behind when inside every face (s > 0 for all),
@@ -73,6 +73,16 @@ def collide_body(pos, vel, kind, planes, container, elasticity, X, V, omega):
         for i in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
             if kind[i] != 0:
                 continue
+            # the common case first, written out here: on the right side of every face
+            # (container: no face has s < 0; obstacle: some face has s <= 0)
+            smin = np.inf
+            for q in range(planes.shape[0]):
+                sq = -planes[q, dim]
+                for k in range(dim):
+                    sq += planes[q, k] * pos[k, i]
+                smin = min(smin, sq)
+            if (smin >= 0.0) if container else (smin <= 0.0):
+                continue
             bad, jx, jy, jz, lx, ly, lz = _collide_one(
                 pos, vel, i, planes, container, elasticity, X, V, omega, dim,
                 bad, jx, jy, jz, lx, ly, lz)
@@ -90,7 +100,10 @@ def collide_body(pos, vel, kind, planes, container, elasticity, X, V, omega):
     return int(tot[0]), tot[1:4].copy(), tot[4:7].copy()
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+# Neither inlined: numba's IR inlining of these loops into collide_body's parallel loop
+# took most of a cold start (collide_body compiled in 26 s inlined, 7 s not); they run only
+# for the few particles collide_body's own check finds behind a face.
+@nb.njit(cache=True, error_model="numpy")
 def _collide_one(pos, vel, i, planes, container, elasticity, X, V, omega, dim,
                  bad, jx, jy, jz, lx, ly, lz):
     """collide_body for particle i; returns the sums with its share added."""
