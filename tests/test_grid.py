@@ -212,8 +212,9 @@ def test_make_grid_cells_at_least_H():
         np.testing.assert_allclose(n * c, L, rtol=1e-15)
 
 
-def test_sort_is_a_stable_counting_sort():
-    pos, lower, upper, H = cloud("clustered", 3)
+@pytest.mark.parametrize("kind", ["clustered", "on_boundaries", "outside"])
+def test_sort_is_a_stable_counting_sort(kind):
+    pos, lower, upper, H = cloud(kind, 3)
     spec, cs, order, ps = binned(pos, lower, upper, H)
     assert np.array_equal(np.sort(order), np.arange(pos.shape[1]))
     assert cs[0] == 0 and cs[-1] == pos.shape[1] and np.all(np.diff(cs) >= 0)
@@ -224,9 +225,18 @@ def test_sort_is_a_stable_counting_sort():
     expect = np.clip(np.floor((ps - lower[:, None]) / spec.cell[:3, None]), 0,
                      spec.dims[:3, None] - 1)
     assert np.array_equal(ijk, expect.astype(np.int64))
-    # stable: within a cell, original order is kept
+    # within a cell by x, and stable: equal x keep the original order
     for a, b in zip(cs[:-1], cs[1:]):
-        assert np.all(np.diff(order[a:b]) > 0)
+        x = ps[0, a:b]
+        assert np.all(np.diff(x) >= 0)
+        assert np.all(np.diff(order[a:b])[np.diff(x) == 0] > 0)
+    # so each row of cells is sorted by x (what the list builds' trimming needs)
+    row = np.repeat(np.arange(cs.size - 1), np.diff(cs)) // spec.dims[0]
+    for r in np.unique(row):
+        assert np.all(np.diff(ps[0, row == r]) >= 0)
+    # particles already in this order keep it (a checkpoint's restart relies on it)
+    again = NeighbourGrid(spec, ps.shape[1]).sort(ps)
+    assert np.array_equal(again, np.arange(ps.shape[1]))
 
 
 # ---- density -----------------------------------------------------------------------------
