@@ -128,6 +128,15 @@ def cloud(kind, dim, seed=0):
         x = np.stack([a.ravel() for a in g], -1)
         x = np.concatenate([x, rng.uniform(0, 1, size=(50, dim))])
         x[-1] = upper  # on the upper face itself
+    elif kind == "far_lattice":  # on_boundaries' lattice far from the origin: the list
+        H = 0.1                    # builds' trimming margins against coordinates' rounding
+        m = 21 if dim == 2 else 11
+        step = 0.05 if dim == 2 else 0.1
+        g = np.meshgrid(*[np.arange(m) * step] * dim, indexing="ij")
+        x = np.stack([a.ravel() for a in g], -1)
+        x = np.concatenate([x, rng.uniform(0, 1, size=(50, dim))])
+        off = np.array([1e3, -3e3, 7e2])[:dim]
+        x, lower, upper = x + off, lower + off, upper + off
     elif kind.startswith("thin"):  # boxes under 3 cells along some axes
         H = 0.1
         upper = {
@@ -274,7 +283,8 @@ def test_density_half_full_brute(kind, dim):
 
 
 LIST_CASES = [(k, d) for d in (2, 3) for k in ("uniform", "clustered", "outside",
-                                               "on_boundaries", "thin_b", "thin_d")]
+                                               "on_boundaries", "far_lattice", "thin_b",
+                                               "thin_d")]
 
 
 @pytest.mark.parametrize("kind,dim", LIST_CASES, ids=ids(LIST_CASES))
