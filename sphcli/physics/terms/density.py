@@ -81,6 +81,15 @@ def _density_i(pos, i, cnt, nl, box, params, rho, near, scatter):
 
 
 @_inline
+def _span(pos, sp, q, rows, xi, yi, zi, faces, H2, margin):
+    """Span q of sp, trimmed if TRIM (sphcli.grid.trim_row), else whole."""
+    if TRIM:
+        return trim_row(pos, sp[q, 0], sp[q, 1], xi, row_gap2(rows, q, yi, zi, faces, margin),
+                        H2, margin, True)
+    return sp[q, 0], sp[q, 1]
+
+
+@_inline
 def _list_half(pos, i, e0, sp, rows, ns, faces, box, H2, margin, nl, cap):
     """i's half list: the later particles of its own cell (up to e0, the end of its own
     span) and the ns spans sp of the half stencil, each trimmed to the stretch that can
@@ -93,8 +102,7 @@ def _list_half(pos, i, e0, sp, rows, ns, faces, box, H2, margin, nl, cap):
         b = first_above(pos, i + 1, e0, xi + np.sqrt(H2 * (1.0 + TRIM_SLACK)) + margin)
     m = _collect(pos, xi, yi, zi, i + 1, b, box, H2, nl, i, 0, cap)
     for q in range(ns):
-        a, b = trim_row(pos, sp[q, 0], sp[q, 1], xi, row_gap2(rows, q, yi, zi, faces, margin),
-                        H2, margin, TRIM)
+        a, b = _span(pos, sp, q, rows, xi, yi, zi, faces, H2, margin)
         m = _collect(pos, xi, yi, zi, a, b, box, H2, nl, i, m, cap)
     return m
 
@@ -106,8 +114,7 @@ def _list_full(pos, i, sp, rows, ns, faces, box, H2, margin, nl, cap):
     xi, yi, zi = _xyz(pos, i)
     m = 0
     for q in range(ns):
-        a, b = trim_row(pos, sp[q, 0], sp[q, 1], xi, row_gap2(rows, q, yi, zi, faces, margin),
-                        H2, margin, TRIM)
+        a, b = _span(pos, sp, q, rows, xi, yi, zi, faces, H2, margin)
         # Split the span around i itself: the list holds neighbours only.
         if a <= i < b:
             m = _collect(pos, xi, yi, zi, a, i, box, H2, nl, i, m, cap)
