@@ -52,24 +52,20 @@ def _pair_coeffs(r2, xv, aux, i, j, params):
         ai = f * aux[AUX_P, j]
         aj = f * aux[AUX_P, i]
     b = 0.0
-    # 1 / rho_bar = (1/rho_i + 1/rho_j) / 2 inverted: 2 / (rho_i + rho_j)
-    ri = aux[AUX_INV_RHO, i]
-    rj = aux[AUX_INV_RHO, j]
+    inv_rho_bar = 2.0 * aux[AUX_INV_RHO, i] * aux[AUX_INV_RHO, j] / (
+        aux[AUX_INV_RHO, i] + aux[AUX_INV_RHO, j])
     if MONAGHAN or LAMINAR:
-        # 1 / (rho_bar (r^2 + eta^2)) in one division: the pair loop is bound by the
-        # divide unit (a division less per pair was 1.15-1.4x on the 3D force pass)
-        inv_rb_r2e = 2.0 * ri * rj / ((ri + rj) * (r2 + params.eta2))
+        inv_r2e = 1.0 / (r2 + params.eta2)
     if MONAGHAN:
         # Pi_ij = -alpha c0 mu_ij / rho_bar, mu_ij = h v.x / (r^2 + eta^2), approaching only
         xn = xv if xv < 0.0 else 0.0
-        v = m * params.alpha_c0_h * xn * inv_rb_r2e * gw
+        v = m * params.alpha_c0_h * xn * inv_r2e * inv_rho_bar * gw
         ai += v
         aj += v
     if LAMINAR:
         # Morris et al. (1997): m 2 nu (x . grad W) / (rho_bar (r^2 + eta^2)) v_ij
-        b += m * params.nu2 * gw * r2 * inv_rb_r2e
+        b += m * params.nu2 * gw * r2 * inv_rho_bar * inv_r2e
     if PSE:
-        inv_rho_bar = 2.0 * ri * rj / (ri + rj)
         # Shear diffusion: nu_d (m / rho) (v_j - v_i) W_ij, rho the pair mean (symmetric)
         b -= params.nu_d * m * params.w_norm * W_F(q) * inv_rho_bar
     if NEAR:
