@@ -1,9 +1,11 @@
 """Uniform cell grid and neighbour visitation (spec section 8).
 
 Particles are binned into cells of side >= H by a counting sort and *reordered* so that
-each cell's particles are contiguous: cell c holds particles cell_start[c] .. cell_start[c+1].
-Cells are numbered x fastest (c = ix + nx (iy + ny iz)), so a run of neighbouring cells
-along x is one contiguous span of particles. Both visitations below are built from spans:
+each cell's particles are contiguous: cell c holds particles cell_start[c] .. cell_start[c+1],
+in x order (sort_cells_by_x). Cells are numbered x fastest (c = ix + nx (iy + ny iz)), so a
+run of neighbouring cells along x is one contiguous span of particles, sorted by x: the 3D
+list builds read only its stretch within reach of a particle (trim_row). Both visitations
+below are built from spans:
 
 - half stencil (the article's): each unique pair once. For particle i in cell (ix, iy, iz):
   the span from i+1 to the end of cell (ix+1, iy, iz) -- pairs inside the cell and with
