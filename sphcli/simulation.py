@@ -253,6 +253,9 @@ class Simulation:
     ("completed", "stopped at time.max_steps", "interrupted", "failed: ...") and raises
     only what is not a stop (a bug, an I/O error), after on_end."""
 
+    # The SIGINT/SIGTERM flag (sphcli.mpi.run: one that all ranks agree on).
+    stop_request = _StopRequest
+
     def __init__(self, case: Case, model: Model, init, *, threads: int,
                  outputs: Sequence[Output], sample_every: float | None = None,
                  resume: ckpt.Checkpoint | None = None):
@@ -364,7 +367,7 @@ class Simulation:
 
     def run(self) -> str:
         status = "completed"
-        with _StopRequest(hard_stop=self._abort) as stop:
+        with self.stop_request(hard_stop=self._abort) as stop:
             self._stop = stop
             try:
                 self.solver = solver = self._build_solver()
@@ -717,7 +720,33 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
     default $SPHCLI_THREADING_LAYER or sphcli.parallel.DEFAULT), applied unless the pool
     runs already. Logging handlers are added for the run only.
     Raises ResourceError (before writing anything) if the run needs more memory than is
-    available, or would write more than the free disk (unless force)."""
+    available, or would write more than the free disk (unless force).
+
+    Under an MPI launcher with several ranks (mpiexec -n N) the run is split over them
+    (sphcli.mpi.run, docs/mpi.md); otherwise mpi4py is not even imported."""
+    from sphcli.mpi import under_mpi
+
+    if under_mpi():
+        from sphcli.mpi.run import run_case_mpi
+
+        return run_case_mpi(case, run_dir, threads=threads, overwrite=overwrite,
+                            progress=progress, log=log, source=source,
+                            progress_every=progress_every, log_level=log_level, force=force,
+                            threading_layer=threading_layer)
+    return run_case_here(case, run_dir, threads=threads, overwrite=overwrite,
+                         progress=progress, log=log, source=source,
+                         progress_every=progress_every, log_level=log_level, force=force,
+                         threading_layer=threading_layer)
+
+
+def run_case_here(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False,
+                  progress: bool = False, log: Callable[[str], None] | None = None,
+                  source: str = "", progress_every: float | None = None,
+                  log_level: int = logging.INFO, force: bool = False,
+                  threading_layer: str | None = None, simulation: type | None = None,
+                  info: dict | None = None) -> RunResult:
+    """run_case in this process. simulation: the Simulation class (sphcli.mpi.run gives its
+    own on rank 0); info: more entries for run.json."""
     parallel.configure(threading_layer)  # ThreadingError (a ValueError): before any output
     parallel.start_pool()
     model: Model = derive(case)  # may raise ValueError: before any output is touched
@@ -737,11 +766,13 @@ def run_case(case: Case, run_dir: Path, *, threads: int, overwrite: bool = False
             for note in notes:
                 logging.getLogger(__name__).warning(note)
             return _run(case, model, run_dir, threads=threads, bar=progress,
-                        progress_every=progress_every, source=source)
+                        progress_every=progress_every, source=source,
+                        simulation=simulation or Simulation, extra=info or {})
 
 
 def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
-         progress_every: float, source: str) -> RunResult:
+         progress_every: float, source: str, simulation: type | None = None,
+         extra: dict | None = None) -> RunResult:
     (run_dir / "case.toml").write_text(CASE_HEADER + case_to_toml(case))
     init = initial_state(case, model.bodies, model.hydrostatics)
     write_block_surfaces(run_dir, case)  # geometry/block_N.vtu, for ParaView
@@ -754,7 +785,7 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
         "output_formats": list(case.output.formats), "command": sys.argv,
         "started": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "pid": os.getpid(), "host": platform.node(),
-        "status": "running",
+        "status": "running", **(extra or {}),
     }
     log.info(f"sphcli {__version__}: {case.meta.name}: {n} particles ({model.dim}D), "
              f"dx = {model.dx:g} m, H = {model.H:g} m, c0 = {model.c0:.4g} m/s, "
@@ -771,7 +802,7 @@ def _run(case: Case, model: Model, run_dir: Path, *, threads: int, bar: bool,
         log.warning(f"{key}: overlaps earlier blocks: {count} of its lattice sites lie in "
                     f"them and were left out (each point is filled once, by the first block)")
     return _simulate(case, model, run_dir, init, info, threads=threads, bar=bar,
-                     progress_every=progress_every)
+                     progress_every=progress_every, simulation=simulation or Simulation)
 
 
 def _outputs(case: Case, model: Model, run_dir: Path, threads: int,
@@ -809,7 +840,8 @@ def _outputs(case: Case, model: Model, run_dir: Path, threads: int,
 
 def _simulate(case: Case, model: Model, run_dir: Path, init, info: dict, *,
               threads: int, bar: bool, progress_every: float,
-              resume: ckpt.Checkpoint | None = None) -> RunResult:
+              resume: ckpt.Checkpoint | None = None,
+              simulation: type | None = None) -> RunResult:
     """Open the outputs (resume: cut back to the checkpoint), then run.json (status
     "running"), and run."""
     outputs = _outputs(case, model, run_dir, threads, resume)
@@ -821,8 +853,8 @@ def _simulate(case: Case, model: Model, run_dir: Path, init, info: dict, *,
     log.debug("run directory %s; frames every %g s, probe samples every %s s; outputs: %s",
               run_dir, case.output.every, sample_every,
               ", ".join(type(o).__name__ for o in outputs))
-    sim = Simulation(case, model, init, threads=threads, outputs=outputs,
-                     sample_every=sample_every, resume=resume)
+    sim = (simulation or Simulation)(case, model, init, threads=threads, outputs=outputs,
+                                     sample_every=sample_every, resume=resume)
     status = sim.run()
     s = sim.stats()
     wall, psps = s["wall_time_s"], s["particle_steps_per_s"]

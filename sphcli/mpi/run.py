@@ -1,0 +1,237 @@
+"""``mpiexec -n N sphcli run case.toml``: one case on N ranks (docs/mpi.md).
+
+Rank 0 does what a one-process run does (the lock, the run directory, run.log, the
+writers, the progress, run.json) with a DistributedSolver (sphcli.mpi.solver) in place of
+the Solver: its compute() gathers each frame and probe sample on rank 0 in particle-id
+order, so the files are the one-process run's. The other ranks build the same case and
+model, wait for rank 0 to have opened the run directory, then run the same loop with no
+outputs and no logging: they write nothing.
+
+What is not built is refused before anything is written, on every rank, naming the key
+and what is allowed (MPIRefused: the CLI's exit 2 and one message, from rank 0).
+"""
+from __future__ import annotations
+
+import logging
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from sphcli.case.tomltext import toml_repr
+from sphcli.mpi import ranks_from_env
+
+
+class MPIRefused(ValueError):
+    """A case key or a command that a run over several MPI ranks does not support."""
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """A case key an MPI run refuses: bad(case, model) -> the offending value or None."""
+
+    key: str
+    bad: Callable
+    why: str
+    allowed: str
+
+
+_CKPT_WALL_DEFAULT = 10.0  # output.checkpoint_wall's default: MPI runs write no checkpoint
+
+
+def _all_periodic(case, model):
+    per = model.grid.periodic[:model.dim]
+    return list(case.domain.periodic) if per.all() else None
+
+
+REFUSALS: tuple[Refusal, ...] = (
+    Refusal("solver.scheme", lambda c, m: c.solver.scheme if c.solver.scheme != "wcsph"
+            else None, "DFSPH over MPI ranks is not built", "\"wcsph\""),
+    Refusal("bodies", lambda c, m: f"{len(c.bodies)} [[bodies]]" if c.bodies else None,
+            "bodies across ranks (loads reduced, free bodies integrated on every rank) are "
+            "not built", "no [[bodies]]"),
+    Refusal("time.integrator", lambda c, m: c.time.integrator
+            if c.time.integrator != "symplectic_euler" else None,
+            "velocity Verlet carries the end-of-step accelerations into the next step, "
+            "which the ghost exchange does not", "\"symplectic_euler\""),
+    Refusal("output.checkpoint_every", lambda c, m: c.output.checkpoint_every,
+            "MPI runs write no checkpoints (a resume with any rank count is not built)",
+            "unset"),
+    Refusal("output.checkpoint_wall", lambda c, m: c.output.checkpoint_wall
+            if c.output.checkpoint_wall not in (0.0, _CKPT_WALL_DEFAULT) else None,
+            "MPI runs write no checkpoints (a resume with any rank count is not built)",
+            f"0 or {_CKPT_WALL_DEFAULT:g} (the default; no checkpoint is written)"),
+    Refusal("output.surface", lambda c, m: c.output.surface or None,
+            "the free-surface mesh of an MPI run is not built (run `sphcli surface RUN_DIR` "
+            "afterwards)", "false"),
+    Refusal("domain.periodic", _all_periodic,
+            "every axis is periodic: the slabs need a non-periodic axis to cut across "
+            "(a periodic cut axis is not built)", "at least one non-periodic axis"),
+)
+
+
+def refuse(case, model, ranks: int) -> None:
+    """Raise MPIRefused for the first key an MPI run of `ranks` ranks cannot run."""
+    for r in REFUSALS:
+        v = r.bad(case, model)
+        if v is not None:
+            shown = v if isinstance(v, str) and v.endswith("]]") else toml_repr(v)
+            raise MPIRefused(f"{r.key}: {shown} with {ranks} MPI ranks: {r.why} (allowed: "
+                             f"{r.allowed}; or run it in one process, without mpiexec)")
+
+
+def refuse_resume(run_dir) -> None:
+    """`sphcli run --resume` under mpiexec with several ranks: not built."""
+    ranks, rank = ranks_from_env()
+    if ranks > 1:
+        _quiet_unless_root(rank, 2)
+        raise MPIRefused(f"{run_dir}: --resume with {ranks} MPI ranks: resuming over MPI is "
+                         f"not built (allowed: resume it in one process, without mpiexec)")
+
+
+def _quiet_unless_root(rank: int, code: int) -> None:
+    """Ranks other than 0 leave at once with code (rank 0 says why)."""
+    if rank != 0:
+        raise SystemExit(code)
+
+
+def _comm():
+    from mpi4py import MPI
+
+    return MPI.COMM_WORLD
+
+
+def _simulation_class(comm):
+    """The Simulation over a DistributedSolver; a collective stop flag; no checkpoint."""
+    from sphcli.mpi.solver import DistributedSolver
+    from sphcli.simulation import CheckpointOutput, Simulation, _StopRequest
+
+    class CollectiveStop(_StopRequest):
+        """The stop flag as every rank sees it: set if a signal reached any rank (each
+        evaluation is one allreduce; the run loop evaluates it at the same points on every
+        rank)."""
+
+        def __bool__(self) -> bool:
+            return bool(comm.allreduce(int(self.signum is not None)))
+
+    class MPISimulation(Simulation):
+        stop_request = CollectiveStop
+
+        def __init__(self, *args, **kw):
+            super().__init__(*args, **kw)
+            self.outputs = [o for o in self.outputs if not isinstance(o, CheckpointOutput)]
+
+        def _build_solver(self):
+            if comm.Get_rank() == 0:
+                comm.bcast(True, root=0)  # the run directory is ready: the others start
+            return DistributedSolver(self.case, self.model, self.init, threads=self.threads,
+                                     comm=comm)
+
+        def _end(self) -> None:
+            # The record is collective: taken on every rank before rank 0's outputs close.
+            self.decomposition = (self.solver.decomposition()
+                                  if isinstance(self.solver, DistributedSolver) else None)
+            super()._end()
+
+        def stats(self) -> dict:
+            first = self._stats is None
+            s = super().stats()
+            if first and getattr(self, "decomposition", None) is not None:
+                s["decomposition"] = self.decomposition
+            return s
+
+    return MPISimulation
+
+
+def run_case_mpi(case, run_dir: Path, *, threads: int, overwrite: bool = False,
+                 progress: bool = False, log=None, source: str = "",
+                 progress_every: float | None = None, log_level: int = logging.INFO,
+                 force: bool = False, threading_layer: str | None = None):
+    """run_case over the MPI ranks (see the module docstring). Rank 0 returns the
+    RunResult and raises what run_case raises; the other ranks return None and, where
+    rank 0 fails, leave with SystemExit (its code) without a message of their own."""
+    from sphcli.model import derive
+
+    comm = _comm()
+    rank, size = comm.Get_rank(), comm.Get_size()
+    try:
+        model = derive(case)
+        refuse(case, model, size)
+    except ValueError:
+        _quiet_unless_root(rank, 2)
+        raise
+    simulation = _simulation_class(comm)
+    if rank == 0:
+        started = [False]
+
+        class Announcing(simulation):
+            def _build_solver(self):
+                started[0] = True
+                return super()._build_solver()
+
+        from sphcli.simulation import Interrupted, run_case_here
+        from sphcli.solver import BlowUp
+
+        try:
+            return run_case_here(case, Path(run_dir), threads=threads, overwrite=overwrite,
+                                 progress=progress, log=log, source=source,
+                                 progress_every=progress_every, log_level=log_level,
+                                 force=force, threading_layer=threading_layer,
+                                 simulation=Announcing,
+                                 info={"mpi_ranks": size, "mpi": _mpi_version()})
+        except BaseException as e:
+            if not started[0]:
+                comm.bcast(False, root=0)  # the others stop: nothing was started
+            elif not isinstance(e, (BlowUp, Interrupted)):
+                # Not a stop every rank agreed on (an I/O error of a writer, a bug): the
+                # others may wait in a collective; say it and end the job.
+                sys.stderr.write(f"sphcli: error: {type(e).__name__}: {e}\n")
+                _abort_all(comm)
+            raise
+    return _run_other(case, model, comm, simulation, threads=threads,
+                      threading_layer=threading_layer)
+
+
+def _run_other(case, model, comm, simulation, *, threads, threading_layer):
+    """A rank other than 0: the same loop, no output, no logging."""
+    from sphcli import parallel
+    from sphcli.state import initial_state
+
+    if not comm.bcast(None, root=0):
+        raise SystemExit(2)  # rank 0 failed before the run (it says why)
+    logging.disable(logging.CRITICAL)
+    parallel.configure(threading_layer)
+    parallel.start_pool()
+    init = initial_state(case, model.bodies, model.hydrostatics)
+    sample_every = (case.output.probe_every or case.output.every) if case.probes else None
+    sim = simulation(case, model, init, threads=threads, outputs=[],
+                     sample_every=sample_every)
+    try:
+        status = sim.run()
+    except BaseException:
+        _abort_all(comm)
+        raise
+    if status == "interrupted":
+        raise SystemExit(130)
+    if status.startswith("failed"):
+        raise SystemExit(1)
+    return None
+
+
+def _abort_all(comm) -> None:
+    """An unexpected error on one rank: the others may wait in a collective forever; end
+    the job (the traceback is on this rank's stderr)."""
+    import traceback
+
+    traceback.print_exc()
+    sys.stderr.flush()
+    comm.Abort(1)
+
+
+def _mpi_version() -> str:
+    from mpi4py import MPI
+
+    return MPI.Get_library_version().strip().splitlines()[0]
+
+
+__all__ = ["MPIRefused", "REFUSALS", "refuse", "refuse_resume", "run_case_mpi"]

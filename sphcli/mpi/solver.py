@@ -1,0 +1,379 @@
+"""The distributed solver: slabs of owned particles plus ghost copies, one ordinary WCSPH
+step per rank (docs/mpi.md).
+
+Design: ghosts k H deep, no exchange between passes.
+  Every rank owns the particles of its slab along one axis (sphcli.mpi.decompose). At the
+  start of a step (and before a frame or a probe sample) the ranks exchange, once: owned
+  particles that crossed a cut migrate to their new owner; then every rank receives ghost
+  copies of the other ranks' particles within W = (k + 1/2) H of its slab, k the number of
+  pair passes chained within one step (density -> wall state -> forces -> ..., see
+  decompose.pass_chain). The rank then runs the ordinary Solver (sphcli.solver, the numba
+  passes unchanged) on owned + ghosts, and keeps the owned particles' results: they equal
+  a single process's to round-off, since every particle their k chained sums reach is on
+  the rank with the same state. The ghosts' own results (incomplete sums in the outer
+  layers) are dropped.
+  The alternative, an exchange of 1 H halos between the passes, needs hooks inside
+  sphcli.passes and the integrators at every pass (density, wall state, forces, the
+  continuity divergence, radial averaging, shifting, surface tension: each reads what the
+  previous one wrote on a neighbour). It moves k times fewer ghosts per exchange but makes
+  k exchanges per step, each a synchronisation; with H ~ 2 dx and slabs thousands of dx
+  thick the k H halo is a few % of a rank's particles (the model in docs/mpi.md), so the
+  single exchange is the simpler and, at this scale, not the slower choice.
+
+The global dt is a min over the ranks of the owned particles' limits (max |v|, max |a|
+reduced); ghosts are never looked at (their sums are incomplete). The blow-up check is
+collective: one rank's failure stops every rank with the same message.
+
+Bodies ([[bodies]]) are refused (sphcli.mpi.run): the container's collision planes are
+static and act per particle, so each rank applies them to its owned particles.
+"""
+from __future__ import annotations
+
+import math
+import time
+from types import SimpleNamespace
+
+import numpy as np
+
+from sphcli.bounds import scan
+from sphcli.guards import SNAPSHOT_EVERY, BlowUp, Guard
+from sphcli.integrate import dt_limits
+from sphcli.mpi import decompose
+from sphcli.neighbours import Neighbours
+from sphcli.particles import ParticleState
+from sphcli.passes import Passes
+from sphcli.solver import PHASES, Solver
+from sphcli.state import FLUID
+
+
+class LocalSolver(Solver):
+    """The ordinary Solver over one rank's owned + ghost particles, reloaded every step.
+
+    The first n_own slots (by the state's ids) are the owned particles. Its dt is set by
+    the distributed solver (a global reduction), collisions act on the owned particles
+    only (their count is what diagnostics.csv sums)."""
+
+    def __init__(self, model, pos, vel, kind, *, threads, walls: bool, cfl, force, viscous,
+                 dt_fixed, rho):
+        super().__init__(model, pos, vel, kind, threads=threads, cfl=cfl, force=force,
+                         viscous=viscous, dt_fixed=dt_fixed, rho=rho)
+        self._walls = walls
+        self.n_own = self.n
+        self.dt_now = 0.0
+        self.passes = Passes(model, self.n, walls=walls)
+
+    def load(self, pos, vel, kind, rho, dvt, n_own: int) -> None:
+        """Take a new particle set (owned first), keeping the lists' grown capacity."""
+        m = self.model
+        s = ParticleState.initial(pos, vel, kind, m.rho0, transport=m.transport,
+                                  continuity=m.combination.continuity, rho=rho)
+        if dvt is not None:
+            s.dvt[:] = dvt
+        self.state = s
+        self.n = n = s.n
+        self.n_own = n_own
+        width = self.neighbours.nl.shape[1]
+        self.neighbours = Neighbours(m.grid, m.search, n, self.threads, m.dim,
+                                     m.lattice_neighbours)
+        self.neighbours.nl = np.zeros((n, width), dtype=np.uint32)
+        self.passes = Passes(m, n, walls=self._walls)
+        self.body_of = np.full(n, -1, dtype=np.int64)
+        self.penetrations = 0
+        self._have_forces = False
+        self.timers = dict.fromkeys(PHASES, 0.0)
+
+    def next_dt(self) -> float:
+        return self.dt_now
+
+    def owned_slots(self) -> np.ndarray:
+        """The slots of the owned particles, in their local order (ids 0 .. n_own - 1)."""
+        ids = self.state.ids
+        slots = np.empty(self.n_own, dtype=np.int64)
+        own = ids < self.n_own
+        slots[ids[own]] = np.flatnonzero(own)
+        return slots
+
+    def constrain(self, dt: float) -> None:
+        """Solver.constrain on the owned particles only (ghosts are dropped after the
+        step): the collision count is the owned particles'."""
+        self.neighbours.wrap(self.pos)
+        b = self.bodies
+        if b is None:
+            return
+        b.advance(self.t + dt, dt, None)
+        slots = self.owned_slots()
+        pos = np.ascontiguousarray(self.pos[:, slots])
+        vel = np.ascontiguousarray(self.vel[:, slots])
+        kind = np.ascontiguousarray(self.kind[slots])
+        self.penetrations = b.collide(pos, vel, kind)
+        self.pos[:, slots] = pos
+        self.vel[:, slots] = vel
+
+
+class DistributedSolver:
+    """What the run loop and the outputs use of a Solver, over MPI ranks.
+
+    compute() is collective and, after it, rank 0 holds the whole state in particle-id
+    order (pos, vel, rho, p, kind; frame()) for the writers, the diagnostics and the
+    probes; the other ranks hold only their owned particles."""
+
+    def __init__(self, case, model, init, *, threads: int, comm):
+        self.comm = comm
+        self.rank, self.size = comm.Get_rank(), comm.Get_size()
+        self.model = model
+        self.case = case
+        self.n_total = init.pos.shape[1]
+        t = case.time
+        self.dt_fixed = t.dt
+        self.coeffs = (t.cfl, t.force, t.viscous)
+        self.guard = _Snapshots(self, Guard(model, t.dt, self.coeffs))
+        kind = np.asarray(init.kind, dtype=np.int8)
+        self.walls = bool((kind != 0).any())
+        self.width = decompose.halo_width(model, self.walls)
+        self.axis = decompose.cut_axis(init.pos, kind, model.grid.periodic[:model.dim])
+        x = init.pos[self.axis]
+        self.cuts = decompose.quantile_cuts(x, self.size)
+        mine = decompose.owner(x, self.cuts) == self.rank
+        rho = (np.full(self.n_total, model.rho0) if init.rho is None
+               else np.asarray(init.rho, dtype=np.float64))
+        self.own = {"pos": np.ascontiguousarray(init.pos[:, mine], dtype=np.float64),
+                    "vel": np.ascontiguousarray(init.vel[:, mine], dtype=np.float64),
+                    "rho": rho[mine].copy(), "kind": kind[mine].copy(),
+                    "gid": np.flatnonzero(mine).astype(np.int64)}
+        if model.transport:
+            self.own["dvt"] = np.zeros_like(self.own["pos"])
+        self.t = 0.0
+        self.steps = 0
+        self.dt = 0.0
+        self.vmax = self.amax = 0.0
+        self.penetrations = 0
+        self._wall_penetrations = 0
+        self.timers = dict.fromkeys(PHASES, 0.0)
+        self.bodies = None  # [[bodies]] are refused; the container is the local solvers'
+        self.stats = {"axis": "xyz"[self.axis], "halo_width": self.width,
+                      "halo_passes": list(decompose.pass_chain(model, self.walls)),
+                      "imbalance_threshold": decompose.REBALANCE_IMBALANCE,
+                      "initial_cuts": self.cuts.tolist(), "rebalances": 0,
+                      "rebalance_steps": [], "migrated": 0, "exchange_s": 0.0}
+        self._ready = False  # the local solver holds the current state, computed
+        self._gathered: dict | None = None
+        self.local = LocalSolver(model, self.own["pos"], self.own["vel"], self.own["kind"],
+                                 threads=threads, walls=self.walls, cfl=t.cfl, force=t.force,
+                                 viscous=t.viscous, dt_fixed=t.dt, rho=self.own["rho"])
+
+    # -- the exchange -----------------------------------------------------------------------
+    def _fields(self) -> tuple[str, ...]:
+        return tuple(self.own)
+
+    def _take(self, mask) -> dict:
+        return {k: (v[..., mask]) for k, v in self.own.items()}
+
+    def _join(self, parts) -> dict:
+        return {k: np.ascontiguousarray(np.concatenate([p[k] for p in parts], axis=-1))
+                for k in self._fields()}
+
+    def _migrate(self) -> int:
+        """Owned particles to the rank whose slab holds them; returns how many left."""
+        dest = decompose.owner(self.own["pos"][self.axis], self.cuts)
+        out = [self._take(dest == r) for r in range(self.size)]
+        gone = int((dest != self.rank).sum())
+        self.own = self._join(self.comm.alltoall(out))
+        return gone
+
+    def _rebalance_if_needed(self) -> None:
+        counts = self.comm.allgather(self.own["gid"].size)
+        if decompose.imbalance(counts) <= decompose.REBALANCE_IMBALANCE:
+            return
+        xs = np.concatenate(self.comm.allgather(self.own["pos"][self.axis]))
+        self.cuts = decompose.quantile_cuts(xs, self.size)
+        self.stats["rebalances"] += 1
+        self.stats["rebalance_steps"].append(self.steps)
+        self.stats["migrated"] += self.comm.allreduce(self._migrate())
+
+    def _prepare(self) -> None:
+        """Migrate, rebalance if needed, receive the ghosts, load the local solver."""
+        t0 = time.perf_counter()
+        self.stats["migrated"] += self.comm.allreduce(self._migrate())
+        self._rebalance_if_needed()
+        x = self.own["pos"][self.axis]
+        out = [None if r == self.rank else self._take(decompose.ghost_mask(
+            x, r, self.cuts, self.width)) for r in range(self.size)]
+        got = [p for p in self.comm.alltoall(out) if p is not None]
+        n_own = self.own["gid"].size
+        local = self._join([self.own, *got])
+        self.local.load(local["pos"], local["vel"], local["kind"], local["rho"],
+                        local.get("dvt"), n_own)
+        self.local.state.t, self.local.state.steps = self.t, self.steps
+        self.local.state.dt = self.dt
+        self.ghosts = local["gid"].size - n_own
+        dt = time.perf_counter() - t0
+        self.stats["exchange_s"] += dt
+        self.timers["neighbours"] += dt
+
+    def _local_compute(self) -> None:
+        if self._ready:
+            return
+        self._prepare()
+        self.local.compute()
+        self._add_timers()
+        self._ready = True
+
+    def _add_timers(self) -> None:
+        for p in PHASES:
+            self.timers[p] += self.local.timers[p]
+        self.local.timers = dict.fromkeys(PHASES, 0.0)
+
+    def _owned(self, a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a[..., self.local.owned_slots()])
+
+    # -- what the run loop calls ------------------------------------------------------------
+    def compute(self) -> None:
+        """The state at the current positions, gathered on rank 0 in id order (collective:
+        the run loop calls it before every frame and probe sample)."""
+        self._local_compute()
+        s = self.local
+        slots = s.owned_slots()
+        part = {"gid": self.own["gid"], "pos": s.pos[:, slots], "vel": s.vel[:, slots],
+                "rho": s.rho[slots], "p": s.p[slots], "kind": s.kind[slots]}
+        pen = 0
+        if s.bodies is not None and any(b.wall is not None for b in s.bodies.specs):
+            from sphcli.bodies import wall_penetrations
+
+            pen = wall_penetrations(s.bodies, np.ascontiguousarray(part["pos"]),
+                                    np.flatnonzero(part["kind"] == FLUID), self.model.dx)
+        self._wall_penetrations = self.comm.allreduce(pen)
+        parts = self.comm.gather(part, root=0)
+        if self.rank == 0:
+            gid = np.concatenate([p["gid"] for p in parts])
+            g = {}
+            for k in ("pos", "vel", "rho", "p", "kind"):
+                a = np.concatenate([p[k] for p in parts], axis=-1)
+                out = np.empty_like(a)
+                out[..., gid] = a
+                g[k] = out
+            self._gathered = g
+
+    def check(self) -> None:
+        """The blow-up check of the owned particles of every rank (collective): BlowUp on
+        every rank if any fails; else the global max |v| and max |a|."""
+        self._local_compute()
+        s, g = self.local, self.guard.guard
+        slots = s.owned_slots()
+        pos, vel = np.ascontiguousarray(s.pos[:, slots]), np.ascontiguousarray(s.vel[:, slots])
+        rho, kind = np.ascontiguousarray(s.rho[slots]), np.ascontiguousarray(s.kind[slots])
+        acc = np.ascontiguousarray(s.acc[:, slots])
+        v2, a2, bad = scan(pos, vel, rho, acc, kind, g.v2max, g.rho_hi)
+        msg = None
+        if bad:
+            view = SimpleNamespace(state=SimpleNamespace(
+                pos=pos, vel=vel, rho=rho, kind=kind, ids=self.own["gid"], steps=self.steps,
+                t=self.t, n=self.n_total), acc=acc)
+            msg = f"rank {self.rank}: " + g.describe(view)
+        every = self.comm.allgather((v2, a2, msg))  # one collective for all three
+        v2, a2 = max(e[0] for e in every), max(e[1] for e in every)
+        msgs = [e[2] for e in every if e[2] is not None]
+        if msgs:
+            raise BlowUp(msgs[0])
+        m = self.model
+        self.vmax, self.amax = math.sqrt(v2), math.sqrt(a2)
+        g.vmax = self.vmax
+        g.limits = dt_limits(m.h, m.c0, self.vmax, self.amax, m.nu_eff, *self.coeffs,
+                             sigma=m.surface_tension, rho0=m.rho0)
+
+    def next_dt(self) -> float:
+        self.check()
+        self.guard.snapshot()
+        if self.dt_fixed is not None:
+            return self.dt_fixed
+        return min(self.guard.guard.limits.values())
+
+    def step(self, dt_max: float = math.inf) -> float:
+        self._local_compute()
+        dt = min(self.next_dt(), dt_max)
+        s = self.local
+        s.dt_now = dt
+        s.step()
+        self._add_timers()
+        slots = s.owned_slots()
+        for k in ("pos", "vel", "rho", "dvt"):
+            if k in self.own:
+                src = getattr(s.state, k)
+                self.own[k] = np.ascontiguousarray(src[..., slots])
+        self.t, self.steps, self.dt = s.t, s.steps, s.dt
+        self._ready = False
+        self.penetrations = self.comm.allreduce(s.penetrations)
+        return dt
+
+    def wall_penetrations(self) -> int:
+        return self._wall_penetrations
+
+    def scheme_diagnostics(self) -> dict:
+        return {}
+
+    def decomposition(self) -> dict:
+        """run.json's record: the axis, the cuts, the counts per rank, the exchanges."""
+        counts = self.comm.allgather(int(self.own["gid"].size))
+        ghosts = self.comm.allgather(int(getattr(self, "ghosts", 0)))
+        return {"ranks": self.size, **self.stats, "cuts": self.cuts.tolist(),
+                "particles_per_rank": counts, "ghosts_per_rank": ghosts,
+                "imbalance": decompose.imbalance(counts)}
+
+    # -- the state, as the outputs read it (rank 0: gathered, id order) -------------------
+    def _get(self, k):
+        if self._gathered is not None:
+            return self._gathered[k]
+        return self.own[k] if k in self.own else np.zeros(self.own["gid"].size)
+
+    pos = property(lambda self: self._get("pos"))
+    vel = property(lambda self: self._get("vel"))
+    rho = property(lambda self: self._get("rho"))
+    p = property(lambda self: self._get("p"))
+    kind = property(lambda self: self._get("kind"))
+
+    @property
+    def ids(self) -> np.ndarray:
+        return np.arange(self.n_total, dtype=np.int64)
+
+    @property
+    def n(self) -> int:
+        return self.n_total
+
+    def by_id(self, a: np.ndarray) -> np.ndarray:
+        return a  # gathered arrays are in id order already
+
+    def frame(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Solver.frame of the gathered state (rank 0)."""
+        g = self._gathered
+        fields = {"velocity": g["vel"].T, "density": g["rho"], "pressure": g["p"],
+                  "id": np.arange(self.n_total, dtype=np.int64), "kind": g["kind"]}
+        return g["pos"].T, fields
+
+
+class _Snapshots:
+    """The blow-up guard's last good state, per rank (its owned particles): taken every
+    SNAPSHOT_EVERY steps at the same step on every rank, restored collectively."""
+
+    def __init__(self, solver: DistributedSolver, guard: Guard):
+        self.solver = solver
+        self.guard = guard
+        self.good = None
+        self._since = SNAPSHOT_EVERY
+
+    def snapshot(self) -> None:
+        self._since += 1
+        if self._since < SNAPSHOT_EVERY:
+            return
+        self._since = 0
+        s = self.solver
+        self.good = ({k: v.copy() for k, v in s.own.items()}, s.t, s.steps, s.dt,
+                     s.cuts.copy())
+
+    def restore(self, solver) -> bool:
+        if self.good is None:
+            return False
+        s = self.solver
+        own, s.t, s.steps, s.dt, cuts = self.good
+        s.own = {k: v.copy() for k, v in own.items()}
+        s.cuts = cuts.copy()
+        s._ready = False
+        return True
