@@ -154,7 +154,8 @@ class DistributedSolver:
                       "halo_passes": list(decompose.pass_chain(model, self.walls)),
                       "imbalance_threshold": decompose.REBALANCE_IMBALANCE,
                       "initial_cuts": self.cuts.tolist(), "rebalances": 0,
-                      "rebalance_steps": [], "migrated": 0, "exchange_s": 0.0}
+                      "rebalance_steps": [], "migrated": 0, "moved_by_rebalance": 0,
+                      "exchange_s": 0.0}
         self._ready = False  # the local solver holds the current state, computed
         self._gathered: dict | None = None
         self.local = LocalSolver(model, self.own["pos"], self.own["vel"], self.own["kind"],
@@ -188,7 +189,7 @@ class DistributedSolver:
         self.cuts = decompose.quantile_cuts(xs, self.size)
         self.stats["rebalances"] += 1
         self.stats["rebalance_steps"].append(self.steps)
-        self.stats["migrated"] += self.comm.allreduce(self._migrate())
+        self.stats["moved_by_rebalance"] += self.comm.allreduce(self._migrate())
 
     def _prepare(self) -> None:
         """Migrate, rebalance if needed, receive the ghosts, load the local solver."""
