@@ -240,16 +240,30 @@ def _resume(run_dir: Path, end_time, threads, level, quiet, progress_every, thre
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override one dotted case key (as for run).")
 @click.option("--json", "as_json", is_flag=True, help="Print the numbers as one JSON object.")
-def check(case_file, overrides, as_json):
+@click.option("--ranks", type=click.IntRange(min=1), metavar="N",
+              help="Also report the decomposition of an MPI run over N ranks (mpiexec -n "
+                   "N; docs/mpi.md): slabs, halo particles, memory per rank.")
+def check(case_file, overrides, as_json, ranks):
     """Validate CASE_FILE and print the numbers to know before a long run."""
     from sphcli.report import check_report, format_check
 
     case = _load(case_file, tuple(overrides))
     try:
         rep = check_report(case)
+        if ranks is not None:  # sphcli.mpi.report: no MPI is started
+            from sphcli.mpi.report import decomposition_report
+
+            rep["mpi"] = decomposition_report(case, ranks)
     except ValueError as e:  # a ModelError, or a ResourceError: too big for this machine
         _fail(f"{case_file}: {e}")
-    click.echo(_dumps(rep, indent=2) if as_json else format_check(rep))
+    text = None
+    if not as_json:
+        text = format_check(rep)
+        if ranks is not None:
+            from sphcli.mpi.report import format_decomposition
+
+            text += "\n" + format_decomposition(rep["mpi"])
+    click.echo(_dumps(rep, indent=2) if as_json else text)
     if as_json:  # the text report ends with them; with --json, stderr says them too
         for w in rep["warnings"]:
             click.echo(f"sphcli: warning: {w}", err=True)

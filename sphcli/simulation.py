@@ -889,6 +889,12 @@ def resume_run(run_dir: Path, *, end_time: float | None = None, threads: int | N
     CheckpointError before touching anything (RunLocked if a live process still writes
     run_dir), then as run_case."""
     run_dir = Path(run_dir)
+    from sphcli.mpi import under_mpi
+
+    if under_mpi():  # not built: refused (an MPIRefused, a ValueError) before anything
+        from sphcli.mpi.run import refuse_resume
+
+        refuse_resume()
     if not run_dir.is_dir():
         raise ResumeError(f"{run_dir}: no such run directory")
     if not (run_dir / "case.toml").is_file():

@@ -80,13 +80,14 @@ def refuse(case, model, ranks: int) -> None:
                              f"{r.allowed}; or run it in one process, without mpiexec)")
 
 
-def refuse_resume(run_dir) -> None:
-    """`sphcli run --resume` under mpiexec with several ranks: not built."""
+def refuse_resume() -> None:
+    """`sphcli run --resume` under mpiexec with several ranks: not built (MPI runs write
+    no checkpoint; a one-process run's checkpoint resumes in one process)."""
     ranks, rank = ranks_from_env()
     if ranks > 1:
         _quiet_unless_root(rank, 2)
-        raise MPIRefused(f"{run_dir}: --resume with {ranks} MPI ranks: resuming over MPI is "
-                         f"not built (allowed: resume it in one process, without mpiexec)")
+        raise MPIRefused(f"--resume with {ranks} MPI ranks: resuming over MPI is not built "
+                         f"(allowed: resume it in one process, without mpiexec)")
 
 
 def _quiet_unless_root(rank: int, code: int) -> None:
