@@ -264,17 +264,24 @@ class DistributedSolver:
         rho, kind = np.ascontiguousarray(s.rho[slots]), np.ascontiguousarray(s.kind[slots])
         acc = np.ascontiguousarray(s.acc[:, slots])
         v2, a2, bad = scan(pos, vel, rho, acc, kind, g.v2max, g.rho_hi)
-        msg = None
-        if bad:
-            view = SimpleNamespace(state=SimpleNamespace(
-                pos=pos, vel=vel, rho=rho, kind=kind, ids=self.own["gid"], steps=self.steps,
-                t=self.t, n=self.n_total), acc=acc)
-            msg = f"rank {self.rank}: " + g.describe(view)
-        every = self.comm.allgather((v2, a2, msg))  # one collective for all three
+        every = self.comm.allgather((v2, a2, bad))  # one collective for the three
         v2, a2 = max(e[0] for e in every), max(e[1] for e in every)
-        msgs = [e[2] for e in every if e[2] is not None]
-        if msgs:
-            raise BlowUp(msgs[0])
+        if any(e[2] for e in every):
+            # Rare: the whole state on every rank, in id order, so that the message is the
+            # one-process run's (counts and the particles named, over all ranks).
+            parts = self.comm.allgather({"pos": pos, "vel": vel, "rho": rho, "kind": kind,
+                                         "acc": acc, "gid": self.own["gid"]})
+            gid = np.concatenate([q["gid"] for q in parts])
+            whole = {}
+            for k in ("pos", "vel", "rho", "kind", "acc"):
+                a = np.concatenate([q[k] for q in parts], axis=-1)
+                whole[k] = np.empty_like(a)
+                whole[k][..., gid] = a
+            view = SimpleNamespace(state=SimpleNamespace(
+                pos=whole["pos"], vel=whole["vel"], rho=whole["rho"], kind=whole["kind"],
+                ids=np.arange(gid.size), steps=self.steps, t=self.t, n=gid.size),
+                acc=whole["acc"])
+            raise BlowUp(g.describe(view))
         m = self.model
         self.vmax, self.amax = math.sqrt(v2), math.sqrt(a2)
         g.vmax = self.vmax
