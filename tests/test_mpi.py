@@ -1,0 +1,335 @@
+"""`mpiexec -n 2 sphcli run` (sphcli.mpi, docs/mpi.md) against the same case in one process:
+a 2D dam break (migration across the cut and rebalancing happen in it), a 3D dam break, a
+periodic channel between walls of boundary particles (periodic along the axis that is not
+cut); the 2-rank run's files read back like the one-process run's; a blow-up stops every
+rank with the one-process message; what is not built is refused, each refusal tested.
+
+The MPI comes from the test extra (mpi4py + MPICH's wheel): its absence is a failure, not a
+skip. One thread per rank (results do not depend on the thread count).
+
+Positions agree to round-off, not bit for bit in general: the neighbour grid's counting sort
+is stable, so the order of the particles within a cell (and with it the order of the pair
+sums) depends on the order they had before, which on a rank holding a slab and its ghosts is
+not the one-process run's. These runs happen to be bit-identical for the first hundreds of
+steps; the dam break's round-off then grows as any perturbation of it does (1e-15 m at
+t = 0.1 s, 1e-9 m at 0.3 s). The tolerance: 1e-9 of the particle spacing dx, over runs that
+end by t ~ 0.15 s.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sphcli.case import load_case
+from sphcli.io.read import read_csv, read_pvd, read_vtkhdf
+from sphcli.model import derive
+from sphcli.mpi import decompose, ranks_from_env
+from sphcli.mpi.run import REFUSALS, MPIRefused, refuse
+from timeouts import scaled
+
+REPO = Path(__file__).resolve().parents[1]
+CASES = REPO / "cases"
+BIN = Path(sys.executable).parent
+MPIEXEC = BIN / "mpiexec"
+SPHCLI = BIN / "sphcli"
+RANKS = 2
+# Positions of the 2-rank run within this fraction of dx of the one-process run's.
+TOL_DX = 1e-9
+
+# 2D: 800 particles, 800 steps to t ~ 0.15 s: the column's top falls through the cut at
+# y = 1 m (migration) and the upper slab empties past the 10 % threshold (rebalancing).
+DAM_2D = (CASES / "dam_break_2d.toml", ("particles.dx=0.05", "time.max_steps=800",
+                                         "output.every=0.02"))
+# 3D: 2000 particles, 150 steps.
+DAM_3D = (CASES / "dam_break_3d.toml", ("particles.dx=0.1", "time.max_steps=150",
+                                         "output.every=0.01", 'output.formats=["vtkhdf"]'))
+# A channel periodic along x between two plates of boundary particles, cut along y.
+CHANNEL = (CASES / "poiseuille_2d.toml", (
+    "particles.dx=0.00005", "domain.upper=[0.0005, 0.001075]",
+    "blocks.0.upper=[0.0005, 0.001]", "blocks.1.upper=[0.0005, 0.0]",
+    "blocks.2.upper=[0.0005, 0.001075]", "time.max_steps=200", "output.every=0.02",
+    'output.formats=["vtkhdf"]'))
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    for k in ("PMI_SIZE", "PMI_RANK", "OMPI_COMM_WORLD_SIZE", "OMPI_COMM_WORLD_RANK"):
+        env.pop(k, None)
+    return env
+
+
+def _sets(overrides) -> list[str]:
+    return [a for o in overrides for a in ("--set", o)]
+
+
+def sphcli(*args, ranks: int = 1, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    """sphcli ARGS in one process, or under the extra's mpiexec with `ranks` ranks."""
+    cmd = [str(SPHCLI), *args]
+    if ranks > 1:
+        cmd = [str(MPIEXEC), "-n", str(ranks), *cmd]
+    return subprocess.run(cmd, capture_output=True, text=True, env=_env(),
+                          timeout=scaled(timeout))
+
+
+def run_pair(tmp: Path, case: Path, overrides) -> tuple[Path, Path]:
+    one, two = tmp / "one", tmp / "two"
+    for out, ranks in ((one, 1), (two, RANKS)):
+        r = sphcli("run", str(case), "-o", str(out), "--threads", "1", "-q",
+                   *_sets(overrides), ranks=ranks)
+        assert r.returncode == 0, r.stderr
+    return one, two
+
+
+def assert_same_frames(one: Path, two: Path, dx: float) -> float:
+    """Same frames (times, steps, particle count, ids, kinds); positions within TOL_DX dx.
+    Returns the largest position difference."""
+    a, b = read_vtkhdf(one / "particles.vtkhdf"), read_vtkhdf(two / "particles.vtkhdf")
+    assert a.n_frames == b.n_frames > 1
+    # The frame times are the schedule's, exactly; a last frame at time.max_steps is where
+    # the steps reached (dt: from max |v| and |a|, to round-off).
+    assert np.array_equal(a.times[:-1], b.times[:-1])
+    assert a.times[-1] == pytest.approx(b.times[-1], rel=1e-12)
+    assert np.array_equal(a.steps, b.steps)
+    assert np.array_equal(a.n_points, b.n_points)
+    assert a.field_names == b.field_names
+    worst = 0.0
+    for k in range(a.n_frames):
+        (pa, fa), (pb, fb) = a.frame(k), b.frame(k)
+        assert np.array_equal(fa["id"], fb["id"])
+        assert np.array_equal(fa["kind"], fb["kind"])
+        worst = max(worst, float(np.abs(pa - pb).max()))
+    assert worst <= TOL_DX * dx, worst
+    return worst
+
+
+@pytest.fixture(scope="module")
+def dam2d(tmp_path_factory):
+    return run_pair(tmp_path_factory.mktemp("dam2d"), *DAM_2D)
+
+
+def test_the_mpi_extra_is_installed():
+    """make test runs these tests under the test extra's MPI: no skipping without it."""
+    import mpi4py  # noqa: F401 - an ImportError fails the test
+
+    assert MPIEXEC.is_file(), f"{MPIEXEC}: missing (pip install -e '.[test]' installs MPICH)"
+
+
+def test_mpi_2d_dam_break_matches_one_process(dam2d):
+    assert_same_frames(*dam2d, dx=0.05)
+
+
+def test_mpi_2d_dam_break_migrates_and_rebalances(dam2d):
+    one, two = dam2d
+    info = json.loads((two / "run.json").read_text())
+    d = info["decomposition"]
+    assert info["mpi_ranks"] == RANKS and d["ranks"] == RANKS
+    assert d["axis"] == "y"  # the column is 1 m wide, 2 m high
+    assert d["migrated"] > 0  # particles crossed the cut between steps
+    assert d["rebalances"] >= 1 and d["rebalance_steps"]
+    assert d["moved_by_rebalance"] > 0
+    assert d["cuts"][0] < d["initial_cuts"][0]  # the fluid fell: the cut followed it
+    assert sum(d["particles_per_rank"]) == info["particles"] == 800
+    assert all(g > 0 for g in d["ghosts_per_rank"])
+    assert d["halo_passes"] == ["density", "forces"]
+
+
+def test_mpi_outputs_read_back_like_one_process(dam2d):
+    one, two = dam2d
+    ours = {p.relative_to(one).as_posix() for p in one.rglob("*")} - {"checkpoint.h5"}
+    theirs = {p.relative_to(two).as_posix() for p in two.rglob("*")}
+    assert ours == theirs  # no checkpoint (MPI runs write none), nothing else
+    assert [t for t, _ in read_pvd(one / "particles.pvd")] == pytest.approx(
+        [t for t, _ in read_pvd(two / "particles.pvd")], rel=1e-12)
+    for name in ("diagnostics.csv", "probes.csv"):
+        a, b = read_csv(one / name), read_csv(two / name)
+        assert list(a) == list(b), name
+        for col in a:
+            if col == "wall_time":
+                continue
+            # NaN where a probe saw no fluid (the dry wall probe): in both, at the same rows
+            assert np.array_equal(np.isnan(a[col]), np.isnan(b[col])), (name, col)
+            ok = ~np.isnan(a[col])
+            scale = float(np.abs(a[col][ok]).max()) if ok.any() else 0.0
+            assert np.allclose(a[col][ok], b[col][ok], rtol=1e-9, atol=1e-9 * scale), \
+                (name, col)
+    ja, jb = (json.loads((d / "run.json").read_text()) for d in (one, two))
+    for k in ("status", "steps", "frames", "particles", "dimension", "dx", "H", "c0"):
+        assert ja[k] == jb[k], k
+    assert ja["t_end"] == pytest.approx(jb["t_end"], rel=1e-12)  # time.max_steps' t
+    log = (two / "run.log").read_text()
+    assert log.count("sphcli 0.1.0: dam_break_2d:") == 1  # rank 0 alone logs
+    with open(two / "diagnostics.csv", newline="") as f:
+        assert len(list(csv.reader(f))) == ja["frames"] + 1  # one row per frame, once
+
+
+def test_mpi_3d_dam_break_matches_one_process(tmp_path):
+    one, two = run_pair(tmp_path, *DAM_3D)
+    assert_same_frames(one, two, dx=0.1)
+    d = json.loads((two / "run.json").read_text())["decomposition"]
+    assert d["axis"] == "z"
+
+
+def test_mpi_periodic_channel_between_walls(tmp_path):
+    """Periodic along x (not cut), boundary particles: the wall-state pass deepens the
+    halo by one support radius."""
+    one, two = run_pair(tmp_path, *CHANNEL)
+    assert_same_frames(one, two, dx=0.00005)
+    d = json.loads((two / "run.json").read_text())["decomposition"]
+    assert d["axis"] == "y"
+    assert d["halo_passes"] == ["density", "walls", "forces"]
+
+
+def test_mpi_blow_up_stops_every_rank_with_the_one_process_message(tmp_path):
+    sets = _sets(("particles.dx=0.05", "time.dt=0.005", "time.end=0.5"))
+    r1 = sphcli("run", str(DAM_2D[0]), "-o", str(tmp_path / "one"), "--threads", "1", "-q",
+                *sets)
+    r2 = sphcli("run", str(DAM_2D[0]), "-o", str(tmp_path / "two"), "--threads", "1", "-q",
+                *sets, ranks=RANKS)
+    assert r1.returncode == r2.returncode == 1
+    assert r2.stderr.count("sphcli: error: simulation failed: blow-up") == 1
+    s1, s2 = (json.loads((tmp_path / d / "run.json").read_text()) for d in ("one", "two"))
+    assert s1["status"] == s2["status"] and s1["status"].startswith("failed: blow-up")
+    assert s1["frames"] == s2["frames"]  # the last good state is the final frame in both
+
+
+# -- what is refused ----------------------------------------------------------------------
+
+REFUSED = {  # REFUSALS' key -> a case file and overrides that set it
+    "solver.scheme": ("hydrostatic_dfsph_2d.toml", ()),
+    "bodies": ("floating_box_2d.toml", ()),
+    "time.integrator": ("dam_break_2d.toml", ('time.integrator="velocity_verlet"',)),
+    "output.checkpoint_every": ("dam_break_2d.toml", ("output.checkpoint_every=0.1",)),
+    "output.checkpoint_wall": ("dam_break_2d.toml", ("output.checkpoint_wall=5.0",)),
+    "output.surface": ("dam_break_2d.toml", ("output.surface=true",)),
+    "domain.periodic": ("taylor_green_2d.toml", ('time.integrator="symplectic_euler"',)),
+}
+
+
+def test_every_refusal_has_a_case():
+    assert set(REFUSED) == {r.key for r in REFUSALS}
+
+
+@pytest.mark.parametrize("key", sorted(REFUSED))
+def test_mpi_refuses(key):
+    name, overrides = REFUSED[key]
+    case = load_case(CASES / name, overrides)
+    with pytest.raises(MPIRefused) as e:
+        refuse(case, derive(case), RANKS)
+    msg = str(e.value)
+    assert msg.startswith(f"{key}: ") and f"with {RANKS} MPI ranks" in msg
+    assert "(allowed: " in msg
+
+
+def test_mpi_accepts_the_dam_break():
+    case = load_case(DAM_2D[0], DAM_2D[1])
+    refuse(case, derive(case), RANKS)  # no error
+    # checkpoint_wall's default and 0 (no checkpoint either way) are accepted
+    case = load_case(DAM_2D[0], ("output.checkpoint_wall=0",))
+    refuse(case, derive(case), RANKS)
+
+
+def test_mpiexec_run_refusal_exits_2_once_before_writing(tmp_path):
+    out = tmp_path / "run"
+    r = sphcli("run", str(CASES / "floating_box_2d.toml"), "-o", str(out), ranks=RANKS)
+    assert r.returncode == 2
+    assert r.stderr.count("sphcli: error:") == 1, r.stderr  # rank 0 alone says it
+    assert "floating_box_2d.toml: bodies: 1 [[bodies]] with 2 MPI ranks" in r.stderr
+    assert "(allowed: no [[bodies]]" in r.stderr
+    assert not out.exists()
+
+
+def test_mpiexec_resume_is_refused(tmp_path):
+    r = sphcli("run", "--resume", str(tmp_path), ranks=RANKS)
+    assert r.returncode == 2
+    assert r.stderr.count("sphcli: error:") == 1, r.stderr
+    assert "--resume with 2 MPI ranks: resuming over MPI is not built" in r.stderr
+    assert "(allowed: resume it in one process" in r.stderr
+
+
+def test_mpiexec_refuses_an_existing_run_directory(tmp_path, dam2d):
+    """Rank 0 fails before the run (OutputExists): every rank exits 2, one message."""
+    r = sphcli("run", str(DAM_2D[0]), "-o", str(dam2d[1]), *_sets(DAM_2D[1]), ranks=RANKS)
+    assert r.returncode == 2
+    assert r.stderr.count("sphcli: error:") == 1, r.stderr
+    assert "holds results of an earlier run" in r.stderr
+
+
+# -- sphcli check --ranks -------------------------------------------------------------------
+
+def test_check_ranks_reports_the_decomposition():
+    r = sphcli("check", str(DAM_2D[0]), *_sets(DAM_2D[1]), "--ranks", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)["mpi"]
+    assert d["ranks"] == 2 and d["axis"] == "y" and d["cuts"] == [1.0]
+    assert d["particles_per_rank"] == [400, 400]
+    # ghosts: the rows within 2.5 H = 0.25 m of the cut, 5 rows of 20 on each side
+    assert d["ghosts_per_rank"] == [100, 100]
+    assert all(m > 0 for m in d["memory_per_rank_bytes"])
+    text = sphcli("check", str(DAM_2D[0]), *_sets(DAM_2D[1]), "--ranks", "2").stdout
+    assert "MPI decomposition over 2 ranks (slabs along y" in text
+    assert "rank 1: 1 .. inf m: 400 particles + 100 ghosts" in text
+
+
+def test_check_ranks_refuses_what_mpi_runs_refuse():
+    r = sphcli("check", str(CASES / "floating_box_2d.toml"), "--ranks", "2")
+    assert r.returncode == 2
+    assert "bodies: 1 [[bodies]] with 2 MPI ranks" in r.stderr
+
+
+# -- one process is untouched ---------------------------------------------------------------
+
+def test_one_process_run_does_not_import_mpi4py(tmp_path):
+    code = ("import sys\nfrom sphcli.cli import main\n"
+            f"sys.argv = ['sphcli', 'run', {str(DAM_2D[0])!r}, '-o', {str(tmp_path)!r}, "
+            "'--threads', '1', '-q', '--set', 'particles.dx=0.1', '--set', "
+            "'time.max_steps=2']\n"
+            "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+            "assert 'mpi4py' not in sys.modules\nprint('ok')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env=_env(), timeout=scaled(60))
+    assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stderr
+
+
+def test_ranks_from_env(monkeypatch):
+    for k in ("PMI_SIZE", "PMI_RANK", "OMPI_COMM_WORLD_SIZE", "OMPI_COMM_WORLD_RANK",
+              "MV2_COMM_WORLD_SIZE", "PMIX_SIZE"):
+        monkeypatch.delenv(k, raising=False)
+    assert ranks_from_env() == (1, 0)
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "4")
+    monkeypatch.setenv("OMPI_COMM_WORLD_RANK", "3")
+    assert ranks_from_env() == (4, 3)
+
+
+# -- the decomposition's pieces -------------------------------------------------------------
+
+def test_quantile_cuts_and_owners():
+    x = np.repeat(np.arange(10.0), 3)  # rows of 3 at 0, 1, ..., 9
+    cuts = decompose.quantile_cuts(x, 2)
+    assert cuts.tolist() == [4.5]
+    assert np.bincount(decompose.owner(x, cuts)).tolist() == [15, 15]
+    cuts = decompose.quantile_cuts(x, 5)
+    assert np.bincount(decompose.owner(x, cuts)).tolist() == [6, 6, 6, 6, 6]
+
+
+def test_ghost_mask_and_imbalance():
+    x = np.arange(10.0)
+    cuts = np.array([4.5])
+    assert np.flatnonzero(decompose.ghost_mask(x, 0, cuts, 1.0) & (x >= 4.5)).tolist() == [5]
+    assert np.flatnonzero(decompose.ghost_mask(x, 1, cuts, 2.0) & (x < 4.5)).tolist() == [3, 4]
+    assert decompose.imbalance([100, 100]) == 0.0
+    assert decompose.imbalance([120, 80]) == pytest.approx(0.2)
+
+
+def test_cut_axis_skips_periodic_axes():
+    pos = np.array([[0.0, 1.0, 2.0, 3.0], [0.0, 0.5, 0.2, 0.1]])
+    kind = np.zeros(4, dtype=np.int8)
+    assert decompose.cut_axis(pos, kind, [False, False]) == 0
+    assert decompose.cut_axis(pos, kind, [True, False]) == 1
+    assert decompose.cut_axis(pos, kind, [True, True]) is None
