@@ -52,6 +52,7 @@ nav:
       - Full report: validation/report.md
       - "Convergence: standing wave": convergence.md
   - Performance: performance.md
+  - "One run on several processes: MPI": mpi.md
   - Parameter sweeps: sweeps.md
   - Post-processing and gallery: postprocessing.md
   - Developer guide: developer.md

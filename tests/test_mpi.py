@@ -20,8 +20,10 @@ from __future__ import annotations
 import csv
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -197,6 +199,34 @@ def test_mpi_blow_up_stops_every_rank_with_the_one_process_message(tmp_path):
     s1, s2 = (json.loads((tmp_path / d / "run.json").read_text()) for d in ("one", "two"))
     assert s1["status"] == s2["status"] and s1["status"].startswith("failed: blow-up")
     assert s1["frames"] == s2["frames"]  # the last good state is the final frame in both
+
+
+def test_mpi_ctrl_c_stops_every_rank(tmp_path):
+    """SIGINT to mpiexec (it passes it on to the ranks): every rank stops at the same step
+    boundary, exit 130, run.json "interrupted", the frames so far intact."""
+    out = tmp_path / "run"
+    cmd = [str(MPIEXEC), "-n", str(RANKS), str(SPHCLI), "run", str(DAM_2D[0]), "-o",
+           str(out), "--threads", "1", "-q", "--set", "particles.dx=0.05", "--set",
+           "time.end=10", "--set", "output.every=0.02"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env=_env())
+    deadline = time.monotonic() + scaled(60)
+    try:
+        while time.monotonic() < deadline:  # two frames: the stepping is on
+            diag = out / "diagnostics.csv"
+            if diag.exists() and diag.read_text().count("\n") >= 3:
+                break
+            time.sleep(0.2)
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=scaled(60))
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, err
+    assert "an MPI run writes no checkpoint" in err
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "interrupted" and info["frames"] >= 2
+    assert read_vtkhdf(out / "particles.vtkhdf").n_frames == info["frames"]
 
 
 # -- what is refused ----------------------------------------------------------------------
