@@ -45,11 +45,15 @@ from sphcli.passes import Passes
 from sphcli.solver import PHASES, Solver
 from sphcli.state import FLUID
 
+# Order keys: cell * ORDER_SPAN + the rank within the cell (fewer than 2^31 a cell).
+ORDER_SPAN = 1 << 31
+
 
 class LocalSolver(Solver):
     """The ordinary Solver over one rank's owned + ghost particles, reloaded every step.
 
-    The first n_own slots (by the state's ids) are the owned particles. Its dt is set by
+    own_index maps the particle set it was loaded with to the distributed solver's owned
+    arrays (-1: a ghost). Its dt is set by
     the distributed solver (a global reduction), collisions act on the owned particles
     only (their count is what diagnostics.csv sums)."""
 
@@ -59,11 +63,13 @@ class LocalSolver(Solver):
                          viscous=viscous, dt_fixed=dt_fixed, rho=rho)
         self._walls = walls
         self.n_own = self.n
+        self.own_index = np.arange(self.n, dtype=np.int64)
         self.dt_now = 0.0
         self.passes = Passes(model, self.n, walls=walls)
 
-    def load(self, pos, vel, kind, rho, dvt, n_own: int) -> None:
-        """Take a new particle set (owned first), keeping the lists' grown capacity."""
+    def load(self, pos, vel, kind, rho, dvt, own_index: np.ndarray) -> None:
+        """Take a new particle set (own_index: each one's index among the owned
+        particles, -1 for a ghost), keeping the lists' grown capacity."""
         m = self.model
         s = ParticleState.initial(pos, vel, kind, m.rho0, transport=m.transport,
                                   continuity=m.combination.continuity, rho=rho)
@@ -71,7 +77,8 @@ class LocalSolver(Solver):
             s.dvt[:] = dvt
         self.state = s
         self.n = n = s.n
-        self.n_own = n_own
+        self.own_index = own_index
+        self.n_own = int((own_index >= 0).sum())
         width = self.neighbours.nl.shape[1]
         self.neighbours = Neighbours(m.grid, m.search, n, self.threads, m.dim,
                                      m.lattice_neighbours)
@@ -86,12 +93,19 @@ class LocalSolver(Solver):
         return self.dt_now
 
     def owned_slots(self) -> np.ndarray:
-        """The slots of the owned particles, in their local order (ids 0 .. n_own - 1)."""
-        ids = self.state.ids
+        """The slot of each owned particle, in the owned arrays' order."""
+        oi = self.own_index[self.state.ids]
+        own = oi >= 0
         slots = np.empty(self.n_own, dtype=np.int64)
-        own = ids < self.n_own
-        slots[ids[own]] = np.flatnonzero(own)
+        slots[oi[own]] = np.flatnonzero(own)
         return slots
+
+    def order_keys(self) -> np.ndarray:
+        """Per slot, after a sort: cell * ORDER_SPAN + the rank within its cell (see
+        DistributedSolver._prepare)."""
+        cs = self.neighbours.cell_start
+        cell = np.repeat(np.arange(cs.size - 1, dtype=np.int64), np.diff(cs))
+        return cell * ORDER_SPAN + (np.arange(self.n, dtype=np.int64) - cs[cell])
 
     def constrain(self, dt: float) -> None:
         """Solver.constrain on the owned particles only (ghosts are dropped after the
@@ -140,6 +154,7 @@ class DistributedSolver:
                     "vel": np.ascontiguousarray(init.vel[:, mine], dtype=np.float64),
                     "rho": rho[mine].copy(), "kind": kind[mine].copy(),
                     "gid": np.flatnonzero(mine).astype(np.int64)}
+        self.own["key"] = self.own["gid"].copy()  # the one-process order: ids at first
         if model.transport:
             self.own["dvt"] = np.zeros_like(self.own["pos"])
         self.t = 0.0
@@ -202,8 +217,18 @@ class DistributedSolver:
         got = [p for p in self.comm.alltoall(out) if p is not None]
         n_own = self.own["gid"].size
         local = self._join([self.own, *got])
+        # The one-process run's order: its sort is a stable counting sort by cell, so within
+        # a cell the particles keep the order of the last sort. Every particle carries its
+        # key from then (cell, rank in it: order_keys); taking the local set in key order,
+        # the local sort leaves every cell that holds an owned particle (all of whose
+        # particles are on the rank: W > the cell size) in the one-process order, and the
+        # pair sums run in the same order: bit-identical sums.
+        order = np.argsort(local["key"], kind="stable")
+        own_index = np.full(local["gid"].size, -1, dtype=np.int64)
+        own_index[:n_own] = np.arange(n_own)
+        local = {k: np.ascontiguousarray(v[..., order]) for k, v in local.items()}
         self.local.load(local["pos"], local["vel"], local["kind"], local["rho"],
-                        local.get("dvt"), n_own)
+                        local.get("dvt"), own_index[order])
         self.local.state.t, self.local.state.steps = self.t, self.steps
         self.local.state.dt = self.dt
         self.ghosts = local["gid"].size - n_own
@@ -216,6 +241,7 @@ class DistributedSolver:
             return
         self._prepare()
         self.local.compute()
+        self.own["key"] = self.local.order_keys()[self.local.owned_slots()]
         self._add_timers()
         self._ready = True
 
@@ -234,8 +260,9 @@ class DistributedSolver:
         self._local_compute()
         s = self.local
         slots = s.owned_slots()
-        part = {"gid": self.own["gid"], "pos": s.pos[:, slots], "vel": s.vel[:, slots],
-                "rho": s.rho[slots], "p": s.p[slots], "kind": s.kind[slots]}
+        part = {"gid": self.own["gid"], "key": self.own["key"], "pos": s.pos[:, slots],
+                "vel": s.vel[:, slots], "rho": s.rho[slots], "p": s.p[slots],
+                "kind": s.kind[slots]}
         pen = 0
         if s.bodies is not None and any(b.wall is not None for b in s.bodies.specs):
             from sphcli.bodies import wall_penetrations
@@ -245,13 +272,14 @@ class DistributedSolver:
         self._wall_penetrations = self.comm.allreduce(pen)
         parts = self.comm.gather(part, root=0)
         if self.rank == 0:
-            gid = np.concatenate([p["gid"] for p in parts])
-            g = {}
-            for k in ("pos", "vel", "rho", "p", "kind"):
-                a = np.concatenate([p[k] for p in parts], axis=-1)
-                out = np.empty_like(a)
-                out[..., gid] = a
-                g[k] = out
+            # In the one-process run's slot order (the order keys: cell, rank in the
+            # cell), as a Solver's arrays are: the diagnostics' and probes' sums run in
+            # the same order; frame() puts them in id order.
+            key = np.concatenate([p["key"] for p in parts])
+            order = np.argsort(key, kind="stable")
+            g = {k: np.ascontiguousarray(np.concatenate([p[k] for p in parts],
+                                                        axis=-1)[..., order])
+                 for k in ("gid", "pos", "vel", "rho", "p", "kind")}
             self._gathered = g
 
     def check(self) -> None:
@@ -340,21 +368,26 @@ class DistributedSolver:
 
     @property
     def ids(self) -> np.ndarray:
-        return np.arange(self.n_total, dtype=np.int64)
+        return self._get("gid")
 
     @property
     def n(self) -> int:
         return self.n_total
 
     def by_id(self, a: np.ndarray) -> np.ndarray:
-        return a  # gathered arrays are in id order already
+        """A copy of a gathered array (last axis) in particle-id order."""
+        out = np.empty_like(a)
+        out[..., self._gathered["gid"]] = a
+        return out
 
     def frame(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Solver.frame of the gathered state (rank 0)."""
         g = self._gathered
-        fields = {"velocity": g["vel"].T, "density": g["rho"], "pressure": g["p"],
-                  "id": np.arange(self.n_total, dtype=np.int64), "kind": g["kind"]}
-        return g["pos"].T, fields
+        fields = {"velocity": self.by_id(g["vel"]).T, "density": self.by_id(g["rho"]),
+                  "pressure": self.by_id(g["p"]),
+                  "id": np.arange(self.n_total, dtype=np.int64),
+                  "kind": self.by_id(g["kind"])}
+        return self.by_id(g["pos"]).T, fields
 
 
 class _Snapshots:
