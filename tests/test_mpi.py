@@ -7,13 +7,12 @@ rank with the one-process message; what is not built is refused, each refusal te
 The MPI comes from the test extra (mpi4py + MPICH's wheel): its absence is a failure, not a
 skip. One thread per rank (results do not depend on the thread count).
 
-Positions agree to round-off, not bit for bit in general: the neighbour grid's counting sort
-is stable, so the order of the particles within a cell (and with it the order of the pair
-sums) depends on the order they had before, which on a rank holding a slab and its ghosts is
-not the one-process run's. These runs happen to be bit-identical for the first hundreds of
-steps; the dam break's round-off then grows as any perturbation of it does (1e-15 m at
-t = 0.1 s, 1e-9 m at 0.3 s). The tolerance: 1e-9 of the particle spacing dx, over runs that
-end by t ~ 0.15 s.
+The 2-rank runs are bit-identical to the one-process runs in every dataset and CSV value
+(tests/runcompare.py; the wall-clock column aside), not only close: every particle carries
+the key of its place in the one-process order (its cell and its rank within the cell at the
+last sort), so each rank's stable counting sort puts the cells its owned particles use in
+that order, and every pair sum, the dt reduction (a max) and rank 0's gathered diagnostics
+and probe sums run in the one-process order (sphcli/mpi/solver.py).
 """
 from __future__ import annotations
 
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from runcompare import differences
 from sphcli.case import load_case
 from sphcli.io.read import read_csv, read_pvd, read_vtkhdf
 from sphcli.model import derive
@@ -42,8 +42,6 @@ BIN = Path(sys.executable).parent
 MPIEXEC = BIN / "mpiexec"
 SPHCLI = BIN / "sphcli"
 RANKS = 2
-# Positions of the 2-rank run within this fraction of dx of the one-process run's.
-TOL_DX = 1e-9
 
 # 2D: 800 particles, 800 steps to t ~ 0.15 s: the column's top falls through the cut at
 # y = 1 m (migration) and the upper slab empties past the 10 % threshold (rebalancing).
@@ -89,26 +87,13 @@ def run_pair(tmp: Path, case: Path, overrides) -> tuple[Path, Path]:
     return one, two
 
 
-def assert_same_frames(one: Path, two: Path, dx: float) -> float:
-    """Same frames (times, steps, particle count, ids, kinds); positions within TOL_DX dx.
-    Returns the largest position difference."""
+def assert_bit_identical(one: Path, two: Path) -> None:
+    """Every frame dataset, VTU file, .pvd index and CSV value of the two run directories
+    bit for bit (the wall-clock column aside), with the same particle count."""
+    assert differences(one, two) == []
     a, b = read_vtkhdf(one / "particles.vtkhdf"), read_vtkhdf(two / "particles.vtkhdf")
     assert a.n_frames == b.n_frames > 1
-    # The frame times are the schedule's, exactly; a last frame at time.max_steps is where
-    # the steps reached (dt: from max |v| and |a|, to round-off).
-    assert np.array_equal(a.times[:-1], b.times[:-1])
-    assert a.times[-1] == pytest.approx(b.times[-1], rel=1e-12)
-    assert np.array_equal(a.steps, b.steps)
     assert np.array_equal(a.n_points, b.n_points)
-    assert a.field_names == b.field_names
-    worst = 0.0
-    for k in range(a.n_frames):
-        (pa, fa), (pb, fb) = a.frame(k), b.frame(k)
-        assert np.array_equal(fa["id"], fb["id"])
-        assert np.array_equal(fa["kind"], fb["kind"])
-        worst = max(worst, float(np.abs(pa - pb).max()))
-    assert worst <= TOL_DX * dx, worst
-    return worst
 
 
 @pytest.fixture(scope="module")
@@ -123,8 +108,19 @@ def test_the_mpi_extra_is_installed():
     assert MPIEXEC.is_file(), f"{MPIEXEC}: missing (pip install -e '.[test]' installs MPICH)"
 
 
-def test_mpi_2d_dam_break_matches_one_process(dam2d):
-    assert_same_frames(*dam2d, dx=0.05)
+def test_mpi_2d_dam_break_is_bit_identical_to_one_process(dam2d):
+    assert_bit_identical(*dam2d)
+
+
+def test_mpi_three_ranks_are_bit_identical_too(dam2d, tmp_path):
+    """Three slabs: a middle rank with ghosts from both sides."""
+    out = tmp_path / "three"
+    r = sphcli("run", str(DAM_2D[0]), "-o", str(out), "--threads", "1", "-q",
+               *_sets(DAM_2D[1]), ranks=3)
+    assert r.returncode == 0, r.stderr
+    assert_bit_identical(dam2d[0], out)
+    d = json.loads((out / "run.json").read_text())["decomposition"]
+    assert d["ranks"] == 3 and len(d["cuts"]) == 2 and d["migrated"] > 0
 
 
 def test_mpi_2d_dam_break_migrates_and_rebalances(dam2d):
@@ -147,33 +143,25 @@ def test_mpi_outputs_read_back_like_one_process(dam2d):
     ours = {p.relative_to(one).as_posix() for p in one.rglob("*")} - {"checkpoint.h5"}
     theirs = {p.relative_to(two).as_posix() for p in two.rglob("*")}
     assert ours == theirs  # no checkpoint (MPI runs write none), nothing else
-    assert [t for t, _ in read_pvd(one / "particles.pvd")] == pytest.approx(
-        [t for t, _ in read_pvd(two / "particles.pvd")], rel=1e-12)
-    for name in ("diagnostics.csv", "probes.csv"):
+    assert [t for t, _ in read_pvd(one / "particles.pvd")] == \
+        [t for t, _ in read_pvd(two / "particles.pvd")]
+    for name in ("diagnostics.csv", "probes.csv"):  # (values: bit-identical above)
         a, b = read_csv(one / name), read_csv(two / name)
         assert list(a) == list(b), name
-        for col in a:
-            if col == "wall_time":
-                continue
-            # NaN where a probe saw no fluid (the dry wall probe): in both, at the same rows
-            assert np.array_equal(np.isnan(a[col]), np.isnan(b[col])), (name, col)
-            ok = ~np.isnan(a[col])
-            scale = float(np.abs(a[col][ok]).max()) if ok.any() else 0.0
-            assert np.allclose(a[col][ok], b[col][ok], rtol=1e-9, atol=1e-9 * scale), \
-                (name, col)
+        assert all(a[c].size == b[c].size > 1 for c in a), name
     ja, jb = (json.loads((d / "run.json").read_text()) for d in (one, two))
-    for k in ("status", "steps", "frames", "particles", "dimension", "dx", "H", "c0"):
+    for k in ("status", "steps", "frames", "t_end", "particles", "dimension", "dx", "H",
+              "c0"):
         assert ja[k] == jb[k], k
-    assert ja["t_end"] == pytest.approx(jb["t_end"], rel=1e-12)  # time.max_steps' t
     log = (two / "run.log").read_text()
     assert log.count("sphcli 0.1.0: dam_break_2d:") == 1  # rank 0 alone logs
     with open(two / "diagnostics.csv", newline="") as f:
         assert len(list(csv.reader(f))) == ja["frames"] + 1  # one row per frame, once
 
 
-def test_mpi_3d_dam_break_matches_one_process(tmp_path):
+def test_mpi_3d_dam_break_is_bit_identical_to_one_process(tmp_path):
     one, two = run_pair(tmp_path, *DAM_3D)
-    assert_same_frames(one, two, dx=0.1)
+    assert_bit_identical(one, two)
     d = json.loads((two / "run.json").read_text())["decomposition"]
     assert d["axis"] == "z"
 
@@ -182,7 +170,7 @@ def test_mpi_periodic_channel_between_walls(tmp_path):
     """Periodic along x (not cut), boundary particles: the wall-state pass deepens the
     halo by one support radius."""
     one, two = run_pair(tmp_path, *CHANNEL)
-    assert_same_frames(one, two, dx=0.00005)
+    assert_bit_identical(one, two)
     d = json.loads((two / "run.json").read_text())["decomposition"]
     assert d["axis"] == "y"
     assert d["halo_passes"] == ["density", "walls", "forces"]
@@ -199,6 +187,7 @@ def test_mpi_blow_up_stops_every_rank_with_the_one_process_message(tmp_path):
     s1, s2 = (json.loads((tmp_path / d / "run.json").read_text()) for d in ("one", "two"))
     assert s1["status"] == s2["status"] and s1["status"].startswith("failed: blow-up")
     assert s1["frames"] == s2["frames"]  # the last good state is the final frame in both
+    assert differences(tmp_path / "one", tmp_path / "two") == []
 
 
 def test_mpi_ctrl_c_stops_every_rank(tmp_path):
