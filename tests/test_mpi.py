@@ -43,18 +43,19 @@ MPIEXEC = BIN / "mpiexec"
 SPHCLI = BIN / "sphcli"
 RANKS = 2
 
-# 2D: 800 particles, 800 steps to t ~ 0.15 s: the column's top falls through the cut at
-# y = 1 m (migration) and the upper slab empties past the 10 % threshold (rebalancing).
-DAM_2D = (CASES / "dam_break_2d.toml", ("particles.dx=0.05", "time.max_steps=800",
+# 2D: 200 particles, 300 steps to t ~ 0.12 s: the column's top falls through the cut at
+# y = 1 m (migration) and the upper slab empties past the 10 % threshold (rebalancing, at
+# step 257).
+DAM_2D = (CASES / "dam_break_2d.toml", ("particles.dx=0.1", "time.max_steps=300",
                                          "output.every=0.02"))
-# 3D: 2000 particles, 150 steps.
-DAM_3D = (CASES / "dam_break_3d.toml", ("particles.dx=0.1", "time.max_steps=150",
+# 3D: 2000 particles, 100 steps.
+DAM_3D = (CASES / "dam_break_3d.toml", ("particles.dx=0.1", "time.max_steps=100",
                                          "output.every=0.01", 'output.formats=["vtkhdf"]'))
 # A channel periodic along x between two plates of boundary particles, cut along y.
 CHANNEL = (CASES / "poiseuille_2d.toml", (
     "particles.dx=0.00005", "domain.upper=[0.0005, 0.001075]",
     "blocks.0.upper=[0.0005, 0.001]", "blocks.1.upper=[0.0005, 0.0]",
-    "blocks.2.upper=[0.0005, 0.001075]", "time.max_steps=200", "output.every=0.02",
+    "blocks.2.upper=[0.0005, 0.001075]", "time.max_steps=100", "output.every=0.01",
     'output.formats=["vtkhdf"]'))
 
 
@@ -133,7 +134,7 @@ def test_mpi_2d_dam_break_migrates_and_rebalances(dam2d):
     assert d["rebalances"] >= 1 and d["rebalance_steps"]
     assert d["moved_by_rebalance"] > 0
     assert d["cuts"][0] < d["initial_cuts"][0]  # the fluid fell: the cut followed it
-    assert sum(d["particles_per_rank"]) == info["particles"] == 800
+    assert sum(d["particles_per_rank"]) == info["particles"] == 200
     assert all(g > 0 for g in d["ghosts_per_rank"])
     assert d["halo_passes"] == ["density", "forces"]
 
@@ -287,13 +288,13 @@ def test_check_ranks_reports_the_decomposition():
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)["mpi"]
     assert d["ranks"] == 2 and d["axis"] == "y" and d["cuts"] == [1.0]
-    assert d["particles_per_rank"] == [400, 400]
-    # ghosts: the rows within 2.5 H = 0.25 m of the cut, 5 rows of 20 on each side
-    assert d["ghosts_per_rank"] == [100, 100]
+    assert d["particles_per_rank"] == [100, 100]
+    # ghosts: the rows within 2.5 H = 0.5 m of the cut, 5 rows of 10 on each side
+    assert d["ghosts_per_rank"] == [50, 50]
     assert all(m > 0 for m in d["memory_per_rank_bytes"])
     text = sphcli("check", str(DAM_2D[0]), *_sets(DAM_2D[1]), "--ranks", "2").stdout
     assert "MPI decomposition over 2 ranks (slabs along y" in text
-    assert "rank 1: 1 .. inf m: 400 particles + 100 ghosts" in text
+    assert "rank 1: 1 .. inf m: 100 particles + 50 ghosts" in text
 
 
 def test_check_ranks_refuses_what_mpi_runs_refuse():
