@@ -8,10 +8,10 @@ Design: ghosts k H deep, no exchange between passes.
   copies of the other ranks' particles within W = (k + 1/2) H of its slab, k the number of
   pair passes chained within one step (density -> wall state -> forces -> ..., see
   decompose.pass_chain). The rank then runs the ordinary Solver (sphcli.solver, the numba
-  passes unchanged) on owned + ghosts, and keeps the owned particles' results: they equal
-  a single process's to round-off, since every particle their k chained sums reach is on
-  the rank with the same state. The ghosts' own results (incomplete sums in the outer
-  layers) are dropped.
+  passes unchanged) on owned + ghosts, and keeps the owned particles' results: they are
+  a single process's bit for bit, since every particle their k chained sums reach is on
+  the rank with the same state, in the single process's order (the order keys, see
+  _prepare). The ghosts' own results (incomplete sums in the outer layers) are dropped.
   The alternative, an exchange of 1 H halos between the passes, needs hooks inside
   sphcli.passes and the integrators at every pass (density, wall state, forces, the
   continuity divergence, radial averaging, shifting, surface tension: each reads what the
