@@ -35,6 +35,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from sphcli.bodies import place_attached
 from sphcli.bounds import scan
 from sphcli.guards import SNAPSHOT_EVERY, BlowUp, Guard
 from sphcli.integrate import dt_limits
@@ -67,9 +68,12 @@ class LocalSolver(Solver):
         self.dt_now = 0.0
         self.passes = Passes(model, self.n, walls=walls)
 
-    def load(self, pos, vel, kind, rho, dvt, own_index: np.ndarray) -> None:
+    def load(self, pos, vel, kind, rho, dvt, own_index: np.ndarray, body_of, ref,
+             slip_ref) -> None:
         """Take a new particle set (own_index: each one's index among the owned
-        particles, -1 for a ghost), keeping the lists' grown capacity."""
+        particles, -1 for a ghost), keeping the lists' grown capacity. body_of, ref,
+        slip_ref: what Solver._init_bodies computes by particle id, for this set (the
+        container's boundary particles; ref and slip_ref None where not used)."""
         m = self.model
         s = ParticleState.initial(pos, vel, kind, m.rho0, transport=m.transport,
                                   continuity=m.combination.continuity, rho=rho)
@@ -84,7 +88,10 @@ class LocalSolver(Solver):
                                      m.lattice_neighbours)
         self.neighbours.nl = np.zeros((n, width), dtype=np.uint32)
         self.passes = Passes(m, n, walls=self._walls)
-        self.body_of = np.full(n, -1, dtype=np.int64)
+        self.body_of = body_of
+        self._attached = ref is not None
+        self._ref = ref
+        self._slip_ref = slip_ref
         self.penetrations = 0
         self._have_forces = False
         self.timers = dict.fromkeys(PHASES, 0.0)
@@ -114,7 +121,12 @@ class LocalSolver(Solver):
         b = self.bodies
         if b is None:
             return
+        # Only fixed bodies under MPI (the container; [[bodies]] are refused): their
+        # loads move nothing, and their boundary particles are placed on every rank.
         b.advance(self.t + dt, dt, None)
+        if self._attached:
+            place_attached(self.pos, self.vel, self.ids, self.body_of, self._ref, b.Xs, b.Rs,
+                           b.Vs, b.Ws)
         slots = self.owned_slots()
         pos = np.ascontiguousarray(self.pos[:, slots])
         vel = np.ascontiguousarray(self.vel[:, slots])
@@ -157,6 +169,16 @@ class DistributedSolver:
         self.own["key"] = self.own["gid"].copy()  # the one-process order: ids at first
         if model.transport:
             self.own["dvt"] = np.zeros_like(self.own["pos"])
+        # The container's boundary particles (attached to it, by particle id): what
+        # Solver._init_bodies computes, for every particle, carried with it.
+        full = SimpleNamespace(model=model, n=self.n_total, state=SimpleNamespace(
+            pos=np.ascontiguousarray(init.pos, dtype=np.float64)))
+        Solver._init_bodies(full, init.body_of)
+        self.own["body"] = full.body_of[mine].copy()
+        if full._attached:
+            self.own["ref"] = np.ascontiguousarray(full._ref[:, mine])
+        if full._slip_ref is not None:
+            self.own["slip"] = np.ascontiguousarray(full._slip_ref[:, mine])
         self.t = 0.0
         self.steps = 0
         self.dt = 0.0
@@ -228,7 +250,8 @@ class DistributedSolver:
         own_index[:n_own] = np.arange(n_own)
         local = {k: np.ascontiguousarray(v[..., order]) for k, v in local.items()}
         self.local.load(local["pos"], local["vel"], local["kind"], local["rho"],
-                        local.get("dvt"), own_index[order])
+                        local.get("dvt"), own_index[order], local["body"], local.get("ref"),
+                        local.get("slip"))
         self.local.state.t, self.local.state.steps = self.t, self.steps
         self.local.state.dt = self.dt
         self.ghosts = local["gid"].size - n_own
