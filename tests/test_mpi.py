@@ -177,6 +177,26 @@ def test_mpi_periodic_channel_between_walls(tmp_path):
     assert d["halo_passes"] == ["density", "walls", "forces"]
 
 
+# Every option that adds a chained pass at once: the halo is 7.5 H deep.
+OPTIONS = (CASES / "dam_break_2d.toml", (
+    "particles.dx=0.1", "time.max_steps=120", "output.every=0.01",
+    'output.formats=["vtkhdf"]', 'particles.density="continuity"',
+    "density_diffusion.enabled=true", "shifting.enabled=true",
+    "viscosity.radial_averaging.gain=0.5", "container.boundary_layers=2",
+    'container.slip="free"', "transport.enabled=true"))
+
+
+def test_mpi_every_chained_pass_is_bit_identical(tmp_path):
+    """Continuity density with diffusion, shifting, radial averaging, the transport
+    velocity, the container as 2 layers of free-slip boundary particles."""
+    one, two = run_pair(tmp_path, *OPTIONS)
+    assert_bit_identical(one, two)
+    d = json.loads((two / "run.json").read_text())["decomposition"]
+    assert d["halo_passes"] == ["density", "walls", "forces", "transport", "radial",
+                                "divergence", "shift"]
+    assert d["halo_width"] == pytest.approx(7.5 * 0.2)
+
+
 def test_mpi_blow_up_stops_every_rank_with_the_one_process_message(tmp_path):
     sets = _sets(("particles.dx=0.05", "time.dt=0.005", "time.end=0.5"))
     r1 = sphcli("run", str(DAM_2D[0]), "-o", str(tmp_path / "one"), "--threads", "1", "-q",
@@ -225,6 +245,7 @@ REFUSED = {  # REFUSALS' key -> a case file and overrides that set it
     "solver.scheme": ("hydrostatic_dfsph_2d.toml", ()),
     "bodies": ("floating_box_2d.toml", ()),
     "time.integrator": ("dam_break_2d.toml", ('time.integrator="velocity_verlet"',)),
+    "surface_tension.enabled": ("drop_surface_tension_2d.toml", ()),
     "output.checkpoint_every": ("dam_break_2d.toml", ("output.checkpoint_every=0.1",)),
     "output.checkpoint_wall": ("dam_break_2d.toml", ("output.checkpoint_wall=5.0",)),
     "output.surface": ("dam_break_2d.toml", ("output.surface=true",)),

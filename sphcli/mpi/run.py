@@ -54,6 +54,9 @@ REFUSALS: tuple[Refusal, ...] = (
             if c.time.integrator != "symplectic_euler" else None,
             "velocity Verlet carries the end-of-step accelerations into the next step, "
             "which the ghost exchange does not", "\"symplectic_euler\""),
+    Refusal("surface_tension.enabled", lambda c, m: True if c.surface_tension.enabled
+            else None, "surface tension removes its net force, a sum over every particle, "
+            "inside the pass: over ranks that sum is not built", "false"),
     Refusal("output.checkpoint_every", lambda c, m: c.output.checkpoint_every,
             "MPI runs write no checkpoints (a resume with any rank count is not built)",
             "unset"),
