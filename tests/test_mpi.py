@@ -33,7 +33,7 @@ from sphcli.case import load_case
 from sphcli.io.read import read_csv, read_pvd, read_vtkhdf
 from sphcli.model import derive
 from sphcli.mpi import decompose, ranks_from_env
-from sphcli.mpi.run import REFUSALS, MPIRefused, refuse
+from sphcli.mpi.run import REFUSALS, MPIRefused, refuse, refuse_count
 from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
@@ -274,6 +274,13 @@ def test_mpi_accepts_the_dam_break():
     # checkpoint_wall's default and 0 (no checkpoint either way) are accepted
     case = load_case(DAM_2D[0], ("output.checkpoint_wall=0",))
     refuse(case, derive(case), RANKS)
+
+
+def test_mpi_refuses_fewer_particles_than_ranks():
+    refuse_count(2, 2)  # one each: accepted
+    with pytest.raises(MPIRefused, match=r"^3 particles over 4 MPI ranks: fewer than one a "
+                       r"rank \(allowed: at most 3 ranks"):
+        refuse_count(3, 4)
 
 
 def test_mpiexec_run_refusal_exits_2_once_before_writing(tmp_path):

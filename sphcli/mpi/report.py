@@ -13,7 +13,7 @@ def decomposition_report(case, ranks: int) -> dict:
     owned + ghost particles; rank 0 also holds the gathered frames). Raises MPIRefused for
     a case an MPI run refuses."""
     from sphcli.model import derive
-    from sphcli.mpi.run import refuse
+    from sphcli.mpi.run import refuse, refuse_count
     from sphcli.resources import case_memory
     from sphcli.state import initial_state
 
@@ -25,11 +25,7 @@ def decomposition_report(case, ranks: int) -> dict:
     axis = decompose.cut_axis(init.pos, kind, model.grid.periodic[:model.dim])
     x = init.pos[axis]
     n = x.size
-    if n < ranks:
-        from sphcli.mpi.run import MPIRefused
-
-        raise MPIRefused(f"--ranks {ranks}: more ranks than the case's {n} particles "
-                         f"(allowed: 1 to {n})")
+    refuse_count(n, ranks)
     cuts = decompose.quantile_cuts(x, ranks)
     width = decompose.halo_width(model, walls)
     own = np.bincount(decompose.owner(x, cuts), minlength=ranks)

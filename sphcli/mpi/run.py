@@ -83,6 +83,14 @@ def refuse(case, model, ranks: int) -> None:
                              f"{r.allowed}; or run it in one process, without mpiexec)")
 
 
+def refuse_count(particles: int, ranks: int) -> None:
+    """Raise MPIRefused for fewer particles than ranks (a rank would own none)."""
+    if particles < ranks:
+        raise MPIRefused(f"{particles} particles over {ranks} MPI ranks: fewer than one a "
+                         f"rank (allowed: at most {particles} ranks, or a smaller "
+                         f"particles.dx)")
+
+
 def refuse_resume() -> None:
     """`sphcli run --resume` under mpiexec with several ranks: not built (MPI runs write
     no checkpoint; a one-process run's checkpoint resumes in one process)."""
@@ -159,8 +167,11 @@ def run_case_mpi(case, run_dir: Path, *, threads: int, overwrite: bool = False,
     comm = _comm()
     rank, size = comm.Get_rank(), comm.Get_size()
     try:
+        from sphcli.resources import count_particles
+
         model = derive(case)
         refuse(case, model, size)
+        refuse_count(count_particles(case, model).low, size)
     except ValueError:
         _quiet_unless_root(rank, 2)
         raise
@@ -238,4 +249,5 @@ def _mpi_version() -> str:
     return MPI.Get_library_version().strip().splitlines()[0]
 
 
-__all__ = ["MPIRefused", "REFUSALS", "refuse", "refuse_resume", "run_case_mpi"]
+__all__ = ["MPIRefused", "REFUSALS", "refuse", "refuse_count", "refuse_resume",
+           "run_case_mpi"]
