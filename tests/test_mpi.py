@@ -239,6 +239,37 @@ def test_mpi_ctrl_c_stops_every_rank(tmp_path):
     assert read_vtkhdf(out / "particles.vtkhdf").n_frames == info["frames"]
 
 
+# Rank 0 alone meets a file size limit (set after MPI started: MPICH's shared memory needs
+# large files), so writes past it fail with EFBIG as on a full disk.
+_LIMITED = ("import resource, signal, sys\n"
+            "from mpi4py import MPI\n"
+            "c = MPI.COMM_WORLD; c.alltoall([b'x' * 100000] * c.size); c.Barrier()\n"
+            "if c.rank == 0:\n"
+            "    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+            "    resource.setrlimit(resource.RLIMIT_FSIZE, (1_000_000, 1_000_000))\n"
+            "sys.argv = ['sphcli'] + sys.argv[1:]\n"
+            "from sphcli.cli import main\nmain()\n")
+
+
+def test_mpi_write_error_on_rank_0_aborts_the_job(tmp_path):
+    """An error on one rank alone (here rank 0's writer): one message naming the file,
+    run.json "failed: I/O error", the frames so far complete, and MPI_Abort ends the other
+    rank (no hang)."""
+    out = tmp_path / "run"
+    cmd = [str(MPIEXEC), "-n", str(RANKS), sys.executable, "-c", _LIMITED, "run",
+           str(DAM_2D[0]), "-o", str(out), "--threads", "1", "-q",
+           *_sets(("particles.dx=0.05", 'output.formats=["vtkhdf"]', "output.every=0.01",
+                   "time.end=3.0"))]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=scaled(90))
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.count("sphcli: error:") == 1, r.stderr
+    assert f"sphcli: error: {out / 'particles.vtkhdf'}: File too large" in r.stderr
+    assert "(rank 0; the MPI job is aborted)" in r.stderr
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"].startswith("failed: I/O error: ")
+    assert read_vtkhdf(out / "particles.vtkhdf").n_frames == info["frames"] >= 2
+
+
 # -- what is refused ----------------------------------------------------------------------
 
 REFUSED = {  # REFUSALS' key -> a case file and overrides that set it

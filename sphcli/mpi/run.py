@@ -13,6 +13,7 @@ and what is allowed (MPIRefused: the CLI's exit 2 and one message, from rank 0).
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -140,9 +141,16 @@ def _simulation_class(comm):
                                      comm=comm)
 
         def _end(self) -> None:
-            # The record is collective: taken on every rank before rank 0's outputs close.
-            self.decomposition = (self.solver.decomposition()
-                                  if isinstance(self.solver, DistributedSolver) else None)
+            # The record is collective: taken on every rank before rank 0's outputs close,
+            # unless this rank alone failed (an I/O error, a bug: the others are elsewhere;
+            # the job is then aborted, see run_case_mpi).
+            alone = (self.status.startswith("failed")
+                     and not self.status.startswith("failed: blow-up"))
+            s = self.solver
+            self.decomposition = None
+            if isinstance(s, DistributedSolver):
+                self.decomposition = (s.decomposition() if not alone else
+                                      {"ranks": s.size, **s.stats, "cuts": s.cuts.tolist()})
             super()._end()
 
         def stats(self) -> dict:
@@ -199,9 +207,14 @@ def run_case_mpi(case, run_dir: Path, *, threads: int, overwrite: bool = False,
                 comm.bcast(False, root=0)  # the others stop: nothing was started
             elif not isinstance(e, (BlowUp, Interrupted)):
                 # Not a stop every rank agreed on (an I/O error of a writer, a bug): the
-                # others may wait in a collective; say it and end the job.
-                sys.stderr.write(f"sphcli: error: {type(e).__name__}: {e}\n")
-                _abort_all(comm)
+                # others wait in a collective; say it as the CLI would and end the job.
+                from sphcli.simulation import io_error_text
+
+                text = (io_error_text(e) if isinstance(e, OSError)
+                        else f"{type(e).__name__}: {e}")
+                sys.stderr.write(f"sphcli: error: {text} (rank 0; the MPI job is "
+                                 f"aborted)\n")
+                _abort_all(comm, traceback=not isinstance(e, OSError))
             raise
     return _run_other(case, model, comm, simulation, threads=threads,
                       threading_layer=threading_layer)
@@ -233,14 +246,18 @@ def _run_other(case, model, comm, simulation, *, threads, threading_layer):
     return None
 
 
-def _abort_all(comm) -> None:
-    """An unexpected error on one rank: the others may wait in a collective forever; end
-    the job (the traceback is on this rank's stderr)."""
-    import traceback
+def _abort_all(comm, traceback: bool = True) -> None:
+    """An error on one rank alone: the others may wait in a collective forever; end the
+    job (with traceback: the traceback on this rank's stderr first)."""
+    if traceback:
+        import traceback as tb
 
-    traceback.print_exc()
+        tb.print_exc()
     sys.stderr.flush()
-    comm.Abort(1)
+    try:
+        comm.Abort(1)
+    finally:
+        os._exit(1)  # MPI_Abort may return before the launcher's kill: say nothing more
 
 
 def _mpi_version() -> str:
