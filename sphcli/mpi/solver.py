@@ -139,9 +139,10 @@ class LocalSolver(Solver):
 class DistributedSolver:
     """What the run loop and the outputs use of a Solver, over MPI ranks.
 
-    compute() is collective and, after it, rank 0 holds the whole state in particle-id
-    order (pos, vel, rho, p, kind; frame()) for the writers, the diagnostics and the
-    probes; the other ranks hold only their owned particles."""
+    compute() is collective and, after it, rank 0 holds the whole state (pos, vel, rho, p,
+    kind, ids) in the one-process run's slot order, as a Solver does, for the diagnostics
+    and the probes, and frame() in particle-id order for the writers; the other ranks hold
+    only their owned particles."""
 
     def __init__(self, case, model, init, *, threads: int, comm):
         self.comm = comm
@@ -272,9 +273,6 @@ class DistributedSolver:
         for p in PHASES:
             self.timers[p] += self.local.timers[p]
         self.local.timers = dict.fromkeys(PHASES, 0.0)
-
-    def _owned(self, a: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(a[..., self.local.owned_slots()])
 
     # -- what the run loop calls ------------------------------------------------------------
     def compute(self) -> None:
