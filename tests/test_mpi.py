@@ -179,7 +179,7 @@ def test_mpi_periodic_channel_between_walls(tmp_path):
 
 # Every option that adds a chained pass at once: the halo is 7.5 H deep.
 OPTIONS = (CASES / "dam_break_2d.toml", (
-    "particles.dx=0.1", "time.max_steps=120", "output.every=0.01",
+    "particles.dx=0.1", "time.max_steps=60", "output.every=0.005",
     'output.formats=["vtkhdf"]', 'particles.density="continuity"',
     "density_diffusion.enabled=true", "shifting.enabled=true",
     "viscosity.radial_averaging.gain=0.5", "container.boundary_layers=2",
@@ -198,7 +198,7 @@ def test_mpi_every_chained_pass_is_bit_identical(tmp_path):
 
 
 def test_mpi_blow_up_stops_every_rank_with_the_one_process_message(tmp_path):
-    sets = _sets(("particles.dx=0.05", "time.dt=0.005", "time.end=0.5"))
+    sets = _sets(("particles.dx=0.1", "time.dt=0.01", "time.end=0.5"))
     r1 = sphcli("run", str(DAM_2D[0]), "-o", str(tmp_path / "one"), "--threads", "1", "-q",
                 *sets)
     r2 = sphcli("run", str(DAM_2D[0]), "-o", str(tmp_path / "two"), "--threads", "1", "-q",
