@@ -109,8 +109,19 @@ def _default_threads() -> int:
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="sphcli")
-def cli():
+@click.pass_context
+def cli(ctx):
     """sphcli: weakly compressible SPH simulations of liquids from TOML case files."""
+    from sphcli.mpi import ranks_from_env
+
+    ranks, rank = ranks_from_env()
+    if ranks > 1 and ctx.invoked_subcommand != "run":
+        # Under mpiexec -n N every rank would run the command: N sweeps, N exports
+        # writing the same files. Only `run` is split over the ranks (docs/mpi.md).
+        if rank != 0:
+            sys.exit(EXIT_INPUT)
+        _fail(f"{ctx.invoked_subcommand}: under mpiexec with {ranks} MPI ranks (allowed: "
+              f"run; start `sphcli {ctx.invoked_subcommand}` without mpiexec)")
 
 
 @cli.command()

@@ -332,6 +332,15 @@ def test_mpiexec_resume_is_refused(tmp_path):
     assert "(allowed: resume it in one process" in r.stderr
 
 
+def test_mpiexec_refuses_every_command_but_run(tmp_path):
+    r = sphcli("check", str(DAM_2D[0]), ranks=RANKS)
+    assert r.returncode == 2
+    assert r.stderr.count("sphcli: error:") == 1, r.stderr
+    assert "check: under mpiexec with 2 MPI ranks (allowed: run; start `sphcli check` " \
+        "without mpiexec)" in r.stderr
+    assert r.stdout == ""
+
+
 def test_mpiexec_refuses_an_existing_run_directory(tmp_path, dam2d):
     """Rank 0 fails before the run (OutputExists): every rank exits 2, one message."""
     r = sphcli("run", str(DAM_2D[0]), "-o", str(dam2d[1]), *_sets(DAM_2D[1]), ranks=RANKS)
