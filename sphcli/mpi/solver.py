@@ -265,9 +265,21 @@ class DistributedSolver:
             return
         self._prepare()
         self.local.compute()
-        self.own["key"] = self.local.order_keys()[self.local.owned_slots()]
+        self._follow_sort()
         self._add_timers()
         self._ready = True
+
+    def _follow_sort(self) -> None:
+        """After the local sort: the owned arrays put in slot order (which is key order),
+        their keys renewed. The next exchange then joins runs already in key order, which
+        the stable sort of _prepare merges in linear time."""
+        s = self.local
+        oi = s.own_index[s.state.ids]
+        slots = np.flatnonzero(oi >= 0)
+        perm = oi[slots]  # the owned arrays' index of each slot's particle
+        self.own = {k: np.ascontiguousarray(v[..., perm]) for k, v in self.own.items()}
+        s.own_index[s.state.ids[slots]] = np.arange(slots.size)
+        self.own["key"] = s.order_keys()[slots]
 
     def _add_timers(self) -> None:
         for p in PHASES:
