@@ -217,8 +217,9 @@ def _run_ended(e: BaseException, run_dir: Path):
     if isinstance(e, (Interrupted, KeyboardInterrupt)):
         from sphcli.mpi import under_mpi
 
-        how = (f"sphcli run --resume {run_dir} continues it" if not under_mpi() else
-               "an MPI run writes no checkpoint: it cannot be resumed")
+        how = f"sphcli run --resume {run_dir} continues it"
+        if under_mpi():  # MPI runs write one-process checkpoints (docs/mpi.md)
+            how += ", in one process"
         click.echo(f"sphcli: interrupted; the frames written so far are in {run_dir} "
                    f"({how})", err=True)
         sys.exit(EXIT_INTERRUPTED)

@@ -141,9 +141,9 @@ def test_mpi_2d_dam_break_migrates_and_rebalances(dam2d):
 
 def test_mpi_outputs_read_back_like_one_process(dam2d):
     one, two = dam2d
-    ours = {p.relative_to(one).as_posix() for p in one.rglob("*")} - {"checkpoint.h5"}
+    ours = {p.relative_to(one).as_posix() for p in one.rglob("*")}
     theirs = {p.relative_to(two).as_posix() for p in two.rglob("*")}
-    assert ours == theirs  # no checkpoint (MPI runs write none), nothing else
+    assert ours == theirs
     assert [t for t, _ in read_pvd(one / "particles.pvd")] == \
         [t for t, _ in read_pvd(two / "particles.pvd")]
     for name in ("diagnostics.csv", "probes.csv"):  # (values: bit-identical above)
@@ -233,7 +233,7 @@ def test_mpi_ctrl_c_stops_every_rank(tmp_path):
         if p.poll() is None:
             p.kill()
     assert p.returncode == 130, err
-    assert "an MPI run writes no checkpoint" in err
+    assert f"sphcli run --resume {out} continues it, in one process" in err
     info = json.loads((out / "run.json").read_text())
     assert info["status"] == "interrupted" and info["frames"] >= 2
     assert read_vtkhdf(out / "particles.vtkhdf").n_frames == info["frames"]
@@ -270,6 +270,26 @@ def test_mpi_write_error_on_rank_0_aborts_the_job(tmp_path):
     assert read_vtkhdf(out / "particles.vtkhdf").n_frames == info["frames"] >= 2
 
 
+def test_mpi_checkpoint_resumes_in_one_process_bit_identically(tmp_path):
+    """An MPI run's checkpoints are the one-process run's: rank 0 gathers the particles
+    in the one-process slot order. A 2-rank run to t = 1/16 s (checkpoints every 1/64 s
+    and at the end), resumed in one process to 1/8 s, is the one-process run to 1/8 s."""
+    times = ("particles.dx=0.1", "output.every=0.015625", "output.probe_every=0.0078125",
+             "output.checkpoint_every=0.015625")
+    one, two = tmp_path / "one", tmp_path / "two"
+    r = sphcli("run", str(DAM_2D[0]), "-o", str(one), "--threads", "1", "-q",
+               *_sets((*times, "time.end=0.125")))
+    assert r.returncode == 0, r.stderr
+    r = sphcli("run", str(DAM_2D[0]), "-o", str(two), "--threads", "1", "-q",
+               *_sets((*times, "time.end=0.0625")), ranks=RANKS)
+    assert r.returncode == 0, r.stderr
+    assert (two / "checkpoint.h5").is_file() and (two / "checkpoint.prev.h5").is_file()
+    assert json.loads((two / "run.json").read_text())["checkpoints"] >= 4
+    r = sphcli("run", "--resume", str(two), "--end-time", "0.125", "-q")
+    assert r.returncode == 0, r.stderr
+    assert differences(one, two) == []
+
+
 # -- what is refused ----------------------------------------------------------------------
 
 REFUSED = {  # REFUSALS' key -> a case file and overrides that set it
@@ -277,8 +297,6 @@ REFUSED = {  # REFUSALS' key -> a case file and overrides that set it
     "bodies": ("floating_box_2d.toml", ()),
     "time.integrator": ("dam_break_2d.toml", ('time.integrator="velocity_verlet"',)),
     "surface_tension.enabled": ("drop_surface_tension_2d.toml", ()),
-    "output.checkpoint_every": ("dam_break_2d.toml", ("output.checkpoint_every=0.1",)),
-    "output.checkpoint_wall": ("dam_break_2d.toml", ("output.checkpoint_wall=5.0",)),
     "output.surface": ("dam_break_2d.toml", ("output.surface=true",)),
     "domain.periodic": ("taylor_green_2d.toml", ('time.integrator="symplectic_euler"',)),
 }
@@ -302,8 +320,7 @@ def test_mpi_refuses(key):
 def test_mpi_accepts_the_dam_break():
     case = load_case(DAM_2D[0], DAM_2D[1])
     refuse(case, derive(case), RANKS)  # no error
-    # checkpoint_wall's default and 0 (no checkpoint either way) are accepted
-    case = load_case(DAM_2D[0], ("output.checkpoint_wall=0",))
+    case = load_case(DAM_2D[0], ("output.checkpoint_every=0.01", "output.checkpoint_wall=5"))
     refuse(case, derive(case), RANKS)
 
 

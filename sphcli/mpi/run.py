@@ -37,9 +37,6 @@ class Refusal:
     allowed: str
 
 
-_CKPT_WALL_DEFAULT = 10.0  # output.checkpoint_wall's default: MPI runs write no checkpoint
-
-
 def _all_periodic(case, model):
     per = model.grid.periodic[:model.dim]
     return list(case.domain.periodic) if per.all() else None
@@ -58,13 +55,6 @@ REFUSALS: tuple[Refusal, ...] = (
     Refusal("surface_tension.enabled", lambda c, m: True if c.surface_tension.enabled
             else None, "surface tension removes its net force, a sum over every particle, "
             "inside the pass: over ranks that sum is not built", "false"),
-    Refusal("output.checkpoint_every", lambda c, m: c.output.checkpoint_every,
-            "MPI runs write no checkpoints (a resume with any rank count is not built)",
-            "unset"),
-    Refusal("output.checkpoint_wall", lambda c, m: c.output.checkpoint_wall
-            if c.output.checkpoint_wall not in (0.0, _CKPT_WALL_DEFAULT) else None,
-            "MPI runs write no checkpoints (a resume with any rank count is not built)",
-            f"0 or {_CKPT_WALL_DEFAULT:g} (the default; no checkpoint is written)"),
     Refusal("output.surface", lambda c, m: c.output.surface or None,
             "the free-surface mesh of an MPI run is not built (run `sphcli surface RUN_DIR` "
             "afterwards)", "false"),
@@ -93,8 +83,8 @@ def refuse_count(particles: int, ranks: int) -> None:
 
 
 def refuse_resume() -> None:
-    """`sphcli run --resume` under mpiexec with several ranks: not built (MPI runs write
-    no checkpoint; a one-process run's checkpoint resumes in one process)."""
+    """`sphcli run --resume` under mpiexec with several ranks: not built (every checkpoint,
+    an MPI run's too, is a one-process run's: it resumes in one process)."""
     ranks, rank = ranks_from_env()
     if ranks > 1:
         _quiet_unless_root(rank, 2)
@@ -115,9 +105,54 @@ def _comm():
 
 
 def _simulation_class(comm):
-    """The Simulation over a DistributedSolver; a collective stop flag; no checkpoint."""
+    """The Simulation over a DistributedSolver; a collective stop flag; checkpoints
+    gathered on rank 0 (CollectiveCheckpoint)."""
+    import copy
+    import time
+
+    from sphcli import checkpoint as ckpt
     from sphcli.mpi.solver import DistributedSolver
-    from sphcli.simulation import CheckpointOutput, Simulation, _StopRequest
+    from sphcli.simulation import CheckpointOutput, Output, Simulation, _StopRequest
+
+    class CollectiveCheckpoint(Output):
+        """CheckpointOutput over the ranks: rank 0 decides when (its wall clock; the
+        decision is broadcast every step), every rank sends its particles, rank 0 writes
+        the one-process run's checkpoint (DistributedSolver.checkpoint_view)."""
+
+        def __init__(self, run_dir, every, wall_minutes):
+            self.run_dir = run_dir  # None on the ranks other than 0
+            self.every = every
+            self.wall_s = 60.0 * wall_minutes if wall_minutes > 0 else None
+            self.last = time.perf_counter()
+
+        def on_start(self, sim):
+            self.last = time.perf_counter()
+
+        def on_step(self, sim):
+            due = ((self.every is not None and sim.t >= sim.k_checkpoint * self.every)
+                   or (self.wall_s is not None
+                       and time.perf_counter() - self.last >= self.wall_s))
+            if comm.bcast(due, root=0):
+                self.save(sim)
+
+        def on_end(self, sim):
+            if (sim.at_boundary and sim.status in CheckpointOutput.CLEAN
+                    and sim.solver is not None):
+                self.save(sim)
+
+        def save(self, sim) -> None:
+            t0 = time.perf_counter()
+            if self.every is not None:
+                sim.k_checkpoint = ckpt.next_index(sim.t, self.every)
+            view = sim.solver.checkpoint_view()
+            if view is not None:
+                shim = copy.copy(sim)
+                shim.solver = view
+                ckpt.write(self.run_dir, *ckpt.capture(shim))
+            self.last = time.perf_counter()
+            sim.checkpoints += 1
+            sim.checkpoint_s += self.last - t0
+            sim.output_s += self.last - t0
 
     class CollectiveStop(_StopRequest):
         """The stop flag as every rank sees it: set if a signal reached any rank (each
@@ -132,7 +167,15 @@ def _simulation_class(comm):
 
         def __init__(self, *args, **kw):
             super().__init__(*args, **kw)
-            self.outputs = [o for o in self.outputs if not isinstance(o, CheckpointOutput)]
+            o = self.case.output
+            if comm.Get_rank() == 0:
+                self.outputs = [CollectiveCheckpoint(c.run_dir, o.checkpoint_every,
+                                                     o.checkpoint_wall)
+                                if isinstance(c, CheckpointOutput) else c
+                                for c in self.outputs]
+            else:
+                self.outputs = [CollectiveCheckpoint(None, o.checkpoint_every,
+                                                     o.checkpoint_wall)]
 
         def _build_solver(self):
             if comm.Get_rank() == 0:

@@ -373,6 +373,35 @@ class DistributedSolver:
         self.penetrations = self.comm.allreduce(s.penetrations)
         return dt
 
+    def checkpoint_view(self):
+        """The state and work arrays of every rank gathered on rank 0 in the one-process
+        slot order, as sphcli.checkpoint.capture reads a Solver (collective; None on the
+        other ranks). A checkpoint of it is the one-process run's: `sphcli run --resume`
+        continues it in one process."""
+        s = self.local
+        slots = s.owned_slots()
+        part = {k: self.own[k] for k in ("key", "gid", "pos", "vel", "rho", "kind")}
+        if "dvt" in self.own:
+            part["dvt"] = self.own["dvt"]
+        for k in ("acc", "aux", "near", "accb"):
+            a = getattr(s.passes, k)
+            if a is not None:
+                part[k] = a[..., slots]
+        parts = self.comm.gather(part, root=0)
+        if self.rank != 0:
+            return None
+        order = np.argsort(np.concatenate([p["key"] for p in parts]), kind="stable")
+        g = {k: np.ascontiguousarray(np.concatenate([p[k] for p in parts], axis=-1)[..., order])
+             for k in parts[0] if k != "key"}
+        state = SimpleNamespace(pos=g["pos"], vel=g["vel"], rho=g["rho"], kind=g["kind"],
+                                ids=g["gid"], dvt=g.get("dvt"), t=self.t, steps=self.steps,
+                                dt=self.dt)
+        passes = SimpleNamespace(**{k: g.get(k) for k in ("acc", "aux", "near", "accb")})
+        return SimpleNamespace(state=state, passes=passes, _have_forces=self._ready,
+                               penetrations=self.penetrations, vmax=self.vmax,
+                               amax=self.amax, n=self.n_total, model=self.model,
+                               scheme_state=lambda: ({}, {}), bodies=s.bodies)
+
     def wall_penetrations(self) -> int:
         return self._wall_penetrations
 
