@@ -215,13 +215,8 @@ def _run_ended(e: BaseException, run_dir: Path):
     from sphcli.solver import BlowUp
 
     if isinstance(e, (Interrupted, KeyboardInterrupt)):
-        from sphcli.mpi import under_mpi
-
-        how = f"sphcli run --resume {run_dir} continues it"
-        if under_mpi():  # MPI runs write one-process checkpoints (docs/mpi.md)
-            how += ", in one process"
         click.echo(f"sphcli: interrupted; the frames written so far are in {run_dir} "
-                   f"({how})", err=True)
+                   f"(sphcli run --resume {run_dir} continues it)", err=True)
         sys.exit(EXIT_INTERRUPTED)
     if isinstance(e, OSError):
         _fail(f"{e.filename or run_dir}: {e.strerror or e}", EXIT_FAILED)

@@ -305,6 +305,10 @@ class Simulation:
         return SCHEMES[self.case.solver.scheme].build(self.case, self.model, self.init,
                                                       self.threads)
 
+    def _restore(self, ck: ckpt.Checkpoint) -> None:
+        """The checkpoint into the solver and the counters (sphcli.mpi.run: its own)."""
+        ckpt.restore(self, ck)
+
     def _frame(self, stop=None, checked: bool = False) -> None:
         """on_frame for every output (the state computed at a frame time). The state is
         checked first (sphcli.guards; checked: it was already): a frame never holds a
@@ -372,7 +376,7 @@ class Simulation:
             try:
                 self.solver = solver = self._build_solver()
                 if self.resume is not None:
-                    ckpt.restore(self, self.resume)
+                    self._restore(self.resume)
                     if self.t_end != self.resume.meta["t_end"]:  # --end-time: re-aim
                         self.k_out = ckpt.next_index(self.last_frame_t, self.every)
                 for o in self.outputs:
@@ -879,7 +883,8 @@ class ResumeError(Exception):
 def resume_run(run_dir: Path, *, end_time: float | None = None, threads: int | None = None,
                progress: bool = False, log: Callable[[str], None] | None = None,
                progress_every: float | None = None, log_level: int = logging.INFO,
-               threading_layer: str | None = None) -> RunResult:
+               threading_layer: str | None = None, simulation: type | None = None,
+               info: dict | None = None) -> RunResult:
     """Carry a run on from its last checkpoint (sphcli.checkpoint): a killed, interrupted or
     failed run, or (end_time later than its end) a finished one. The case is the run's own
     RUN_DIR/case.toml; only time.end may change (end_time). Every output is first cut back
@@ -891,10 +896,12 @@ def resume_run(run_dir: Path, *, end_time: float | None = None, threads: int | N
     run_dir = Path(run_dir)
     from sphcli.mpi import under_mpi
 
-    if under_mpi():  # not built: refused (an MPIRefused, a ValueError) before anything
-        from sphcli.mpi.run import refuse_resume
+    if under_mpi() and simulation is None:  # over the MPI ranks (sphcli.mpi.run)
+        from sphcli.mpi.run import resume_run_mpi
 
-        refuse_resume()
+        return resume_run_mpi(run_dir, end_time=end_time, threads=threads,
+                              progress=progress, log=log, progress_every=progress_every,
+                              log_level=log_level, threading_layer=threading_layer)
     if not run_dir.is_dir():
         raise ResumeError(f"{run_dir}: no such run directory")
     if not (run_dir / "case.toml").is_file():
@@ -903,11 +910,12 @@ def resume_run(run_dir: Path, *, end_time: float | None = None, threads: int | N
     parallel.start_pool()
     with RunLock(run_dir):  # a run still going holds it (RunLocked)
         return _resume_locked(run_dir, end_time=end_time, threads=threads, progress=progress,
-                              log=log, progress_every=progress_every, log_level=log_level)
+                              log=log, progress_every=progress_every, log_level=log_level,
+                              simulation=simulation, extra=info or {})
 
 
 def _resume_locked(run_dir: Path, *, end_time, threads, progress, log, progress_every,
-                   log_level) -> RunResult:
+                   log_level, simulation=None, extra=None) -> RunResult:
     case_file = run_dir / "case.toml"
     ck = ckpt.load(run_dir)
     overrides = (f"time.end={end_time!r}",) if end_time is not None else ()
@@ -946,7 +954,7 @@ def _resume_locked(run_dir: Path, *, end_time, threads, progress, log, progress_
         "started": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "checkpoint": ck.path.name, "from_t": ck.t, "from_step": ck.steps,
         "from_status": info.get("status"), "threads": threads, "end_time": t_end,
-        "command": sys.argv, "versions": versions()})
+        "command": sys.argv, "versions": versions(), **(extra or {})})
     info.update({"status": "running", "pid": os.getpid(), "host": platform.node(),
                  "threads": threads})
     with run_logging(run_dir, log_level, append=True), callback_logging(log):
@@ -965,4 +973,4 @@ def _resume_locked(run_dir: Path, *, end_time, threads, progress, log, progress_
                 f"{__version__}: the resumed part is not guaranteed to be bit-identical to "
                 f"an uninterrupted run of either version")
         return _simulate(case, model, run_dir, init, info, threads=threads, bar=progress,
-                         progress_every=progress_every, resume=ck)
+                         progress_every=progress_every, resume=ck, simulation=simulation)

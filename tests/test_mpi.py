@@ -233,7 +233,7 @@ def test_mpi_ctrl_c_stops_every_rank(tmp_path):
         if p.poll() is None:
             p.kill()
     assert p.returncode == 130, err
-    assert f"sphcli run --resume {out} continues it, in one process" in err
+    assert f"sphcli run --resume {out} continues it" in err
     info = json.loads((out / "run.json").read_text())
     assert info["status"] == "interrupted" and info["frames"] >= 2
     assert read_vtkhdf(out / "particles.vtkhdf").n_frames == info["frames"]
@@ -290,6 +290,41 @@ def test_mpi_checkpoint_resumes_in_one_process_bit_identically(tmp_path):
     assert differences(one, two) == []
 
 
+@pytest.mark.parametrize("first, then", [(1, RANKS), (RANKS, RANKS), (RANKS, 3)])
+def test_resume_over_ranks_is_bit_identical(tmp_path, first, then):
+    """A checkpoint of a run on `first` ranks resumed on `then` ranks to 1/8 s: the
+    one-process run to 1/8 s (checkpoints hold the one-process slot order)."""
+    times = ("particles.dx=0.1", "output.every=0.015625", "output.probe_every=0.0078125",
+             "output.checkpoint_every=0.015625")
+    one, two = tmp_path / "one", tmp_path / "two"
+    r = sphcli("run", str(DAM_2D[0]), "-o", str(one), "--threads", "1", "-q",
+               *_sets((*times, "time.end=0.125")))
+    assert r.returncode == 0, r.stderr
+    r = sphcli("run", str(DAM_2D[0]), "-o", str(two), "--threads", "1", "-q",
+               *_sets((*times, "time.end=0.0625")), ranks=first)
+    assert r.returncode == 0, r.stderr
+    r = sphcli("run", "--resume", str(two), "--end-time", "0.125", "-q", ranks=then)
+    assert r.returncode == 0, r.stderr
+    assert differences(one, two) == []
+    info = json.loads((two / "run.json").read_text())
+    assert info["resumes"][-1]["mpi_ranks"] == then
+    assert info["decomposition"]["ranks"] == then
+
+
+def test_mpiexec_resume_refuses_what_mpi_runs_refuse(tmp_path):
+    """A one-process run with a body, resumed under mpiexec: refused before anything."""
+    run_dir = tmp_path / "box"
+    r = sphcli("run", str(CASES / "floating_box_2d.toml"), "-o", str(run_dir), "--threads",
+               "1", "-q", *_sets(("particles.dx=0.04", "time.max_steps=5")))
+    assert r.returncode == 0, r.stderr
+    before = (run_dir / "run.json").read_text()
+    r = sphcli("run", "--resume", str(run_dir), "--end-time", "1.0", ranks=RANKS)
+    assert r.returncode == 2
+    assert r.stderr.count("sphcli: error:") == 1, r.stderr
+    assert "bodies: 1 [[bodies]] with 2 MPI ranks" in r.stderr
+    assert (run_dir / "run.json").read_text() == before  # untouched
+
+
 # -- what is refused ----------------------------------------------------------------------
 
 REFUSED = {  # REFUSALS' key -> a case file and overrides that set it
@@ -341,12 +376,11 @@ def test_mpiexec_run_refusal_exits_2_once_before_writing(tmp_path):
     assert not out.exists()
 
 
-def test_mpiexec_resume_is_refused(tmp_path):
-    r = sphcli("run", "--resume", str(tmp_path), ranks=RANKS)
+def test_mpiexec_resume_of_no_run_directory_exits_2_once(tmp_path):
+    r = sphcli("run", "--resume", str(tmp_path / "none"), ranks=RANKS)
     assert r.returncode == 2
     assert r.stderr.count("sphcli: error:") == 1, r.stderr
-    assert "--resume with 2 MPI ranks: resuming over MPI is not built" in r.stderr
-    assert "(allowed: resume it in one process" in r.stderr
+    assert f"--resume: {tmp_path / 'none'}: no such run directory" in r.stderr
 
 
 def test_mpiexec_refuses_every_command_but_run(tmp_path):

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sphcli.case.tomltext import toml_repr
-from sphcli.mpi import ranks_from_env
 
 
 class MPIRefused(ValueError):
@@ -80,16 +79,6 @@ def refuse_count(particles: int, ranks: int) -> None:
         raise MPIRefused(f"{particles} particles over {ranks} MPI ranks: fewer than one a "
                          f"rank (allowed: at most {particles} ranks, or a smaller "
                          f"particles.dx)")
-
-
-def refuse_resume() -> None:
-    """`sphcli run --resume` under mpiexec with several ranks: not built (every checkpoint,
-    an MPI run's too, is a one-process run's: it resumes in one process)."""
-    ranks, rank = ranks_from_env()
-    if ranks > 1:
-        _quiet_unless_root(rank, 2)
-        raise MPIRefused(f"--resume with {ranks} MPI ranks: resuming over MPI is not built "
-                         f"(allowed: resume it in one process, without mpiexec)")
 
 
 def _quiet_unless_root(rank: int, code: int) -> None:
@@ -179,9 +168,22 @@ def _simulation_class(comm):
 
         def _build_solver(self):
             if comm.Get_rank() == 0:
-                comm.bcast(True, root=0)  # the run directory is ready: the others start
+                # The run directory is ready: the others start (a resume: with the case
+                # and the checkpoint rank 0 read).
+                comm.bcast(True if self.resume is None
+                           else (self.case, self.resume, self.threads), root=0)
             return DistributedSolver(self.case, self.model, self.init, threads=self.threads,
-                                     comm=comm)
+                                     comm=comm, resume=self.resume)
+
+        def _restore(self, ck) -> None:
+            """The counters (ckpt.restore's); the state went into the DistributedSolver
+            (any rank count: the checkpoint holds the one-process slot order)."""
+            m = ck.meta
+            self.frames, self.samples = int(m["frames"]), int(m["samples"])
+            self.k_out, self._k_sample = int(m["k_out"]), int(m["k_sample"])
+            self.k_checkpoint = int(m["k_checkpoint"])
+            self.last_frame_t = float(m["last_frame_t"])
+            self.frame_times = [float(x) for x in m["frame_times"]]
 
         def _end(self) -> None:
             # The record is collective: taken on every rank before rank 0's outputs close,
@@ -259,24 +261,79 @@ def run_case_mpi(case, run_dir: Path, *, threads: int, overwrite: bool = False,
                                  f"aborted)\n")
                 _abort_all(comm, traceback=not isinstance(e, OSError))
             raise
+    if not comm.bcast(None, root=0):
+        raise SystemExit(2)  # rank 0 failed before the run (it says why)
     return _run_other(case, model, comm, simulation, threads=threads,
                       threading_layer=threading_layer)
 
 
-def _run_other(case, model, comm, simulation, *, threads, threading_layer):
-    """A rank other than 0: the same loop, no output, no logging."""
+def resume_run_mpi(run_dir: Path, *, end_time=None, threads=None, progress=False, log=None,
+                   progress_every=None, log_level=logging.INFO, threading_layer=None):
+    """resume_run over the MPI ranks, from any checkpoint (one written by a run on any
+    number of ranks: it holds the one-process slot order). Rank 0 does the resume's checks
+    and cuts the outputs back; the others get the case and the checkpoint from it."""
+    from sphcli.model import derive
+
+    comm = _comm()
+    rank, size = comm.Get_rank(), comm.Get_size()
+    simulation = _simulation_class(comm)
+    if rank != 0:
+        payload = comm.bcast(None, root=0)
+        if not payload:
+            raise SystemExit(2)  # rank 0 failed before the run (it says why)
+        case, ck, threads = payload
+        return _run_other(case, derive(case), comm, simulation, threads=threads,
+                          threading_layer=threading_layer, resume=ck)
+    from sphcli.case import load_case
+    from sphcli.simulation import Interrupted, resume_run
+    from sphcli.solver import BlowUp
+
+    started = [False]
+
+    class Announcing(simulation):
+        def _build_solver(self):
+            started[0] = True
+            return super()._build_solver()
+
+    try:
+        case_file = Path(run_dir) / "case.toml"
+        if case_file.is_file():  # else resume_run says what is wrong
+            overrides = (f"time.end={end_time!r}",) if end_time is not None else ()
+            case = load_case(case_file, overrides)
+            from sphcli.resources import count_particles
+
+            model = derive(case)
+            refuse(case, model, size)
+            refuse_count(count_particles(case, model).low, size)
+        return resume_run(run_dir, end_time=end_time, threads=threads, progress=progress,
+                          log=log, progress_every=progress_every, log_level=log_level,
+                          threading_layer=threading_layer, simulation=Announcing,
+                          info={"mpi_ranks": size})
+    except BaseException as e:
+        if not started[0]:
+            comm.bcast(False, root=0)
+        elif not isinstance(e, (BlowUp, Interrupted)):
+            from sphcli.simulation import io_error_text
+
+            text = (io_error_text(e) if isinstance(e, OSError)
+                    else f"{type(e).__name__}: {e}")
+            sys.stderr.write(f"sphcli: error: {text} (rank 0; the MPI job is aborted)\n")
+            _abort_all(comm, traceback=not isinstance(e, OSError))
+        raise
+
+
+def _run_other(case, model, comm, simulation, *, threads, threading_layer, resume=None):
+    """A rank other than 0 (rank 0 said go): the same loop, no output, no logging."""
     from sphcli import parallel
     from sphcli.state import initial_state
 
-    if not comm.bcast(None, root=0):
-        raise SystemExit(2)  # rank 0 failed before the run (it says why)
     logging.disable(logging.CRITICAL)
     parallel.configure(threading_layer)
     parallel.start_pool()
     init = initial_state(case, model.bodies, model.hydrostatics)
     sample_every = (case.output.probe_every or case.output.every) if case.probes else None
     sim = simulation(case, model, init, threads=threads, outputs=[],
-                     sample_every=sample_every)
+                     sample_every=sample_every, resume=resume)
     try:
         status = sim.run()
     except BaseException:
@@ -309,5 +366,5 @@ def _mpi_version() -> str:
     return MPI.Get_library_version().strip().splitlines()[0]
 
 
-__all__ = ["MPIRefused", "REFUSALS", "refuse", "refuse_count", "refuse_resume",
+__all__ = ["MPIRefused", "REFUSALS", "refuse", "refuse_count", "resume_run_mpi",
            "run_case_mpi"]

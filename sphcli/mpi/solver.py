@@ -144,7 +144,7 @@ class DistributedSolver:
     and the probes, and frame() in particle-id order for the writers; the other ranks hold
     only their owned particles."""
 
-    def __init__(self, case, model, init, *, threads: int, comm):
+    def __init__(self, case, model, init, *, threads: int, comm, resume=None):
         self.comm = comm
         self.rank, self.size = comm.Get_rank(), comm.Get_size()
         self.model = model
@@ -154,37 +154,55 @@ class DistributedSolver:
         self.dt_fixed = t.dt
         self.coeffs = (t.cfl, t.force, t.viscous)
         self.guard = _Snapshots(self, Guard(model, t.dt, self.coeffs))
-        kind = np.asarray(init.kind, dtype=np.int8)
-        self.walls = bool((kind != 0).any())
+        kind0 = np.asarray(init.kind, dtype=np.int8)
+        self.walls = bool((kind0 != 0).any())
         self.width = decompose.halo_width(model, self.walls)
-        self.axis = decompose.cut_axis(init.pos, kind, model.grid.periodic[:model.dim])
-        x = init.pos[self.axis]
+        self.axis = decompose.cut_axis(init.pos, kind0, model.grid.periodic[:model.dim])
+        n = self.n_total
+        if resume is None:  # the case's particles, in id order
+            pos, vel, kind = init.pos, init.vel, kind0
+            rho = (np.full(n, model.rho0) if init.rho is None
+                   else np.asarray(init.rho, dtype=np.float64))
+            gid = np.arange(n, dtype=np.int64)
+            dvt = np.zeros((model.dim, n)) if model.transport else None
+        else:  # a checkpoint's (any run's, any ranks'): in the one-process slot order
+            a = resume.arrays
+            pos, vel, rho, kind = (a[f"state/{k}"] for k in ("pos", "vel", "rho", "kind"))
+            gid = np.asarray(a["state/ids"], dtype=np.int64)
+            dvt = a.get("state/dvt")
+        x = pos[self.axis]
         self.cuts = decompose.quantile_cuts(x, self.size)
         mine = decompose.owner(x, self.cuts) == self.rank
-        rho = (np.full(self.n_total, model.rho0) if init.rho is None
-               else np.asarray(init.rho, dtype=np.float64))
-        self.own = {"pos": np.ascontiguousarray(init.pos[:, mine], dtype=np.float64),
-                    "vel": np.ascontiguousarray(init.vel[:, mine], dtype=np.float64),
-                    "rho": rho[mine].copy(), "kind": kind[mine].copy(),
-                    "gid": np.flatnonzero(mine).astype(np.int64)}
-        self.own["key"] = self.own["gid"].copy()  # the one-process order: ids at first
-        if model.transport:
-            self.own["dvt"] = np.zeros_like(self.own["pos"])
+        self.own = {"pos": np.ascontiguousarray(pos[:, mine], dtype=np.float64),
+                    "vel": np.ascontiguousarray(vel[:, mine], dtype=np.float64),
+                    "rho": np.asarray(rho, dtype=np.float64)[mine].copy(),
+                    "kind": np.asarray(kind, dtype=np.int8)[mine].copy(),
+                    "gid": gid[mine].copy()}
+        # The one-process order: the ids at first, the checkpoint's slots on a resume.
+        self.own["key"] = np.flatnonzero(mine).astype(np.int64)
+        if dvt is not None:
+            self.own["dvt"] = np.ascontiguousarray(dvt[:, mine], dtype=np.float64)
+        g = self.own["gid"]
         # The container's boundary particles (attached to it, by particle id): what
         # Solver._init_bodies computes, for every particle, carried with it.
         full = SimpleNamespace(model=model, n=self.n_total, state=SimpleNamespace(
             pos=np.ascontiguousarray(init.pos, dtype=np.float64)))
         Solver._init_bodies(full, init.body_of)
-        self.own["body"] = full.body_of[mine].copy()
+        self.own["body"] = full.body_of[g].copy()
         if full._attached:
-            self.own["ref"] = np.ascontiguousarray(full._ref[:, mine])
+            self.own["ref"] = np.ascontiguousarray(full._ref[:, g])
         if full._slip_ref is not None:
-            self.own["slip"] = np.ascontiguousarray(full._slip_ref[:, mine])
+            self.own["slip"] = np.ascontiguousarray(full._slip_ref[:, g])
         self.t = 0.0
         self.steps = 0
         self.dt = 0.0
         self.vmax = self.amax = 0.0
         self.penetrations = 0
+        if resume is not None:
+            m = resume.meta
+            self.t, self.steps, self.dt = float(m["t"]), int(m["steps"]), float(m["dt"])
+            self.penetrations = int(m["penetrations"])
+            self.vmax, self.amax = float(m["vmax"]), float(m["amax"])
         self._wall_penetrations = 0
         self.timers = dict.fromkeys(PHASES, 0.0)
         self.bodies = None  # [[bodies]] are refused; the container is the local solvers'
