@@ -1,11 +1,13 @@
 """``mpiexec -n N sphcli run case.toml``: one case on N ranks (docs/mpi.md).
 
 Rank 0 does what a one-process run does (the lock, the run directory, run.log, the
-writers, the progress, run.json) with a DistributedSolver (sphcli.mpi.solver) in place of
-the Solver: its compute() gathers each frame and probe sample on rank 0 in particle-id
-order, so the files are the one-process run's. The other ranks build the same case and
-model, wait for rank 0 to have opened the run directory, then run the same loop with no
-outputs and no logging: they write nothing.
+writers, the progress, run.json, checkpoints) with a DistributedSolver (sphcli.mpi.solver)
+in place of the Solver: its compute() gathers each frame and probe sample on rank 0 in the
+one-process order, so the files are the one-process run's. The other ranks build the same
+case and model, wait for rank 0 to have opened the run directory, then run the same loop
+with no outputs but their part of the checkpoints and no logging: they write nothing.
+``mpiexec -n N sphcli run --resume RUN_DIR`` resumes any checkpoint likewise
+(resume_run_mpi).
 
 What is not built is refused before anything is written, on every rank, naming the key
 and what is allowed (MPIRefused: the CLI's exit 2 and one message, from rank 0).
