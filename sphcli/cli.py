@@ -109,8 +109,19 @@ def _default_threads() -> int:
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="sphcli")
-def cli():
+@click.pass_context
+def cli(ctx):
     """sphcli: weakly compressible SPH simulations of liquids from TOML case files."""
+    from sphcli.mpi import ranks_from_env
+
+    ranks, rank = ranks_from_env()
+    if ranks > 1 and ctx.invoked_subcommand != "run":
+        # Under mpiexec -n N every rank would run the command: N sweeps, N exports
+        # writing the same files. Only `run` is split over the ranks (docs/mpi.md).
+        if rank != 0:
+            sys.exit(EXIT_INPUT)
+        _fail(f"{ctx.invoked_subcommand}: under mpiexec with {ranks} MPI ranks (allowed: "
+              f"run; start `sphcli {ctx.invoked_subcommand}` without mpiexec)")
 
 
 @cli.command()
@@ -240,16 +251,30 @@ def _resume(run_dir: Path, end_time, threads, level, quiet, progress_every, thre
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override one dotted case key (as for run).")
 @click.option("--json", "as_json", is_flag=True, help="Print the numbers as one JSON object.")
-def check(case_file, overrides, as_json):
+@click.option("--ranks", type=click.IntRange(min=1), metavar="N",
+              help="Also report the decomposition of an MPI run over N ranks (mpiexec -n "
+                   "N; docs/mpi.md): slabs, halo particles, memory per rank.")
+def check(case_file, overrides, as_json, ranks):
     """Validate CASE_FILE and print the numbers to know before a long run."""
     from sphcli.report import check_report, format_check
 
     case = _load(case_file, tuple(overrides))
     try:
         rep = check_report(case)
+        if ranks is not None:  # sphcli.mpi.report: no MPI is started
+            from sphcli.mpi.report import decomposition_report
+
+            rep["mpi"] = decomposition_report(case, ranks)
     except ValueError as e:  # a ModelError, or a ResourceError: too big for this machine
         _fail(f"{case_file}: {e}")
-    click.echo(_dumps(rep, indent=2) if as_json else format_check(rep))
+    text = None
+    if not as_json:
+        text = format_check(rep)
+        if ranks is not None:
+            from sphcli.mpi.report import format_decomposition
+
+            text += "\n" + format_decomposition(rep["mpi"])
+    click.echo(_dumps(rep, indent=2) if as_json else text)
     if as_json:  # the text report ends with them; with --json, stderr says them too
         for w in rep["warnings"]:
             click.echo(f"sphcli: warning: {w}", err=True)
