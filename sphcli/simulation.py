@@ -622,20 +622,26 @@ class CheckpointOutput(Output):
     def on_start(self, sim):
         self.last = time.perf_counter()
 
+    def due(self, sim) -> bool:
+        return ((self.every is not None and sim.t >= sim.k_checkpoint * self.every)
+                or (self.wall_s is not None and time.perf_counter() - self.last >= self.wall_s))
+
     def on_step(self, sim):
-        if ((self.every is not None and sim.t >= sim.k_checkpoint * self.every)
-                or (self.wall_s is not None and time.perf_counter() - self.last >= self.wall_s)):
+        if self.due(sim):
             self.save(sim)
 
     def on_end(self, sim):
         if sim.at_boundary and sim.status in self.CLEAN and sim.solver is not None:
             self.save(sim)
 
+    def _write(self, sim) -> None:
+        ckpt.write(self.run_dir, *ckpt.capture(sim))
+
     def save(self, sim) -> None:
         t0 = time.perf_counter()
         if self.every is not None:
             sim.k_checkpoint = ckpt.next_index(sim.t, self.every)
-        ckpt.write(self.run_dir, *ckpt.capture(sim))
+        self._write(sim)
         self.last = time.perf_counter()
         sim.checkpoints += 1
         sim.checkpoint_s += self.last - t0

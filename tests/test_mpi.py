@@ -270,19 +270,29 @@ def test_mpi_write_error_on_rank_0_aborts_the_job(tmp_path):
     assert read_vtkhdf(out / "particles.vtkhdf").n_frames == info["frames"] >= 2
 
 
+# checkpoints every 1/64 s (and at the end), frames every 1/64 s, probes every 1/128 s
+CHECKPOINTED = ("particles.dx=0.1", "output.every=0.015625", "output.probe_every=0.0078125",
+                "output.checkpoint_every=0.015625")
+
+
+def _one_and_checkpointed(tmp_path: Path, ranks: int) -> tuple[Path, Path]:
+    """The 2D dam break in one process to t = 1/8 s (one), and on `ranks` ranks to 1/16 s
+    (two, with its checkpoints)."""
+    one, two = tmp_path / "one", tmp_path / "two"
+    r = sphcli("run", str(DAM_2D[0]), "-o", str(one), "--threads", "1", "-q",
+               *_sets((*CHECKPOINTED, "time.end=0.125")))
+    assert r.returncode == 0, r.stderr
+    r = sphcli("run", str(DAM_2D[0]), "-o", str(two), "--threads", "1", "-q",
+               *_sets((*CHECKPOINTED, "time.end=0.0625")), ranks=ranks)
+    assert r.returncode == 0, r.stderr
+    return one, two
+
+
 def test_mpi_checkpoint_resumes_in_one_process_bit_identically(tmp_path):
     """An MPI run's checkpoints are the one-process run's: rank 0 gathers the particles
     in the one-process slot order. A 2-rank run to t = 1/16 s (checkpoints every 1/64 s
     and at the end), resumed in one process to 1/8 s, is the one-process run to 1/8 s."""
-    times = ("particles.dx=0.1", "output.every=0.015625", "output.probe_every=0.0078125",
-             "output.checkpoint_every=0.015625")
-    one, two = tmp_path / "one", tmp_path / "two"
-    r = sphcli("run", str(DAM_2D[0]), "-o", str(one), "--threads", "1", "-q",
-               *_sets((*times, "time.end=0.125")))
-    assert r.returncode == 0, r.stderr
-    r = sphcli("run", str(DAM_2D[0]), "-o", str(two), "--threads", "1", "-q",
-               *_sets((*times, "time.end=0.0625")), ranks=RANKS)
-    assert r.returncode == 0, r.stderr
+    one, two = _one_and_checkpointed(tmp_path, RANKS)
     assert (two / "checkpoint.h5").is_file() and (two / "checkpoint.prev.h5").is_file()
     assert json.loads((two / "run.json").read_text())["checkpoints"] >= 4
     r = sphcli("run", "--resume", str(two), "--end-time", "0.125", "-q")
@@ -294,15 +304,7 @@ def test_mpi_checkpoint_resumes_in_one_process_bit_identically(tmp_path):
 def test_resume_over_ranks_is_bit_identical(tmp_path, first, then):
     """A checkpoint of a run on `first` ranks resumed on `then` ranks to 1/8 s: the
     one-process run to 1/8 s (checkpoints hold the one-process slot order)."""
-    times = ("particles.dx=0.1", "output.every=0.015625", "output.probe_every=0.0078125",
-             "output.checkpoint_every=0.015625")
-    one, two = tmp_path / "one", tmp_path / "two"
-    r = sphcli("run", str(DAM_2D[0]), "-o", str(one), "--threads", "1", "-q",
-               *_sets((*times, "time.end=0.125")))
-    assert r.returncode == 0, r.stderr
-    r = sphcli("run", str(DAM_2D[0]), "-o", str(two), "--threads", "1", "-q",
-               *_sets((*times, "time.end=0.0625")), ranks=first)
-    assert r.returncode == 0, r.stderr
+    one, two = _one_and_checkpointed(tmp_path, first)
     r = sphcli("run", "--resume", str(two), "--end-time", "0.125", "-q", ranks=then)
     assert r.returncode == 0, r.stderr
     assert differences(one, two) == []

@@ -95,55 +95,43 @@ def _comm():
     return MPI.COMM_WORLD
 
 
+def _announcing(simulation, started: list):
+    """simulation, setting started[0] once it builds its solver (rank 0: the others were
+    told to start; a failure before then only tells them to stop)."""
+
+    class Announcing(simulation):
+        def _build_solver(self):
+            started[0] = True
+            return super()._build_solver()
+
+    return Announcing
+
+
 def _simulation_class(comm):
     """The Simulation over a DistributedSolver; a collective stop flag; checkpoints
     gathered on rank 0 (CollectiveCheckpoint)."""
     import copy
-    import time
 
     from sphcli import checkpoint as ckpt
     from sphcli.mpi.solver import DistributedSolver
-    from sphcli.simulation import CheckpointOutput, Output, Simulation, _StopRequest
+    from sphcli.simulation import CheckpointOutput, Simulation, _StopRequest
 
-    class CollectiveCheckpoint(Output):
+    class CollectiveCheckpoint(CheckpointOutput):
         """CheckpointOutput over the ranks: rank 0 decides when (its wall clock; the
         decision is broadcast every step), every rank sends its particles, rank 0 writes
-        the one-process run's checkpoint (DistributedSolver.checkpoint_view)."""
-
-        def __init__(self, run_dir, every, wall_minutes):
-            self.run_dir = run_dir  # None on the ranks other than 0
-            self.every = every
-            self.wall_s = 60.0 * wall_minutes if wall_minutes > 0 else None
-            self.last = time.perf_counter()
-
-        def on_start(self, sim):
-            self.last = time.perf_counter()
+        the one-process run's checkpoint (DistributedSolver.checkpoint_view). run_dir is
+        None on the ranks other than 0."""
 
         def on_step(self, sim):
-            due = ((self.every is not None and sim.t >= sim.k_checkpoint * self.every)
-                   or (self.wall_s is not None
-                       and time.perf_counter() - self.last >= self.wall_s))
-            if comm.bcast(due, root=0):
+            if comm.bcast(self.due(sim), root=0):
                 self.save(sim)
 
-        def on_end(self, sim):
-            if (sim.at_boundary and sim.status in CheckpointOutput.CLEAN
-                    and sim.solver is not None):
-                self.save(sim)
-
-        def save(self, sim) -> None:
-            t0 = time.perf_counter()
-            if self.every is not None:
-                sim.k_checkpoint = ckpt.next_index(sim.t, self.every)
+        def _write(self, sim) -> None:
             view = sim.solver.checkpoint_view()
             if view is not None:
                 shim = copy.copy(sim)
                 shim.solver = view
                 ckpt.write(self.run_dir, *ckpt.capture(shim))
-            self.last = time.perf_counter()
-            sim.checkpoints += 1
-            sim.checkpoint_s += self.last - t0
-            sim.output_s += self.last - t0
 
     class CollectiveStop(_StopRequest):
         """The stop flag as every rank sees it: set if a signal reached any rank (each
@@ -233,11 +221,7 @@ def run_case_mpi(case, run_dir: Path, *, threads: int, overwrite: bool = False,
     simulation = _simulation_class(comm)
     if rank == 0:
         started = [False]
-
-        class Announcing(simulation):
-            def _build_solver(self):
-                started[0] = True
-                return super()._build_solver()
+        Announcing = _announcing(simulation, started)
 
         from sphcli.simulation import Interrupted, run_case_here
         from sphcli.solver import BlowUp
@@ -291,11 +275,7 @@ def resume_run_mpi(run_dir: Path, *, end_time=None, threads=None, progress=False
     from sphcli.solver import BlowUp
 
     started = [False]
-
-    class Announcing(simulation):
-        def _build_solver(self):
-            started[0] = True
-            return super()._build_solver()
+    Announcing = _announcing(simulation, started)
 
     try:
         case_file = Path(run_dir) / "case.toml"
