@@ -12,7 +12,7 @@ import collections
 import time
 
 PASSES = ("build_pairs", "densities", "rate_update", "reduce_parts", "apply_kappa",
-          "boundary_weights", "boundary_kappa", "viscous_forces",
+          "boundary_weights", "boundary_kappa", "sort_cells_by_x", "viscous_forces",
           "kick_fluid", "total_acc", "speed_max_fluid", "pressure_of")
 
 

@@ -161,7 +161,7 @@ def sort_cells_by_x(pos, order, cell_start):
     the same on any number of threads, and particles already in this order keep it). The
     cells of a row of the grid are contiguous and in x order, so a row's particles are
     then sorted by x, and the list builds read only the stretch of a row within H of a
-    particle along x (trim_row; DFSPH's build_pairs likewise)."""
+    particle along x (trim_row). (A copy of sphcli.schemes.dfsph_kernels's.)"""
     for c in nb.prange(cell_start.size - 1):
         a = cell_start[c]
         b = cell_start[c + 1]
@@ -358,8 +358,7 @@ def trim_row(pos, a, b, xi, e2, H2, margin, sorted_x):
 @_inline
 def first_above(pos, a, b, x):
     """The first index in [a, b) whose pos[0] > x (pos[0, a:b] sorted ascending), by
-    bisection. (sphcli.schemes.dfsph_kernels keeps its own copy: numba's cache tracks one
-    file.)"""
+    bisection. (A copy of sphcli.schemes.dfsph_kernels's _first_above.)"""
     while a < b:
         m = (a + b) >> 1
         if pos[0, m] > x:

@@ -206,7 +206,8 @@ class DFSPHSolver(Solver):
     def _sort(self) -> None:
         """Cell order for the state and for the warm starts."""
         g = self.neighbours.grid
-        order = g.sort(self.state.pos)  # (each cell's particles by x: build_pairs trims)
+        order = g.sort(self.state.pos)
+        dk.sort_cells_by_x(self.state.pos, order, g.cell_start)
         self.state.reorder(order)
         for name in ("_kappa", "_kappa_v", "_impulse"):
             a = getattr(self, name)

@@ -282,6 +282,25 @@ def _store(i, j, k, cap, r2, dxv, dyv, dzv, dim, inv_h, dkid, gkid, w_norm, g_no
             gw[i, k, 2] = gs * dzv
 
 
+@_par
+def sort_cells_by_x(pos, order, cell_start):
+    """Order each cell's particles by x (an insertion sort of its stretch of order, stable:
+    the same on any number of threads). The cells of a row of the grid are contiguous and
+    in x order, so a row's particles are then sorted by x, and build_pairs reads only the
+    stretch within H of a particle along x."""
+    for c in nb.prange(cell_start.size - 1):
+        a = cell_start[c]
+        b = cell_start[c + 1]
+        for k in range(a + 1, b):
+            o = order[k]
+            x = pos[0, o]
+            m = k - 1
+            while m >= a and pos[0, order[m]] > x:
+                order[m + 1] = order[m]
+                m -= 1
+            order[m + 1] = o
+
+
 @_inline
 def _face_gap(d, v, lo, size, i):
     """Distance along one axis from coordinate v to the cells d = -1 / +1 away from its
@@ -313,7 +332,7 @@ def build_pairs(pos, kind, cells, cell_start, dims, per, box, H, dkid, gkid, w_n
                 inv_d, d_floor, order, keep_w, ve, eta2):
     """Full neighbour lists (j != i, r < H) in cell order, with W_ij (density kernel) and
     grad_i W_ij (gradient kernel). cells: each sorted particle's cell; each cell's particles
-    sorted by x (sphcli.grid's sort); fluid_before[j]: the number of fluid particles before
+    sorted by x (sort_cells_by_x); fluid_before[j]: the number of fluid particles before
     sorted index j. A boundary particle's row holds its fluid neighbours only (nothing else
     reads the others), and, with Akinci's volumes (akinci), bsum the sum of W over its
     boundary neighbours. A boundary particle with no fluid in its stencil is no fluid
