@@ -1,11 +1,9 @@
 """Uniform cell grid and neighbour visitation (spec section 8).
 
 Particles are binned into cells of side >= H by a counting sort and *reordered* so that
-each cell's particles are contiguous: cell c holds particles cell_start[c] .. cell_start[c+1],
-in x order (sort_cells_by_x). Cells are numbered x fastest (c = ix + nx (iy + ny iz)), so a
-run of neighbouring cells along x is one contiguous span of particles, sorted by x: the 3D
-list builds read only its stretch within reach of a particle (trim_row). Both visitations
-below are built from spans:
+each cell's particles are contiguous: cell c holds particles cell_start[c] .. cell_start[c+1].
+Cells are numbered x fastest (c = ix + nx (iy + ny iz)), so a run of neighbouring cells
+along x is one contiguous span of particles. Both visitations below are built from spans:
 
 - half stencil (the article's): each unique pair once. For particle i in cell (ix, iy, iz):
   the span from i+1 to the end of cell (ix+1, iy, iz) -- pairs inside the cell and with
@@ -30,15 +28,7 @@ import numpy as np
 _jit = nb.njit(cache=True)
 _inline = nb.njit(cache=True, inline="always")
 
-# Where GridSpec.box holds the grid's lower corner and its cell sizes (3 each).
-BOX_LOWER = 6
-BOX_CELL = 9
-# The list builds' row trimming (trim_margin) keeps every pair that pairs_full finds
-# (r^2 < H^2 as computed, e.g. a lattice's pairs at r = H rounded to just inside): the
-# rows' gaps are shrunk by a margin of TRIM_MARGIN H plus a few rounding errors of the
-# coordinates, and the reach along x is that of a support TRIM_SLACK (relatively) wider.
-TRIM_MARGIN = 1e-9
-TRIM_SLACK = 1e-12
+
 
 
 @dataclass(frozen=True)
@@ -58,13 +48,9 @@ class GridSpec:
 
     @property
     def box(self) -> np.ndarray:
-        """[Lx, Ly, Lz, 1/Lx, 1/Ly, 1/Lz, x0, y0, z0, cx, cy, cz]: what the pair loops need
-        for minimum images, then the grid's lower corner and cell sizes (where the list
-        builds find a cell's faces: BOX_LOWER, BOX_CELL)."""
+        """[Lx, Ly, Lz, 1/Lx, 1/Ly, 1/Lz]: what the pair loops need for minimum images."""
         L = np.where(self.length > 0, self.length, 1.0)
-        lo = np.zeros(3)
-        lo[: self.lower.size] = self.lower
-        return np.concatenate([L, 1.0 / L, lo, self.cell])
+        return np.concatenate([L, 1.0 / L])
 
 
 def make_grid(lower, upper, H: float, periodic=None) -> GridSpec:
@@ -156,26 +142,6 @@ def counting_sort(cells, ncells, order, cell_start):
 
 
 @nb.njit(cache=True, parallel=True)
-def sort_cells_by_x(pos, order, cell_start):
-    """Order each cell's particles by x (an insertion sort of its stretch of order, stable:
-    the same on any number of threads, and particles already in this order keep it). The
-    cells of a row of the grid are contiguous and in x order, so a row's particles are
-    then sorted by x, and the list builds read only the stretch of a row within H of a
-    particle along x (trim_row). (A copy of sphcli.schemes.dfsph_kernels's.)"""
-    for c in nb.prange(cell_start.size - 1):
-        a = cell_start[c]
-        b = cell_start[c + 1]
-        for k in range(a + 1, b):
-            o = order[k]
-            x = pos[0, o]
-            m = k - 1
-            while m >= a and pos[0, order[m]] > x:
-                order[m + 1] = order[m]
-                m -= 1
-            order[m + 1] = o
-
-
-@nb.njit(cache=True, parallel=True)
 def permute_columns(a, order, out):
     """out[:, k] = a[:, order[k]] for a (m, n) array."""
     m = a.shape[0]
@@ -232,20 +198,10 @@ MAX_FULL_SPANS = 18
 
 
 @_inline
-def _mark(rows, k0, k, dy, dz):
-    """Spans k0 .. k-1 come from the row dy, dz cells away (across y and z)."""
-    for s in range(k0, k):
-        rows[s, 0] = dy
-        rows[s, 1] = dz
-    return k
-
-
-@_inline
-def half_spans(cell_start, c, ix, iy, iz, dims, per, spans, rows):
+def half_spans(cell_start, c, ix, iy, iz, dims, per, spans):
     """The forward spans of cell c, apart from the span that starts at i+1 (see
     own_span_end): the +x cell when it wraps, row (iy+1, iz) and, in 3D, rows
-    (iy-1 .. iy+1, iz+1). Fills spans[k, 0:2] and, in rows[k, 0:2], the row's offsets
-    (dy, dz) from cell c; returns how many."""
+    (iy-1 .. iy+1, iz+1). Fills spans[k, 0:2]; returns how many."""
     nx = dims[0]
     ny = dims[1]
     nz = dims[2]
@@ -254,20 +210,16 @@ def half_spans(cell_start, c, ix, iy, iz, dims, per, spans, rows):
         base = c - ix
         spans[k, 0] = cell_start[base]
         spans[k, 1] = cell_start[base + 1]
-        rows[k, 0] = 0
-        rows[k, 1] = 0
         k += 1
     jy = _wrap(iy + 1, ny, per[1])
     if jy >= 0 and ny > 1:
-        k = _mark(rows, k, _row(cell_start, ix, (jy + ny * iz) * nx, nx, per[0], spans, k),
-                  1, 0)
+        k = _row(cell_start, ix, (jy + ny * iz) * nx, nx, per[0], spans, k)
     jz = _wrap(iz + 1, nz, per[2])
     if jz >= 0 and nz > 1:
         for dy in range(-1, 2):
             jy = _wrap(iy + dy, ny, per[1])
             if jy >= 0:
-                k = _mark(rows, k, _row(cell_start, ix, (jy + ny * jz) * nx, nx, per[0],
-                                        spans, k), dy, 1)
+                k = _row(cell_start, ix, (jy + ny * jz) * nx, nx, per[0], spans, k)
     return k
 
 
@@ -279,9 +231,8 @@ def own_span_end(cell_start, c, ix, nx):
 
 
 @_inline
-def full_spans(cell_start, ix, iy, iz, dims, per, spans, rows):
-    """All rows of the 3 x 3 (x 3) stencil around a cell, as spans, with each span's row
-    offsets (dy, dz) in rows (see half_spans)."""
+def full_spans(cell_start, ix, iy, iz, dims, per, spans):
+    """All rows of the 3 x 3 (x 3) stencil around a cell, as spans."""
     nx = dims[0]
     ny = dims[1]
     nz = dims[2]
@@ -294,78 +245,8 @@ def full_spans(cell_start, ix, iy, iz, dims, per, spans, rows):
             jy = _wrap(iy + dy, ny, per[1]) if ny > 1 else (0 if dy == 0 else -1)
             if jy < 0:
                 continue
-            k = _mark(rows, k, _row(cell_start, ix, (jy + ny * jz) * nx, nx,
-                                    per[0] and nx > 1, spans, k), dy, dz)
+            k = _row(cell_start, ix, (jy + ny * jz) * nx, nx, per[0] and nx > 1, spans, k)
     return k
-
-
-@_inline
-def cell_faces(box, iy, iz):
-    """The lower and upper faces across y and z of a cell in row iy, slab iz (see
-    GridSpec.box): (y_lo, y_hi, z_lo, z_hi)."""
-    ylo = box[BOX_LOWER + 1] + iy * box[BOX_CELL + 1]
-    zlo = box[BOX_LOWER + 2] + iz * box[BOX_CELL + 2]
-    return ylo, ylo + box[BOX_CELL + 1], zlo, zlo + box[BOX_CELL + 2]
-
-
-@_inline
-def _gap(d, v, lo, hi):
-    """How far coordinate v (in a cell from lo to hi along an axis) is from the cells
-    d = -1 / 0 / +1 away along that axis; never negative (a particle clamped into a
-    border cell from outside the box may lie beyond its faces)."""
-    g = v - lo if d < 0 else (hi - v if d > 0 else 0.0)
-    return g if g > 0.0 else 0.0
-
-
-@_inline
-def trim_margin(box, H):
-    """The margin by which trim_row shrinks the rows' gaps: TRIM_MARGIN H, plus 64
-    rounding errors of the grid's coordinates (a particle binned into a row may lie a few
-    of them beyond the row's face as cell_faces computes it)."""
-    ext = 0.0
-    for k in range(3):
-        ext = max(ext, abs(box[BOX_LOWER + k]) + box[k])
-    return TRIM_MARGIN * H + 64.0 * np.finfo(np.float64).eps * ext
-
-
-@_inline
-def row_gap2(rows, s, yi, zi, faces, margin):
-    """The squared distance across y and z from a particle at (yi, zi) to the row of span
-    s (rows: the spans' offsets, faces: cell_faces of the particle's cell), each gap less
-    the margin (never below 0)."""
-    gy = max(_gap(rows[s, 0], yi, faces[0], faces[1]) - margin, 0.0)
-    gz = max(_gap(rows[s, 1], zi, faces[2], faces[3]) - margin, 0.0)
-    return gy * gy + gz * gz
-
-
-@_inline
-def trim_row(pos, a, b, xi, e2, H2, margin, sorted_x):
-    """The stretch of span [a, b) (a row of cells, sorted by x: sorted_x) that can hold
-    neighbours (r < H) of a particle at xi whose distance across y and z from the row is
-    at least sqrt(e2) (row_gap2): empty if e2 >= H^2, else within sqrt(H^2 - e2) of xi
-    along x, with the margins above. Unsorted (a row that wraps around a periodic x axis):
-    the whole span unless e2 >= H^2."""
-    h2 = H2 * (1.0 + TRIM_SLACK)
-    if e2 >= h2:
-        return a, a
-    if not sorted_x:
-        return a, b
-    lim = np.sqrt(h2 - e2) + margin
-    a = first_above(pos, a, b, xi - lim)
-    return a, first_above(pos, a, b, xi + lim)
-
-
-@_inline
-def first_above(pos, a, b, x):
-    """The first index in [a, b) whose pos[0] > x (pos[0, a:b] sorted ascending), by
-    bisection. (A copy of sphcli.schemes.dfsph_kernels's _first_above.)"""
-    while a < b:
-        m = (a + b) >> 1
-        if pos[0, m] > x:
-            b = m
-        else:
-            a = m + 1
-    return a
 
 
 def cell_groups(cell_start: np.ndarray, dims: np.ndarray, nthreads: int, dim: int) -> np.ndarray:
@@ -439,10 +320,9 @@ def pairs_half(pos, cell_start, dims, per, box, H):
     H2 = H * H
     out = []
     spans = np.empty((MAX_HALF_SPANS, 2), dtype=np.int64)
-    rows = np.empty((MAX_HALF_SPANS, 2), dtype=np.int64)
     for c in range(cell_start.size - 1):
         ix, iy, iz = _cell_coords(c, dims)
-        ns = half_spans(cell_start, c, ix, iy, iz, dims, per, spans, rows)
+        ns = half_spans(cell_start, c, ix, iy, iz, dims, per, spans)
         e0 = own_span_end(cell_start, c, ix, dims[0])
         for i in range(cell_start[c], cell_start[c + 1]):
             for s in range(-1, ns):
@@ -460,10 +340,9 @@ def pairs_full(pos, cell_start, dims, per, box, H):
     H2 = H * H
     out = []
     spans = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
-    rows = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
     for c in range(cell_start.size - 1):
         ix, iy, iz = _cell_coords(c, dims)
-        ns = full_spans(cell_start, ix, iy, iz, dims, per, spans, rows)
+        ns = full_spans(cell_start, ix, iy, iz, dims, per, spans)
         for i in range(cell_start[c], cell_start[c + 1]):
             for s in range(ns):
                 for j in range(spans[s, 0], spans[s, 1]):
@@ -501,11 +380,9 @@ class NeighbourGrid:
         self.cell_start = np.zeros(spec.ncells + 1, dtype=np.int64)
 
     def sort(self, pos):
-        """Bin pos (dim, n) and compute the cell order, each cell's particles by x (the
-        list builds trim the stencil's rows by x); the caller permutes its arrays."""
+        """Bin pos (dim, n) and compute the cell order; the caller permutes its arrays."""
         cell_of(pos, self.spec.lower, self.inv_cell, self.spec.dims, self.cells)
         counting_sort(self.cells, self.spec.ncells, self.order, self.cell_start)
-        sort_cells_by_x(pos, self.order, self.cell_start)
         return self.order
 
 
@@ -517,8 +394,7 @@ def count_neighbours(pos, cell_start, dims, per, box, H):
     for c in nb.prange(cell_start.size - 1):
         ix, iy, iz = _cell_coords(c, dims)
         spans = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
-        rows = np.empty((MAX_FULL_SPANS, 2), dtype=np.int64)
-        ns = full_spans(cell_start, ix, iy, iz, dims, per, spans, rows)
+        ns = full_spans(cell_start, ix, iy, iz, dims, per, spans)
         for i in range(cell_start[c], cell_start[c + 1]):
             for s in range(ns):
                 for j in range(spans[s, 0], spans[s, 1]):

@@ -14,11 +14,9 @@ differ. Each pass comes in two drivers, one per search mode:
 
 The first pass of a step (density) builds the lists as it goes (``lists=True``): its
 drivers visit the grid cell by cell, collect each particle's list from the cells of the
-stencil (``_list_half`` / ``_list_full``, sphcli/physics/terms/density.py: each row of
-cells trimmed to the stretch along x that can hold neighbours, the grid's sort having put
-each cell's particles in x order), then call the body; they return the longest list, so
-that the caller can grow the lists and repeat. The later passes walk the lists a slab (or
-a group of cells) at a time.
+stencil (``_list_half`` / ``_list_full``, sphcli/physics/terms/density.py), then call the
+body; they return the longest list, so that the caller can grow the lists and repeat.
+The later passes walk the lists a slab (or a group of cells) at a time.
 
 ``sphcli.compile`` appends ``drivers_source()`` to the generated module of a combination,
 after the terms' bodies, so the drivers are compiled with the same bindings. To add a
@@ -155,9 +153,7 @@ def _after(p: PairPass) -> list[str]:
 
 def _list_setup(max_spans: str) -> list[str]:
     return ["    H2 = params.h2", "    cap = nl.shape[1]",
-            "    margin = trim_margin(box, np.sqrt(H2))",
             f"    spans = np.empty((nthreads, {max_spans}, 2), dtype=np.int64)",
-            f"    rows = np.empty((nthreads, {max_spans}, 2), dtype=np.int64)",
             "    longest = np.zeros(nthreads, dtype=np.int64)"]
 
 
@@ -178,17 +174,14 @@ def _half(p: PairPass) -> list[str]:
         out += ["    for phase in range(2):",
                 "        for g in nb.prange(nthreads):",
                 "            sp = spans[g]",
-                "            rw = rows[g]",
                 "            for k in range(groups[phase, g], groups[phase, g + 1]):",
                 "                c0 = (phase + 2 * k) * per_slab",
                 "                for c in range(c0, c0 + per_slab):",
                 "                    ix, iy, iz = _cell_xyz(c, nx, ny)",
-                "                    ns = half_spans(cell_start, c, ix, iy, iz, dims, per, sp, rw)",
+                "                    ns = half_spans(cell_start, c, ix, iy, iz, dims, per, sp)",
                 "                    e0 = own_span_end(cell_start, c, ix, nx)",
-                "                    fc = cell_faces(box, iy, iz)",
                 "                    for i in range(cell_start[c], cell_start[c + 1]):",
-                "                        m = _list_half(pos, i, e0, sp, rw, ns, fc, box, H2,",
-                "                                       margin, nl, cap)"]
+                "                        m = _list_half(pos, i, e0, sp, ns, box, H2, nl, cap)"]
         out += ["                        " + ln for ln in [*_LIST_END, body]]
     else:
         out += ["    for phase in range(2):",
@@ -212,13 +205,11 @@ def _full(p: PairPass) -> list[str]:
         out += ["    nx = dims[0]", "    ny = dims[1]", *_list_setup("MAX_FULL_SPANS"),
                 "    for g in nb.prange(nthreads):",
                 "        sp = spans[g]",
-                "        rw = rows[g]",
                 "        for c in range(groups[g], groups[g + 1]):",
                 "            ix, iy, iz = _cell_xyz(c, nx, ny)",
-                "            ns = full_spans(cell_start, ix, iy, iz, dims, per, sp, rw)",
-                "            fc = cell_faces(box, iy, iz)",
+                "            ns = full_spans(cell_start, ix, iy, iz, dims, per, sp)",
                 "            for i in range(cell_start[c], cell_start[c + 1]):",
-                "                m = _list_full(pos, i, sp, rw, ns, fc, box, H2, margin, nl, cap)"]
+                "                m = _list_full(pos, i, sp, ns, box, H2, nl, cap)"]
         out += ["                " + ln for ln in _LIST_END]
         indent = "                "
     else:
@@ -240,8 +231,7 @@ def drivers_source(passes: tuple[PairPass, ...] = PAIR_PASSES) -> str:
     blocks = ["\n\n# ---- generated drivers (sphcli.physics.drivers) " + "-" * 40 + "\n"
               # what the list-building drivers call beyond the terms and base
               + "from sphcli.grid import (  # noqa: E402\n"
-              "    MAX_FULL_SPANS, MAX_HALF_SPANS, cell_faces, full_spans, half_spans,\n"
-              "    own_span_end, trim_margin)"]
+              "    MAX_FULL_SPANS, MAX_HALF_SPANS, full_spans, half_spans, own_span_end)"]
     for p in passes:
         blocks += ["\n".join(_half(p)), "\n".join(_full(p))]
     return "\n\n\n".join(blocks) + "\n"

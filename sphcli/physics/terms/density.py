@@ -6,28 +6,18 @@ marker goes into the generated module; the imports above it name what it uses.
 """
 import numpy as np
 
-from sphcli.grid import TRIM_SLACK, first_above, row_gap2, trim_row
 from sphcli.physics.terms.base import (
     CONTINUITY,
-    DIM,
     NEAR,
-    PX,
     W_F,
     _inline,
     _sep,
     _xyz,
 )
 
+
 # --- term ---
 # ---- density: grid visitation, neighbour lists -------------------------------------------
-# Trim the stencil's rows along x (sphcli.grid.trim_row) in 3D, where it reads 3.2 instead of
-# 7.4 candidates per neighbour of the dam break's half lists and took their build from
-# 21-23 ms to 14-16 ms (1 thread); not in 2D, where it reads 2.0 instead of 3.6 but the
-# bisections cost what the candidates saved (4.7-5.0 ms against 4.8), and the whole density
-# pass was 10 % slower. Nor along a periodic x axis: a row that wraps is not sorted.
-TRIM = DIM == 3 and not PX
-
-
 @_inline
 def _collect(pos, xi, yi, zi, a, b, box, H2, nl, i, k, cap):
     """Append to i's neighbour list the j in [a, b) with r < H (branch-free: the slot is
@@ -81,41 +71,25 @@ def _density_i(pos, i, cnt, nl, box, params, rho, near, scatter):
 
 
 @_inline
-def _span(pos, sp, q, rows, xi, yi, zi, faces, H2, margin):
-    """Span q of sp, trimmed if TRIM (sphcli.grid.trim_row), else whole."""
-    if TRIM:
-        return trim_row(pos, sp[q, 0], sp[q, 1], xi, row_gap2(rows, q, yi, zi, faces, margin),
-                        H2, margin, True)
-    return sp[q, 0], sp[q, 1]
-
-
-@_inline
-def _list_half(pos, i, e0, sp, rows, ns, faces, box, H2, margin, nl, cap):
+def _list_half(pos, i, e0, sp, ns, box, H2, nl, cap):
     """i's half list: the later particles of its own cell (up to e0, the end of its own
-    span) and the ns spans sp of the half stencil, each trimmed to the stretch that can
-    hold neighbours (sphcli.grid.trim_row; rows: the spans' row offsets, faces: the faces
-    of i's cell, margin: sphcli.grid.trim_margin). Returns the count (see _reported)."""
+    span) and the ns spans sp of the half stencil. Returns the count (see _reported)."""
     xi, yi, zi = _xyz(pos, i)
-    # The own span is sorted by x, all from xi on, and does not wrap.
-    b = e0
-    if TRIM:
-        b = first_above(pos, i + 1, e0, xi + np.sqrt(H2 * (1.0 + TRIM_SLACK)) + margin)
-    m = _collect(pos, xi, yi, zi, i + 1, b, box, H2, nl, i, 0, cap)
+    m = _collect(pos, xi, yi, zi, i + 1, e0, box, H2, nl, i, 0, cap)
     for q in range(ns):
-        a, b = _span(pos, sp, q, rows, xi, yi, zi, faces, H2, margin)
-        m = _collect(pos, xi, yi, zi, a, b, box, H2, nl, i, m, cap)
+        m = _collect(pos, xi, yi, zi, sp[q, 0], sp[q, 1], box, H2, nl, i, m, cap)
     return m
 
 
 @_inline
-def _list_full(pos, i, sp, rows, ns, faces, box, H2, margin, nl, cap):
-    """i's full list: every particle of the ns spans sp of the full stencil but i, the
-    spans trimmed as in _list_half."""
+def _list_full(pos, i, sp, ns, box, H2, nl, cap):
+    """i's full list: every particle of the ns spans sp of the full stencil but i."""
     xi, yi, zi = _xyz(pos, i)
     m = 0
     for q in range(ns):
-        a, b = _span(pos, sp, q, rows, xi, yi, zi, faces, H2, margin)
         # Split the span around i itself: the list holds neighbours only.
+        a = sp[q, 0]
+        b = sp[q, 1]
         if a <= i < b:
             m = _collect(pos, xi, yi, zi, a, i, box, H2, nl, i, m, cap)
             m = _collect(pos, xi, yi, zi, i + 1, b, box, H2, nl, i, m, cap)
