@@ -113,6 +113,8 @@ def test_mpi_2d_dam_break_is_bit_identical_to_one_process(dam2d):
     assert_bit_identical(*dam2d)
 
 
+# slow (make test-slow): make test keeps the 2D runs; CI's 20 minutes on 2 cores
+@pytest.mark.slow
 def test_mpi_three_ranks_are_bit_identical_too(dam2d, tmp_path):
     """Three slabs: a middle rank with ghosts from both sides."""
     out = tmp_path / "three"
@@ -160,6 +162,8 @@ def test_mpi_outputs_read_back_like_one_process(dam2d):
         assert len(list(csv.reader(f))) == ja["frames"] + 1  # one row per frame, once
 
 
+# slow (make test-slow): make test keeps the 2D runs; CI's 20 minutes on 2 cores
+@pytest.mark.slow
 def test_mpi_3d_dam_break_is_bit_identical_to_one_process(tmp_path):
     one, two = run_pair(tmp_path, *DAM_3D)
     assert_bit_identical(one, two)
@@ -167,6 +171,8 @@ def test_mpi_3d_dam_break_is_bit_identical_to_one_process(tmp_path):
     assert d["axis"] == "z"
 
 
+# slow (make test-slow): make test keeps the 2D runs; CI's 20 minutes on 2 cores
+@pytest.mark.slow
 def test_mpi_periodic_channel_between_walls(tmp_path):
     """Periodic along x (not cut), boundary particles: the wall-state pass deepens the
     halo by one support radius."""
@@ -186,6 +192,8 @@ OPTIONS = (CASES / "dam_break_2d.toml", (
     'container.slip="free"', "transport.enabled=true"))
 
 
+# slow (make test-slow): make test keeps the 2D runs; CI's 20 minutes on 2 cores
+@pytest.mark.slow
 def test_mpi_every_chained_pass_is_bit_identical(tmp_path):
     """Continuity density with diffusion, shifting, radial averaging, the transport
     velocity, the container as 2 layers of free-slip boundary particles."""
@@ -211,6 +219,8 @@ def test_mpi_blow_up_stops_every_rank_with_the_one_process_message(tmp_path):
     assert differences(tmp_path / "one", tmp_path / "two") == []
 
 
+# slow (make test-slow): make test keeps the 2D runs; CI's 20 minutes on 2 cores
+@pytest.mark.slow
 def test_mpi_ctrl_c_stops_every_rank(tmp_path):
     """SIGINT to mpiexec (it passes it on to the ranks): every rank stops at the same step
     boundary, exit 130, run.json "interrupted", the frames so far intact."""
@@ -251,6 +261,8 @@ _LIMITED = ("import resource, signal, sys\n"
             "from sphcli.cli import main\nmain()\n")
 
 
+# slow (make test-slow): make test keeps the 2D runs; CI's 20 minutes on 2 cores
+@pytest.mark.slow
 def test_mpi_write_error_on_rank_0_aborts_the_job(tmp_path):
     """An error on one rank alone (here rank 0's writer): one message naming the file,
     run.json "failed: I/O error", the frames so far complete, and MPI_Abort ends the other
@@ -300,7 +312,11 @@ def test_mpi_checkpoint_resumes_in_one_process_bit_identically(tmp_path):
     assert differences(one, two) == []
 
 
-@pytest.mark.parametrize("first, then", [(1, RANKS), (RANKS, RANKS), (RANKS, 3)])
+# (1 -> 2 ranks in make test; 2 -> 2 and 2 -> 3 in make test-slow)
+@pytest.mark.parametrize("first, then", [
+    (1, RANKS),
+    pytest.param(RANKS, RANKS, marks=pytest.mark.slow),
+    pytest.param(RANKS, 3, marks=pytest.mark.slow)])
 def test_resume_over_ranks_is_bit_identical(tmp_path, first, then):
     """A checkpoint of a run on `first` ranks resumed on `then` ranks to 1/8 s: the
     one-process run to 1/8 s (checkpoints hold the one-process slot order)."""
